@@ -1,0 +1,159 @@
+//! Subcommands: argument parsing, progress bars and JSON output.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use serde_json::json;
+
+use stenoscope::pipeline::fov::FovSpec;
+use stenoscope::pipeline::segment::SegmentParams;
+use stenoscope::pipeline::track::TrackParams;
+use stenoscope::workflow::step1::{self, Step1Options, Step1Params};
+
+#[derive(Parser)]
+#[command(name = "stenoscope", version, about = "Measure subglottic stenosis from bronchoscopy video")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Segment and track the lumen, and pick the keyframe (paper step 1).
+    Keyframe(KeyframeArgs),
+}
+
+/// Step-1 parameters shared by the subcommands.
+#[derive(Args, Clone)]
+struct Step1Args {
+    /// Tracking-start frame, 0-based (the paper's pedal press).
+    #[arg(long, default_value_t = 0)]
+    start: usize,
+    /// Field of view: auto, none (the whole frame) or circle:cx,cy,r in pixels.
+    #[arg(long, default_value = "auto")]
+    fov: FovSpec,
+    /// Foreground threshold on the stretched gray image (≤ this is dark).
+    #[arg(long, default_value_t = 50)]
+    threshold: u8,
+    /// A detection continues the track when IoU is strictly greater than this.
+    #[arg(long, default_value_t = 0.5)]
+    iou: f64,
+    /// Consecutive misses a track survives; it is deleted on the next one.
+    #[arg(long, default_value_t = 25)]
+    max_lost: u32,
+    /// Minimum component area as a fraction of the FOV area (paper: 10000 px at 1120x800).
+    #[arg(long, default_value_t = 10_000.0 / 896_000.0)]
+    area_fraction: f64,
+    /// Decoding threads (0: one per core).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+}
+
+#[derive(Args)]
+struct KeyframeArgs {
+    /// An MP4 (H.264), a folder of PNG/JPEG frames, or any video ffmpeg reads.
+    input: PathBuf,
+    #[command(flatten)]
+    step1: Step1Args,
+    /// Also write the JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Include per-frame detections, tracks and IoU (runs to the end of the video).
+    #[arg(long)]
+    per_frame: bool,
+}
+
+impl Step1Args {
+    fn params(&self) -> anyhow::Result<Step1Params> {
+        if !(0.0..1.0).contains(&self.iou) {
+            anyhow::bail!("--iou must be in [0, 1), got {}", self.iou);
+        }
+        if !(0.0..1.0).contains(&self.area_fraction) {
+            anyhow::bail!("--area-fraction must be in [0, 1), got {}", self.area_fraction);
+        }
+        Ok(Step1Params {
+            segment: SegmentParams { threshold: self.threshold, min_area_fraction: self.area_fraction },
+            track: TrackParams { iou_threshold: self.iou, max_lost: self.max_lost },
+        })
+    }
+}
+
+/// A progress bar on stderr when it is a terminal; nothing otherwise.
+fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_message(what.to_string());
+    bar
+}
+
+fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    println!("{text}");
+    if let Some(path) = out {
+        std::fs::write(path, format!("{text}\n")).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
+    let params = args.step1.params()?;
+    let mut source = stenoscope::io::open(&args.input)?;
+    let info = source.info().clone();
+    let opts = Step1Options {
+        start: args.step1.start,
+        stop_at_keyframe: !args.per_frame,
+        threads: args.step1.threads,
+        fov: args.step1.fov,
+    };
+    let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
+    let cancel = AtomicBool::new(false);
+    let result = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
+    bar.finish_and_clear();
+    let mut out = json!({
+        "version": env!("CARGO_PKG_VERSION"),
+        "params": {
+            "threshold": params.segment.threshold,
+            "min_area_fraction": params.segment.min_area_fraction,
+            "iou_threshold": params.track.iou_threshold,
+            "max_lost": params.track.max_lost,
+        },
+        "input": info.path,
+        "frames": info.frames,
+        "fps": info.fps,
+        "width": info.width,
+        "height": info.height,
+        "decoder": info.backend,
+        "tracking_start": opts.start,
+        "fov": result.fov.report(),
+        "keyframe": result.keyframe,
+        "elapsed_ms": result.elapsed_ms,
+    });
+    if args.per_frame {
+        out["per_frame"] = serde_json::to_value(&result.per_frame)?;
+    }
+    write_json(&out, args.json.as_deref())
+}
+
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Keyframe(a) => keyframe(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,145 @@
+//! Every other container or codec (AVI/MJPEG, MKV, MPEG-2, …) through the
+//! `ffmpeg` command line, piped as raw RGB. Needs only the `ffmpeg` and
+//! `ffprobe` programs at run time, no build-time dependency.
+//!
+//! Reading consecutive frames keeps one ffmpeg process streaming. Any other
+//! index restarts it with an accurate input seek to that frame's timestamp,
+//! which ffmpeg resolves by decoding from the previous keyframe.
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdout, Command, Stdio};
+
+use super::source::{FrameSource, SourceError, SourceInfo};
+use crate::pipeline::frame::RgbFrame;
+
+/// True when both `ffmpeg` and `ffprobe` run.
+pub fn available() -> bool {
+    let runs = |p: &str| {
+        Command::new(p)
+            .arg("-version")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    runs("ffmpeg") && runs("ffprobe")
+}
+
+struct Stream {
+    child: Child,
+    stdout: ChildStdout,
+    next: usize,
+}
+
+impl Drop for Stream {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub struct FfmpegSource {
+    info: SourceInfo,
+    stream: Option<Stream>,
+}
+
+fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", "v:0", "-count_packets"])
+        .args(["-show_entries", "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets"])
+        .args(["-of", "default=noprint_wrappers=1"])
+        .arg(path)
+        .output()
+        .map_err(|_| SourceError::FfmpegMissing { path: path.to_path_buf() })?;
+    if !out.status.success() {
+        let msg = String::from_utf8_lossy(&out.stderr).trim().lines().last().unwrap_or("unknown error").to_string();
+        return Err(SourceError::Ffmpeg { path: path.to_path_buf(), reason: msg });
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let field = |k: &str| text.lines().find_map(|l| l.strip_prefix(&format!("{k}="))).map(str::trim);
+    let rate = |s: Option<&str>| -> Option<f64> {
+        let (a, b) = s?.split_once('/')?;
+        let (a, b): (f64, f64) = (a.parse().ok()?, b.parse().ok()?);
+        (b > 0.0 && a > 0.0).then_some(a / b)
+    };
+    let reason = || SourceError::Ffmpeg { path: path.to_path_buf(), reason: "no video stream found".into() };
+    let width: usize = field("width").and_then(|v| v.parse().ok()).ok_or_else(reason)?;
+    let height: usize = field("height").and_then(|v| v.parse().ok()).ok_or_else(reason)?;
+    let frames: usize = field("nb_read_packets").and_then(|v| v.parse().ok()).unwrap_or(0);
+    let fps = rate(field("avg_frame_rate")).or_else(|| rate(field("r_frame_rate"))).unwrap_or(25.0);
+    if frames == 0 {
+        return Err(SourceError::NoVideoFrames { path: path.to_path_buf() });
+    }
+    Ok(SourceInfo { path: path.to_path_buf(), frames, fps, width, height, backend: "ffmpeg" })
+}
+
+impl FfmpegSource {
+    /// Probes a file with ffprobe.
+    ///
+    /// # Errors
+    /// [`SourceError::FfmpegMissing`] when ffmpeg is not installed, [`SourceError::Ffmpeg`] when it cannot read the file.
+    pub fn open(path: &Path) -> Result<Self, SourceError> {
+        if !available() {
+            return Err(SourceError::FfmpegMissing { path: path.to_path_buf() });
+        }
+        Ok(Self { info: probe(path)?, stream: None })
+    }
+
+    fn start(&mut self, index: usize) -> Result<(), SourceError> {
+        let path: PathBuf = self.info.path.clone();
+        let mut cmd = Command::new("ffmpeg");
+        cmd.args(["-v", "error", "-nostdin"]);
+        if index > 0 {
+            // Half a frame early: the first frame at or after this time is frame `index`.
+            let t = (index as f64 - 0.5) / self.info.fps;
+            cmd.args(["-ss", &format!("{t:.6}")]);
+        }
+        cmd.arg("-i").arg(&path);
+        cmd.args(["-map", "0:v:0", "-f", "rawvideo", "-pix_fmt", "rgb24", "-fps_mode", "passthrough", "-"]);
+        let mut child = cmd
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .map_err(|_| SourceError::FfmpegMissing { path: path.clone() })?;
+        let stdout = child
+            .stdout
+            .take()
+            .ok_or_else(|| SourceError::Ffmpeg { path: path.clone(), reason: "no output pipe".into() })?;
+        self.stream = Some(Stream { child, stdout, next: index });
+        Ok(())
+    }
+}
+
+impl FrameSource for FfmpegSource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn frame(&mut self, index: usize) -> Result<RgbFrame, SourceError> {
+        self.check_index(index)?;
+        if self.stream.as_ref().is_none_or(|s| s.next != index) {
+            self.start(index)?;
+        }
+        let (w, h) = (self.info.width, self.info.height);
+        let mut data = vec![0u8; w * h * 3];
+        let stream = self.stream.as_mut().ok_or_else(|| SourceError::Ffmpeg {
+            path: self.info.path.clone(),
+            reason: "ffmpeg did not start".into(),
+        })?;
+        if let Err(e) = stream.stdout.read_exact(&mut data) {
+            self.stream = None;
+            return Err(SourceError::Ffmpeg {
+                path: self.info.path.clone(),
+                reason: format!("stream ended before frame {index}: {e}"),
+            });
+        }
+        stream.next += 1;
+        Ok(RgbFrame { width: w, height: h, data })
+    }
+
+    fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
+        Ok(Box::new(Self { info: self.info.clone(), stream: None }))
+    }
+}

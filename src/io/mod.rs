@@ -1,0 +1,8 @@
+//! Input and output with no GUI and no GPU: frame sources.
+
+pub mod ffmpeg;
+pub mod folder;
+pub mod mp4;
+pub mod source;
+
+pub use source::{FrameSource, SourceError, SourceInfo, open};

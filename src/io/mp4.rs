@@ -1,0 +1,413 @@
+//! H.264 in MP4 through openh264, behind our own sample index.
+//!
+//! The index is built from the container's tables (`stts`, `ctts`, `stss`,
+//! `stsc`, `stsz`, `stco`/`co64`), never from a container seek. Frame `n` is the
+//! n-th sample in presentation order (decode time + composition offset). To read
+//! it, the decoder restarts at the last sync sample at or before it in decode
+//! order and decodes forward; with B-frames the decoder emits pictures in
+//! presentation order, so the k-th picture out is the k-th frame of the GOP.
+
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::Path;
+
+use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
+use openh264::formats::YUVSource;
+use openh264::OpenH264API;
+
+use super::source::{FrameSource, SourceError, SourceInfo};
+use crate::pipeline::frame::RgbFrame;
+
+/// One sample of the video track, in decode order.
+#[derive(Clone, Copy, Debug)]
+struct Sample {
+    offset: u64,
+    size: u32,
+    is_sync: bool,
+    /// Presentation index of this sample.
+    pres: usize,
+}
+
+/// The per-track index: samples in decode order and the decode index of each presentation index.
+#[derive(Clone, Debug)]
+struct Index {
+    samples: Vec<Sample>,
+    decode_of_pres: Vec<usize>,
+    /// Decode indices of sync samples, ascending.
+    syncs: Vec<usize>,
+    /// SPS and PPS in Annex B form, fed at every decoder restart.
+    headers: Vec<u8>,
+    nal_length_size: usize,
+}
+
+/// Decoder state between reads.
+struct Cursor {
+    decoder: Decoder,
+    /// Next sample to feed, in decode order.
+    next_sample: usize,
+    /// Presentation index of the next picture the decoder will emit.
+    next_pres: usize,
+    /// Pictures already emitted but not yet asked for.
+    pending: std::collections::VecDeque<(usize, RgbFrame)>,
+    /// The decoder has been flushed at the end of the stream.
+    drained: bool,
+}
+
+impl Index {
+    /// The GOP (position in `syncs`) that holds decode index `d`.
+    fn gop_of(&self, d: usize) -> usize {
+        match self.syncs.binary_search(&d) {
+            Ok(k) => k,
+            Err(k) => k.saturating_sub(1),
+        }
+    }
+}
+
+pub struct Mp4Source {
+    info: SourceInfo,
+    index: std::sync::Arc<Index>,
+    reader: BufReader<File>,
+    cursor: Option<Cursor>,
+    buf: Vec<u8>,
+}
+
+/// True when the file starts like an ISO media file (an `ftyp`, `moov`, `mdat`, `free` or `wide` box).
+/// Files named `.mp4`/`.m4v`/`.mov` that do not are reported as bad MP4s.
+///
+/// # Errors
+/// An I/O error naming the file, or [`SourceError::BadMp4`] for an `.mp4` without the signature.
+pub fn looks_like_mp4(path: &Path) -> Result<bool, SourceError> {
+    let mut head = [0u8; 12];
+    let mut f = File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+    let n = f.read(&mut head).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+    let is_iso = n >= 8 && matches!(&head[4..8], b"ftyp" | b"moov" | b"mdat" | b"free" | b"wide" | b"skip");
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let named_mp4 = matches!(ext.as_deref(), Some("mp4" | "m4v" | "mov"));
+    if named_mp4 && !is_iso {
+        return Err(SourceError::BadMp4 {
+            path: path.to_path_buf(),
+            reason: "the file does not start with an MP4 box (no 'ftyp'); it may be another format renamed to .mp4".into(),
+        });
+    }
+    Ok(is_iso)
+}
+
+fn bad(path: &Path, reason: impl Into<String>) -> SourceError {
+    SourceError::BadMp4 { path: path.to_path_buf(), reason: reason.into() }
+}
+
+fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError> {
+    let stbl = &track.trak.mdia.minf.stbl;
+    let n = stbl.stsz.sample_count as usize;
+    if n == 0 {
+        return Err(SourceError::NoVideoFrames { path: path.to_path_buf() });
+    }
+    // Sizes.
+    let sizes: Vec<u32> = if stbl.stsz.sample_size != 0 {
+        vec![stbl.stsz.sample_size; n]
+    } else if stbl.stsz.sample_sizes.len() == n {
+        stbl.stsz.sample_sizes.clone()
+    } else {
+        return Err(bad(path, "sample size table (stsz) is inconsistent"));
+    };
+    // Offsets from chunks.
+    let chunk_offsets: Vec<u64> = match (&stbl.stco, &stbl.co64) {
+        (Some(c), _) => c.entries.iter().map(|&o| u64::from(o)).collect(),
+        (None, Some(c)) => c.entries.clone(),
+        _ => return Err(bad(path, "no chunk offset table (stco/co64)")),
+    };
+    let stsc = &stbl.stsc.entries;
+    if stsc.is_empty() {
+        return Err(bad(path, "empty sample-to-chunk table (stsc)"));
+    }
+    let mut offsets = Vec::with_capacity(n);
+    let mut sample = 0usize;
+    for (ci, &chunk_off) in chunk_offsets.iter().enumerate() {
+        let chunk_no = ci as u32 + 1;
+        let per_chunk = stsc
+            .iter()
+            .rev()
+            .find(|e| e.first_chunk <= chunk_no)
+            .map_or(0, |e| e.samples_per_chunk) as usize;
+        let mut off = chunk_off;
+        for _ in 0..per_chunk {
+            if sample >= n {
+                break;
+            }
+            offsets.push(off);
+            off += u64::from(sizes[sample]);
+            sample += 1;
+        }
+    }
+    if offsets.len() != n {
+        return Err(bad(path, format!("chunk tables describe {} samples, the size table {n}", offsets.len())));
+    }
+    // Decode times and composition offsets.
+    let mut dts = Vec::with_capacity(n);
+    let mut t = 0i64;
+    for e in &stbl.stts.entries {
+        for _ in 0..e.sample_count {
+            if dts.len() < n {
+                dts.push(t);
+            }
+            t += i64::from(e.sample_delta);
+        }
+    }
+    while dts.len() < n {
+        dts.push(t);
+    }
+    let mut cts: Vec<i64> = dts.clone();
+    if let Some(ctts) = &stbl.ctts {
+        let mut i = 0usize;
+        for e in &ctts.entries {
+            for _ in 0..e.sample_count {
+                if let Some(c) = cts.get_mut(i) {
+                    *c += i64::from(e.sample_offset);
+                }
+                i += 1;
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| (cts[i], i));
+    let mut pres = vec![0usize; n];
+    for (p, &d) in order.iter().enumerate() {
+        pres[d] = p;
+    }
+    let sync_set: Option<std::collections::HashSet<usize>> =
+        stbl.stss.as_ref().map(|s| s.entries.iter().map(|&e| (e as usize).saturating_sub(1)).collect());
+    let samples: Vec<Sample> = (0..n)
+        .map(|i| Sample {
+            offset: offsets[i],
+            size: sizes[i],
+            is_sync: sync_set.as_ref().is_none_or(|s| s.contains(&i)),
+            pres: pres[i],
+        })
+        .collect();
+    let syncs: Vec<usize> = (0..n).filter(|&i| samples[i].is_sync).collect();
+    if syncs.first() != Some(&0) {
+        return Err(bad(path, "the first sample is not a sync sample"));
+    }
+    let avc1 = track.trak.mdia.minf.stbl.stsd.avc1.as_ref().ok_or_else(|| SourceError::NoVideoTrack {
+        path: path.to_path_buf(),
+        reason: "the track has no avc1 sample description".into(),
+    })?;
+    let mut headers = Vec::new();
+    for nal in avc1.avcc.sequence_parameter_sets.iter().chain(&avc1.avcc.picture_parameter_sets) {
+        headers.extend_from_slice(&[0, 0, 0, 1]);
+        headers.extend_from_slice(&nal.bytes);
+    }
+    Ok(Index {
+        samples,
+        decode_of_pres: order,
+        syncs,
+        headers,
+        nal_length_size: usize::from(avc1.avcc.length_size_minus_one & 3) + 1,
+    })
+}
+
+impl Mp4Source {
+    /// Opens an MP4 and indexes its first H.264 video track. Decodes the first
+    /// frame to learn the picture size and to fail early on a broken stream.
+    ///
+    /// # Errors
+    /// [`SourceError`] naming the file: not an MP4, truncated, no H.264 track, undecodable.
+    pub fn open(path: &Path) -> Result<Self, SourceError> {
+        let file = File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+        let size = file.metadata().map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?.len();
+        let reader = BufReader::new(file);
+        let mp4 = mp4::Mp4Reader::read_header(reader, size).map_err(|e| bad(path, e.to_string()))?;
+        if mp4.is_fragmented() {
+            return Err(bad(path, "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`"));
+        }
+        let mut tracks: Vec<&mp4::Mp4Track> = mp4.tracks().values().collect();
+        tracks.sort_by_key(|t| t.track_id());
+        let video = tracks.iter().find(|t| matches!(t.track_type(), Ok(mp4::TrackType::Video)));
+        let Some(track) = video else {
+            return Err(SourceError::NoVideoTrack { path: path.to_path_buf(), reason: "the file has no video track".into() });
+        };
+        if !matches!(track.media_type(), Ok(mp4::MediaType::H264)) {
+            return Err(SourceError::NoVideoTrack {
+                path: path.to_path_buf(),
+                reason: "the video track is not H.264".into(),
+            });
+        }
+        let index = build_index(path, track)?;
+        let last = index.samples.iter().map(|s| s.offset + u64::from(s.size)).max().unwrap_or(0);
+        if last > size {
+            return Err(bad(
+                path,
+                format!("the file is truncated: samples run to byte {last} but the file has {size} bytes"),
+            ));
+        }
+        let timescale = f64::from(track.trak.mdia.mdhd.timescale.max(1));
+        let duration = track.trak.mdia.mdhd.duration as f64 / timescale;
+        let frames = index.samples.len();
+        let fps = if duration > 0.0 { frames as f64 / duration } else { 0.0 };
+        let file = File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+        let mut source = Self {
+            info: SourceInfo { path: path.to_path_buf(), frames, fps, width: 0, height: 0, backend: "openh264" },
+            index: std::sync::Arc::new(index),
+            reader: BufReader::with_capacity(1 << 20, file),
+            cursor: None,
+            buf: Vec::new(),
+        };
+        let first = source.frame(0)?;
+        source.info.width = first.width;
+        source.info.height = first.height;
+        Ok(source)
+    }
+
+    fn decode_error(&self, frame: usize, reason: impl std::fmt::Display) -> SourceError {
+        SourceError::Decode { path: self.info.path.clone(), frame, reason: reason.to_string() }
+    }
+
+    /// Restarts the decoder at the sync sample that precedes frame `pres`.
+    fn seek_to(&mut self, pres: usize) -> Result<(), SourceError> {
+        let d = self.index.decode_of_pres[pres];
+        let g = self.index.syncs[self.index.gop_of(d)];
+        let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
+        let mut decoder =
+            Decoder::with_api_config(OpenH264API::from_source(), config).map_err(|e| self.decode_error(pres, e))?;
+        decoder.decode(&self.index.headers).map_err(|e| self.decode_error(pres, e))?;
+        self.cursor = Some(Cursor {
+            decoder,
+            next_sample: g,
+            next_pres: self.index.samples[g].pres,
+            pending: Default::default(),
+            drained: false,
+        });
+        Ok(())
+    }
+
+    /// Feeds samples until the decoder has emitted frame `target`.
+    fn advance_to(&mut self, target: usize) -> Result<RgbFrame, SourceError> {
+        let mut cur = self.cursor.take().ok_or_else(|| self.decode_error(target, "decoder not started"))?;
+        let result = self.advance_cursor(&mut cur, target);
+        if result.is_ok() {
+            self.cursor = Some(cur);
+        }
+        result
+    }
+
+    fn advance_cursor(&mut self, cur: &mut Cursor, target: usize) -> Result<RgbFrame, SourceError> {
+        let n = self.index.samples.len();
+        loop {
+            while cur.pending.front().is_some_and(|(p, _)| *p < target) {
+                cur.pending.pop_front();
+            }
+            if cur.pending.front().is_some_and(|(p, _)| *p == target) {
+                if let Some((_, f)) = cur.pending.pop_front() {
+                    return Ok(f);
+                }
+            }
+            if cur.drained {
+                return Err(self.decode_error(target, "the stream ended before this frame was decoded"));
+            }
+            let emitted: Vec<RgbFrame> = if cur.next_sample >= n {
+                // End of stream: drain what the decoder still holds.
+                cur.drained = true;
+                let frames = cur.decoder.flush_remaining().map_err(|e| self.decode_error(target, e))?;
+                frames.iter().map(to_rgb).collect()
+            } else {
+                let i = cur.next_sample;
+                cur.next_sample += 1;
+                let packet = read_annex_b(&mut self.reader, &mut self.buf, &self.index, i, &self.info.path)?;
+                let options = DecodeOptions::new().flush_after_decode(Flush::NoFlush);
+                match cur.decoder.decode_with_options(&packet, options) {
+                    // Pictures before the target need no colour conversion.
+                    Ok(Some(_)) if cur.next_pres < target => vec![RgbFrame { width: 0, height: 0, data: Vec::new() }],
+                    Ok(Some(yuv)) => vec![to_rgb(&yuv)],
+                    Ok(None) => Vec::new(),
+                    Err(e) => return Err(self.decode_error(target, e)),
+                }
+            };
+            for f in emitted {
+                cur.pending.push_back((cur.next_pres, f));
+                cur.next_pres += 1;
+            }
+        }
+    }
+}
+
+/// Reads sample `i` and rewrites its length-prefixed NAL units as Annex B.
+fn read_annex_b(
+    reader: &mut BufReader<File>,
+    buf: &mut Vec<u8>,
+    index: &Index,
+    i: usize,
+    path: &Path,
+) -> Result<Vec<u8>, SourceError> {
+    let s = index.samples[i];
+    buf.resize(s.size as usize, 0);
+    reader
+        .seek(SeekFrom::Start(s.offset))
+        .and_then(|_| reader.read_exact(buf))
+        .map_err(|e| bad(path, format!("cannot read sample {i}: {e}")))?;
+    let ls = index.nal_length_size;
+    let mut out = Vec::with_capacity(buf.len() + 16);
+    let mut p = 0usize;
+    while p + ls <= buf.len() {
+        let len = buf[p..p + ls].iter().fold(0usize, |a, &b| (a << 8) | usize::from(b));
+        p += ls;
+        let end = p
+            .checked_add(len)
+            .filter(|&e| e <= buf.len())
+            .ok_or_else(|| bad(path, format!("sample {i} has a NAL unit running past its end")))?;
+        out.extend_from_slice(&[0, 0, 0, 1]);
+        out.extend_from_slice(&buf[p..end]);
+        p = end;
+    }
+    Ok(out)
+}
+
+fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> RgbFrame {
+    let (w, h) = yuv.dimensions();
+    let mut data = vec![0u8; w * h * 3];
+    yuv.write_rgb8(&mut data);
+    RgbFrame { width: w, height: h, data }
+}
+
+impl FrameSource for Mp4Source {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn frame(&mut self, index: usize) -> Result<RgbFrame, SourceError> {
+        self.check_index(index)?;
+        let d = self.index.decode_of_pres[index];
+        let reuse = self.cursor.as_ref().is_some_and(|c| {
+            let pending = c.pending.iter().any(|(p, _)| *p == index);
+            let ahead = index >= c.next_pres;
+            // Within the GOP being decoded, or the very next frame: keep decoding.
+            let fed_gop = self.index.gop_of(c.next_sample.saturating_sub(1));
+            pending || (ahead && (index == c.next_pres || self.index.gop_of(d) <= fed_gop))
+        });
+        if !reuse {
+            self.seek_to(index)?;
+        }
+        let frame = self.advance_to(index)?;
+        if frame.data.is_empty() {
+            return Err(self.decode_error(index, "no picture"));
+        }
+        if self.info.width != 0 && (frame.width != self.info.width || frame.height != self.info.height) {
+            return Err(self.decode_error(index, format!("picture size changed to {}x{}", frame.width, frame.height)));
+        }
+        Ok(frame)
+    }
+
+    fn chunk_starts(&self) -> Vec<usize> {
+        self.index.syncs.iter().map(|&d| self.index.samples[d].pres).collect()
+    }
+
+    fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
+        let file = File::open(&self.info.path).map_err(|e| SourceError::Io { path: self.info.path.clone(), source: e })?;
+        Ok(Box::new(Self {
+            info: self.info.clone(),
+            index: self.index.clone(),
+            reader: BufReader::with_capacity(1 << 20, file),
+            cursor: None,
+            buf: Vec::new(),
+        }))
+    }
+}

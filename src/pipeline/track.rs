@@ -1,0 +1,281 @@
+//! The paper's single-track IoU tracker (paper §3.2, METHOD step 1.6–1.7), a
+//! modified motrackers `IOUTracker`.
+
+use serde::Serialize;
+
+use super::frame::BoxXywh;
+
+/// Tracker parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct TrackParams {
+    /// A detection continues a track only when IoU is strictly greater than this (paper: 0.5).
+    pub iou_threshold: f64,
+    /// A track is deleted when its consecutive misses exceed this (paper: 25, so on the 26th miss).
+    pub max_lost: u32,
+}
+
+impl Default for TrackParams {
+    fn default() -> Self {
+        Self { iou_threshold: 0.5, max_lost: 25 }
+    }
+}
+
+/// One live track.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Track {
+    pub id: u64,
+    /// The last matched box.
+    pub bbox: BoxXywh,
+    /// Consecutive frames without a match.
+    pub lost: u32,
+}
+
+/// What happened to the first track in one frame, for per-frame output.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrackOutcome {
+    /// The first live track after the update, if any.
+    pub track: Option<Track>,
+    /// IoU of the first track's best candidate detection this frame (0 without one).
+    pub iou: f64,
+}
+
+/// The tracker state.
+#[derive(Clone, Debug, Default)]
+pub struct IouTracker {
+    params: TrackParams,
+    tracks: Vec<Track>,
+    next_id: u64,
+}
+
+impl IouTracker {
+    pub fn new(params: TrackParams) -> Self {
+        Self { params, tracks: Vec::new(), next_id: 0 }
+    }
+
+    pub fn tracks(&self) -> &[Track] {
+        &self.tracks
+    }
+
+    /// Feeds one frame's detections.
+    ///
+    /// Each track, in creation order, takes the remaining detection of highest IoU
+    /// against its last matched box; IoU > threshold updates it and resets `lost`,
+    /// otherwise `lost += 1`, and `lost > max_lost` deletes it. Only when no track
+    /// existed at the start of the frame does every unmatched detection start a track.
+    pub fn update(&mut self, detections: &[BoxXywh]) -> TrackOutcome {
+        let had_tracks = !self.tracks.is_empty();
+        let mut remaining: Vec<BoxXywh> = detections.to_vec();
+        let mut first_iou = None;
+        let max_lost = self.params.max_lost;
+        for track in &mut self.tracks {
+            let best = remaining
+                .iter()
+                .enumerate()
+                .map(|(i, d)| (i, track.bbox.iou(d)))
+                .fold(None, |acc: Option<(usize, f64)>, (i, v)| match acc {
+                    Some((_, bv)) if bv >= v => acc, // first maximum wins ties
+                    _ => Some((i, v)),
+                });
+            let iou = best.map_or(0.0, |b| b.1);
+            first_iou.get_or_insert(iou);
+            match best {
+                Some((i, v)) if v > self.params.iou_threshold => {
+                    track.bbox = remaining.remove(i);
+                    track.lost = 0;
+                }
+                _ => track.lost += 1,
+            }
+        }
+        self.tracks.retain(|t| t.lost <= max_lost);
+        if !had_tracks {
+            for d in remaining {
+                self.tracks.push(Track { id: self.next_id, bbox: d, lost: 0 });
+                self.next_id += 1;
+            }
+        }
+        TrackOutcome { track: self.tracks.first().copied(), iou: first_iou.unwrap_or(0.0) }
+    }
+}
+
+/// Keyframe selection over a sequence (METHOD step 1.6–1.8): feeds each frame's
+/// detections to the tracker, repeating the previous frame's detections when a
+/// frame has none (the paper's code does so), and reports the first frame at
+/// which no track remains after one has existed.
+#[derive(Clone, Debug)]
+pub struct KeyframeSelector {
+    tracker: IouTracker,
+    last_detections: Vec<BoxXywh>,
+    ever_tracked: bool,
+    keyframe: Option<usize>,
+}
+
+/// One frame's record from [`KeyframeSelector::push`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameStep {
+    pub outcome: TrackOutcome,
+    /// True when this frame had no qualifying component and reused the previous detections.
+    pub reused_previous: bool,
+    /// True when this frame is the keyframe.
+    pub is_keyframe: bool,
+}
+
+impl KeyframeSelector {
+    pub fn new(params: TrackParams) -> Self {
+        Self { tracker: IouTracker::new(params), last_detections: Vec::new(), ever_tracked: false, keyframe: None }
+    }
+
+    /// Feeds frame `index` with its own detections.
+    pub fn push(&mut self, index: usize, detections: &[BoxXywh]) -> FrameStep {
+        let reused_previous = detections.is_empty() && !self.last_detections.is_empty();
+        if !detections.is_empty() {
+            self.last_detections = detections.to_vec();
+        }
+        let outcome = self.tracker.update(&self.last_detections);
+        if !self.tracker.tracks().is_empty() {
+            self.ever_tracked = true;
+        }
+        let is_keyframe = self.keyframe.is_none() && self.ever_tracked && self.tracker.tracks().is_empty();
+        if is_keyframe {
+            self.keyframe = Some(index);
+        }
+        FrameStep { outcome, reused_previous, is_keyframe }
+    }
+
+    /// The keyframe, once found.
+    pub fn keyframe(&self) -> Option<usize> {
+        self.keyframe
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const A: BoxXywh = BoxXywh::new(100, 100, 50, 50);
+
+    fn shifted(dx: i64) -> BoxXywh {
+        BoxXywh::new(A.x + dx, A.y, A.w, A.h)
+    }
+
+    #[test]
+    fn iou_must_be_strictly_greater_than_threshold() {
+        // A 10×10 box and a 10×15 box with the same origin: IoU = 100/150 = 0.666…
+        // Threshold at exactly that value must not match.
+        let a = BoxXywh::new(0, 0, 10, 10);
+        let b = BoxXywh::new(0, 0, 10, 15);
+        let iou = a.iou(&b);
+        let mut t = IouTracker::new(TrackParams { iou_threshold: iou, max_lost: 25 });
+        t.update(&[a]);
+        t.update(&[b]);
+        assert_eq!(t.tracks()[0].lost, 1);
+        assert_eq!(t.tracks()[0].bbox, a);
+        // With the paper's 0.5, IoU exactly 0.5 misses: 10×10 vs 10×20 → 100/200.
+        let mut t = IouTracker::new(TrackParams::default());
+        t.update(&[a]);
+        t.update(&[BoxXywh::new(0, 0, 10, 20)]);
+        assert_eq!(t.tracks()[0].lost, 1);
+        t.update(&[BoxXywh::new(0, 0, 10, 19)]); // 100/190 > 0.5
+        assert_eq!(t.tracks()[0].lost, 0);
+    }
+
+    #[test]
+    fn track_is_deleted_on_the_26th_miss() {
+        let mut t = IouTracker::new(TrackParams::default());
+        t.update(&[A]);
+        let far = BoxXywh::new(0, 0, 5, 5);
+        for miss in 1..=25 {
+            t.update(&[far]);
+            assert_eq!(t.tracks().len(), 1, "alive after miss {miss}");
+        }
+        t.update(&[far]);
+        assert!(t.tracks().is_empty(), "deleted on the 26th miss");
+    }
+
+    #[test]
+    fn new_tracks_only_when_none_existed_at_frame_start() {
+        let mut t = IouTracker::new(TrackParams::default());
+        // First frame: every detection starts a track.
+        t.update(&[A, BoxXywh::new(400, 400, 20, 20)]);
+        assert_eq!(t.tracks().len(), 2);
+        // Later, an unmatched detection starts nothing while tracks live.
+        t.update(&[A, BoxXywh::new(0, 0, 30, 30)]);
+        assert_eq!(t.tracks().len(), 2);
+        assert_eq!(t.tracks()[0].lost, 0);
+        assert_eq!(t.tracks()[1].lost, 1);
+        // After the last track dies, the next frame starts a new one.
+        let mut t = IouTracker::new(TrackParams { iou_threshold: 0.5, max_lost: 0 });
+        t.update(&[A]);
+        let out = t.update(&[BoxXywh::new(0, 0, 30, 30)]); // miss: lost 1 > 0 → deleted, and no new track this frame
+        assert!(out.track.is_none());
+        let out = t.update(&[BoxXywh::new(0, 0, 30, 30)]);
+        assert_eq!(out.track.map(|tr| tr.id), Some(1));
+    }
+
+    #[test]
+    fn tracks_pick_best_remaining_detection_in_creation_order() {
+        let mut t = IouTracker::new(TrackParams::default());
+        t.update(&[A, shifted(300)]);
+        // Detection order reversed: each track still takes its own box.
+        let out = t.update(&[shifted(305), shifted(4)]);
+        assert_eq!(t.tracks()[0].bbox, shifted(4));
+        assert_eq!(t.tracks()[1].bbox, shifted(305));
+        assert!(out.iou > 0.8);
+    }
+
+    #[test]
+    fn empty_detections_count_as_misses() {
+        let mut t = IouTracker::new(TrackParams::default());
+        t.update(&[A]);
+        let out = t.update(&[]);
+        assert_eq!(out.track.map(|tr| tr.lost), Some(1));
+        assert_eq!(out.iou, 0.0);
+    }
+
+    #[test]
+    fn frame_without_detections_repeats_previous_outcome() {
+        // Matched, then two frames without qualifying components: both reuse A and match.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        k.push(0, &[A]);
+        let s = k.push(1, &[]);
+        assert!(s.reused_previous);
+        assert_eq!(s.outcome.track.map(|t| t.lost), Some(0));
+        // A missing detection, then empty frames: each repeats the miss.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        k.push(0, &[A]);
+        k.push(1, &[shifted(40)]); // IoU 10/90: miss, lost 1
+        let s = k.push(2, &[]);
+        assert!(s.reused_previous);
+        assert_eq!(s.outcome.track.map(|t| t.lost), Some(2));
+    }
+
+    #[test]
+    fn keyframe_is_first_frame_without_track_after_one_existed() {
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        // Frames 0–2: nothing at all; no track yet, so no keyframe.
+        for i in 0..3 {
+            assert!(!k.push(i, &[]).is_keyframe);
+        }
+        // Frames 3–9: the lumen is tracked.
+        for i in 3..10 {
+            k.push(i, &[shifted(i as i64)]);
+        }
+        // From frame 10 the box jumps away (the stenosis fills the view): 26 misses.
+        let mut kf = None;
+        for i in 10..60 {
+            if k.push(i, &[BoxXywh::new(0, 0, 400, 300)]).is_keyframe {
+                kf = Some(i);
+            }
+        }
+        assert_eq!(kf, Some(35), "26 frames after the last match at frame 9");
+        assert_eq!(k.keyframe(), Some(35));
+    }
+
+    #[test]
+    fn sequence_that_never_tracks_has_no_keyframe() {
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        for i in 0..100 {
+            k.push(i, &[]);
+        }
+        assert_eq!(k.keyframe(), None);
+    }
+}

@@ -1,0 +1,4 @@
+//! Runs pipeline stages over frame sources: threads, progress and cancellation
+//! live here so that the stages stay pure.
+
+pub mod step1;

@@ -1,0 +1,259 @@
+//! Step 1 over a whole procedure: FOV, segmentation, tracking and the keyframe.
+//!
+//! Segmentation is independent per frame, so frames are decoded and segmented by
+//! several workers, each on its own chunk of the source (GOPs for MP4). Only
+//! boxes travel back; the tracker consumes them in frame order.
+
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc;
+
+use serde::Serialize;
+
+use crate::io::{FrameSource, SourceError};
+use crate::pipeline::fov::{FovError, FovMask, FovSpec};
+use crate::pipeline::frame::BoxXywh;
+use crate::pipeline::segment::{self, SegmentError, SegmentParams};
+use crate::pipeline::track::{KeyframeSelector, TrackParams};
+
+/// Everything step 1 is configured by.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Step1Params {
+    pub segment: SegmentParams,
+    pub track: TrackParams,
+}
+
+impl Default for Step1Params {
+    fn default() -> Self {
+        Self { segment: SegmentParams::default(), track: TrackParams::default() }
+    }
+}
+
+/// How to run step 1.
+#[derive(Clone, Copy, Debug)]
+pub struct Step1Options {
+    /// The tracking-start frame (the paper's "pedal press"); 0 by default.
+    pub start: usize,
+    /// Stop decoding once the keyframe is known.
+    pub stop_at_keyframe: bool,
+    /// Worker threads; 0 picks the number of cores.
+    pub threads: usize,
+    pub fov: FovSpec,
+}
+
+impl Default for Step1Options {
+    fn default() -> Self {
+        Self { start: 0, stop_at_keyframe: true, threads: 0, fov: FovSpec::Auto }
+    }
+}
+
+/// One frame's outcome.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct FrameRecord {
+    pub frame: usize,
+    /// The frame's own first qualifying box, `null` when none qualified.
+    pub detection: Option<BoxXywh>,
+    /// The first live track's box after this frame.
+    pub track: Option<BoxXywh>,
+    /// IoU of the track's best candidate this frame (0 without a track).
+    pub iou: f64,
+    pub darkest: Option<(i64, i64)>,
+    /// The frame had no qualifying box and reused the previous detections (the paper's quirk).
+    pub reused_previous: bool,
+}
+
+/// The outcome of step 1.
+#[derive(Clone, Debug)]
+pub struct Step1Result {
+    pub fov: FovMask,
+    pub keyframe: Option<usize>,
+    /// Frames from the tracking start up to the keyframe (or the end).
+    pub per_frame: Vec<FrameRecord>,
+    pub elapsed_ms: f64,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum Step1Error {
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    #[error("{path}: {source}")]
+    Fov { path: std::path::PathBuf, source: FovError },
+    #[error("{path}: {source}")]
+    Segment { path: std::path::PathBuf, source: SegmentError },
+    #[error("{path}: tracking start {start} is out of range (the video has {frames} frames, indexed from 0)")]
+    StartOutOfRange { path: std::path::PathBuf, start: usize, frames: usize },
+    #[error("cancelled")]
+    Cancelled,
+}
+
+/// Detects or builds the FOV mask from up to nine frames: the tracking start and
+/// sync frames spread over the rest, which are cheap to decode.
+///
+/// # Errors
+/// Decoding or FOV errors, naming the file.
+pub fn field_of_view(source: &mut dyn FrameSource, spec: FovSpec, start: usize) -> Result<FovMask, Step1Error> {
+    let info = source.info().clone();
+    let fov_err = |source| Step1Error::Fov { path: info.path.clone(), source };
+    if spec != FovSpec::Auto {
+        return FovMask::from_spec(spec, info.width, info.height, &[]).map_err(fov_err);
+    }
+    let starts: Vec<usize> = source.chunk_starts().into_iter().filter(|&s| s > start).collect();
+    let mut picks = vec![start];
+    let k = starts.len().min(8);
+    for i in 0..k {
+        picks.push(starts[i * starts.len() / k]);
+    }
+    if starts.is_empty() {
+        // One chunk only: a few consecutive frames after the start still vary a little.
+        picks.extend((1..4).map(|d| start + d * 8).filter(|&f| f < info.frames));
+    }
+    let mut grays = Vec::with_capacity(picks.len());
+    for p in picks {
+        grays.push(segment::gray(&source.frame(p)?));
+    }
+    crate::pipeline::fov::detect(&grays).map_err(fov_err)
+}
+
+type WorkerMsg = Result<(usize, Vec<BoxXywh>, Option<(i64, i64)>), Step1Error>;
+
+/// Runs step 1: segments every frame from `opts.start`, tracks, and finds the keyframe.
+///
+/// # Arguments
+/// * `progress` - called with (frames done, frames to do) as frames are tracked.
+/// * `cancel` - set to stop early; the run then returns [`Step1Error::Cancelled`].
+///
+/// # Errors
+/// Source, FOV or segmentation errors, each naming the file.
+pub fn run(
+    source: &mut dyn FrameSource,
+    params: &Step1Params,
+    opts: &Step1Options,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    cancel: &AtomicBool,
+) -> Result<Step1Result, Step1Error> {
+    let t0 = std::time::Instant::now();
+    let info = source.info().clone();
+    if opts.start >= info.frames {
+        return Err(Step1Error::StartOutOfRange { path: info.path.clone(), start: opts.start, frames: info.frames });
+    }
+    let fov = field_of_view(source, opts.fov, opts.start)?;
+    // Chunks [a, b) covering start..frames.
+    let mut bounds: Vec<usize> = source.chunk_starts().into_iter().filter(|&s| s > opts.start && s < info.frames).collect();
+    bounds.insert(0, opts.start);
+    bounds.push(info.frames);
+    let chunks: Vec<(usize, usize)> = bounds.windows(2).map(|w| (w[0], w[1])).collect();
+    let threads = if opts.threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        opts.threads
+    }
+    .clamp(1, chunks.len().max(1));
+    let total = info.frames - opts.start;
+    let next_chunk = AtomicUsize::new(0);
+    let stop = AtomicBool::new(false);
+    let mut selector = KeyframeSelector::new(params.track);
+    let mut per_frame = Vec::new();
+    let mut outcome: Result<(), Step1Error> = Ok(());
+
+    std::thread::scope(|scope| {
+        let (tx, rx) = mpsc::sync_channel::<WorkerMsg>(256);
+        let mut handles = Vec::new();
+        for _ in 0..threads {
+            let tx = tx.clone();
+            // Each worker decodes through its own handle on the input.
+            let handle = match source.reopen() {
+                Ok(h) => h,
+                Err(e) => {
+                    outcome = Err(e.into());
+                    break;
+                }
+            };
+            let (chunks, next_chunk, stop, fov, seg) = (&chunks, &next_chunk, &stop, &fov, &params.segment);
+            let path = info.path.clone();
+            handles.push(scope.spawn(move || {
+                let mut src = handle;
+                let mut gray = crate::pipeline::frame::GrayPlane { width: 0, height: 0, data: Vec::new() };
+                loop {
+                    let c = next_chunk.fetch_add(1, Ordering::SeqCst);
+                    let Some(&(a, b)) = chunks.get(c) else { break };
+                    for f in a..b {
+                        if stop.load(Ordering::Relaxed) {
+                            return;
+                        }
+                        let msg = src.frame(f).map_err(Step1Error::from).and_then(|frame| {
+                            segment::gray_into(&frame, &mut gray);
+                            segment::lumen_gray(&gray, fov, seg)
+                                .map(|s| (f, s.detections, s.darkest))
+                                .map_err(|source| Step1Error::Segment { path: path.clone(), source })
+                        });
+                        let failed = msg.is_err();
+                        if tx.send(msg).is_err() || failed {
+                            return;
+                        }
+                    }
+                }
+            }));
+        }
+        drop(tx);
+        if outcome.is_err() {
+            stop.store(true, Ordering::SeqCst);
+        }
+        let mut waiting: BTreeMap<usize, (Vec<BoxXywh>, Option<(i64, i64)>)> = BTreeMap::new();
+        let mut next = opts.start;
+        while outcome.is_ok() && next < info.frames {
+            if cancel.load(Ordering::Relaxed) {
+                outcome = Err(Step1Error::Cancelled);
+                break;
+            }
+            let Ok(msg) = rx.recv() else { break };
+            match msg {
+                Ok((f, dets, darkest)) => {
+                    waiting.insert(f, (dets, darkest));
+                }
+                Err(e) => {
+                    outcome = Err(e);
+                    break;
+                }
+            }
+            while let Some((dets, darkest)) = waiting.remove(&next) {
+                let step = selector.push(next, &dets);
+                per_frame.push(FrameRecord {
+                    frame: next,
+                    detection: dets.first().copied(),
+                    track: step.outcome.track.map(|t| t.bbox),
+                    iou: step.outcome.iou,
+                    darkest,
+                    reused_previous: step.reused_previous,
+                });
+                next += 1;
+                progress(next - opts.start, total);
+                if step.is_keyframe && opts.stop_at_keyframe {
+                    next = info.frames;
+                    break;
+                }
+            }
+        }
+        stop.store(true, Ordering::SeqCst);
+        // Unblock workers waiting on a full channel, then join them.
+        while rx.try_recv().is_ok() {}
+        for h in handles {
+            while !h.is_finished() {
+                while rx.try_recv().is_ok() {}
+                std::thread::yield_now();
+            }
+            let _ = h.join();
+        }
+    });
+    outcome?;
+    if per_frame.len() < total && selector.keyframe().is_none() {
+        // A worker stopped without an error message: treat as a decoding failure.
+        let frame = opts.start + per_frame.len();
+        return Err(SourceError::Decode { path: info.path, frame, reason: "decoding stopped".into() }.into());
+    }
+    Ok(Step1Result {
+        fov,
+        keyframe: selector.keyframe(),
+        per_frame,
+        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+    })
+}

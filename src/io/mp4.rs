@@ -216,7 +216,8 @@ impl Mp4Source {
         let file = File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
         let size = file.metadata().map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?.len();
         let reader = BufReader::new(file);
-        let mp4 = mp4::Mp4Reader::read_header(reader, size).map_err(|e| bad(path, e.to_string()))?;
+        let mp4 = mp4::Mp4Reader::read_header(reader, size)
+            .map_err(|e| bad(path, format!("{e}; the file may be truncated or damaged")))?;
         if mp4.is_fragmented() {
             return Err(bad(path, "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`"));
         }

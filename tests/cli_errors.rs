@@ -1,0 +1,154 @@
+//! Bad inputs through the real binary: each gives a non-zero exit and a clear
+//! message naming the file, never a panic.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// Runs `stenoscope keyframe PATH` and returns (success, stderr).
+fn keyframe(path: &Path, path_env: Option<&str>) -> (bool, String) {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_stenoscope"));
+    cmd.arg("keyframe").arg(path);
+    if let Some(p) = path_env {
+        cmd.env("PATH", p);
+    }
+    let out = cmd.output().unwrap();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn assert_clear_error(path: &Path, needle: &str) {
+    let (ok, err) = keyframe(path, None);
+    assert!(!ok, "{} should fail", path.display());
+    assert!(!err.contains("panicked"), "panic on {}: {err}", path.display());
+    let name = path.file_name().unwrap().to_string_lossy();
+    assert!(err.contains(&*name), "message does not name the file: {err}");
+    assert!(err.to_lowercase().contains(needle), "message lacks '{needle}': {err}");
+}
+
+#[test]
+fn zero_byte_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("empty.mp4");
+    std::fs::write(&p, b"").unwrap();
+    assert_clear_error(&p, "empty");
+}
+
+#[test]
+fn truncated_mp4_with_index_at_the_end() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("cut.mp4");
+    let bytes = std::fs::read(data("bframes_high.mp4")).unwrap();
+    std::fs::write(&p, &bytes[..bytes.len() / 3]).unwrap();
+    assert_clear_error(&p, "not a valid mp4");
+}
+
+#[test]
+fn truncated_mp4_with_index_at_the_start() {
+    // Move the index first (as "faststart" files have it), then cut the media data.
+    let dir = tempfile::tempdir().unwrap();
+    let fast = dir.path().join("fast.mp4");
+    let bytes = std::fs::read(data("bframes_high.mp4")).unwrap();
+    std::fs::write(&fast, faststart(&bytes)).unwrap();
+    assert!(keyframe(&fast, None).0, "the rewritten file must still be valid");
+    let cut = dir.path().join("fast_cut.mp4");
+    let fb = std::fs::read(&fast).unwrap();
+    std::fs::write(&cut, &fb[..fb.len() * 2 / 3]).unwrap();
+    assert_clear_error(&cut, "truncated");
+}
+
+/// Reorders top-level boxes to ftyp, moov, rest, and shifts chunk offsets (stco) accordingly.
+fn faststart(bytes: &[u8]) -> Vec<u8> {
+    let mut boxes = Vec::new();
+    let mut p = 0;
+    while p + 8 <= bytes.len() {
+        let size = u32::from_be_bytes(bytes[p..p + 4].try_into().unwrap()) as usize;
+        boxes.push((bytes[p + 4..p + 8].to_vec(), p, size));
+        p += size;
+    }
+    let moov = boxes.iter().find(|b| b.0 == b"moov").unwrap().clone();
+    let mut moov_bytes = bytes[moov.1..moov.1 + moov.2].to_vec();
+    // Every box before moov moves by moov's size when moov goes right after ftyp.
+    let shift = moov.2 as u32;
+    let mut i = 0;
+    while i + 8 < moov_bytes.len() {
+        if &moov_bytes[i..i + 4] == b"stco" {
+            let count = u32::from_be_bytes(moov_bytes[i + 8..i + 12].try_into().unwrap()) as usize;
+            for k in 0..count {
+                let o = i + 12 + 4 * k;
+                let v = u32::from_be_bytes(moov_bytes[o..o + 4].try_into().unwrap()) + shift;
+                moov_bytes[o..o + 4].copy_from_slice(&v.to_be_bytes());
+            }
+        }
+        i += 1;
+    }
+    let mut out = Vec::new();
+    for b in boxes.iter().filter(|b| b.0 == b"ftyp") {
+        out.extend_from_slice(&bytes[b.1..b.1 + b.2]);
+    }
+    out.extend_from_slice(&moov_bytes);
+    for b in boxes.iter().filter(|b| b.0 != b"ftyp" && b.0 != b"moov") {
+        out.extend_from_slice(&bytes[b.1..b.1 + b.2]);
+    }
+    out
+}
+
+#[test]
+fn text_file_renamed_mp4() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("notes.mp4");
+    std::fs::write(&p, "patient notes, not a video\n").unwrap();
+    assert_clear_error(&p, "renamed");
+}
+
+#[test]
+fn folder_with_no_images() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("no_frames_here");
+    std::fs::create_dir(&sub).unwrap();
+    std::fs::write(sub.join("readme.txt"), "x").unwrap();
+    assert_clear_error(&sub, "no png or jpeg");
+}
+
+#[test]
+fn frames_of_mixed_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("mixed");
+    std::fs::create_dir(&sub).unwrap();
+    image::RgbImage::new(8, 6).save(sub.join("000000.png")).unwrap();
+    image::RgbImage::new(8, 6).save(sub.join("000001.png")).unwrap();
+    image::RgbImage::new(10, 6).save(sub.join("000002.png")).unwrap();
+    let (ok, err) = keyframe(&sub, None);
+    assert!(!ok && !err.contains("panicked"));
+    assert!(err.contains("000002.png") && err.contains("10x6") && err.contains("8x6"), "{err}");
+}
+
+#[test]
+fn missing_file() {
+    let dir = tempfile::tempdir().unwrap();
+    assert_clear_error(&dir.path().join("nowhere.mp4"), "not found");
+}
+
+#[test]
+fn other_container_without_ffmpeg_says_how_to_enable_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("clip.avi");
+    std::fs::write(&p, b"RIFF\0\0\0\0AVI LIST").unwrap();
+    let empty_path = tempfile::tempdir().unwrap();
+    let (ok, err) = keyframe(&p, Some(empty_path.path().to_str().unwrap()));
+    assert!(!ok && !err.contains("panicked"));
+    assert!(err.contains("clip.avi") && err.contains("ffmpeg") && err.contains("install"), "{err}");
+}
+
+#[test]
+fn tracking_start_out_of_range() {
+    let out = Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+        .args(["keyframe", "--start", "500"])
+        .arg(data("bframes_high.mp4"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("500") && err.contains("bframes_high.mp4"), "{err}");
+}

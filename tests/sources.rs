@@ -1,0 +1,151 @@
+//! Frame sources on real files: an H.264 High-profile MP4 with B-frames, frame
+//! folders, and the ffmpeg path.
+
+use std::path::{Path, PathBuf};
+
+use stenoscope::io::{self, FrameSource};
+use stenoscope::pipeline::frame::RgbFrame;
+use stenoscope::pipeline::segment::gray;
+
+fn data(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// 8×8 block means of the OpenCV gray image, as in the committed reference.
+fn thumb(f: &RgbFrame) -> Vec<f64> {
+    let g = gray(f);
+    let mut t = vec![0.0; 64];
+    for y in 0..g.height {
+        for x in 0..g.width {
+            t[(y * 8 / g.height) * 8 + x * 8 / g.width] += f64::from(g.data[y * g.width + x]);
+        }
+    }
+    let n = (g.width * g.height) as f64 / 64.0;
+    t.iter().map(|v| v / n).collect()
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len() as f64
+}
+
+#[test]
+fn mp4_reports_count_rate_and_size() {
+    let s = io::open(&data("bframes_high.mp4")).unwrap();
+    let info = s.info();
+    assert_eq!((info.frames, info.width, info.height), (96, 160, 128));
+    assert!((info.fps - 25.0).abs() < 1e-6, "fps {}", info.fps);
+    assert_eq!(info.backend, "openh264");
+    // keyint 24: four GOPs.
+    assert_eq!(s.chunk_starts(), vec![0, 24, 48, 72]);
+}
+
+#[test]
+fn mp4_seek_gives_the_same_pixels_as_sequential_decoding() {
+    let mut seq = io::open(&data("bframes_high.mp4")).unwrap();
+    let frames: Vec<RgbFrame> = (0..96).map(|i| seq.frame(i).unwrap()).collect();
+    // Fresh handles, jumping around: forwards, backwards, across GOPs, onto B-frames.
+    let mut jump = io::open(&data("bframes_high.mp4")).unwrap();
+    for &n in &[57usize, 3, 95, 24, 23, 1, 0, 70, 71, 47, 48, 12, 94] {
+        assert!(jump.frame(n).unwrap() == frames[n], "frame {n} differs after a seek");
+    }
+    let mut reopened = seq.reopen().unwrap();
+    assert!(reopened.frame(50).unwrap() == frames[50]);
+}
+
+#[test]
+fn mp4_frames_come_in_presentation_order() {
+    // Reference thumbnails decoded by ffmpeg; each of our frames must match its
+    // own index far better than its neighbours (B-frames reorder decode order).
+    let text = std::fs::read_to_string(data("bframes_high.thumbs.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let refs: Vec<Vec<f64>> = v["thumbs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+        .collect();
+    let mut s = io::open(&data("bframes_high.mp4")).unwrap();
+    for i in 0..96 {
+        let t = thumb(&s.frame(i).unwrap());
+        let own = dist(&t, &refs[i]);
+        assert!(own < 1.5, "frame {i}: mean block difference {own} to ffmpeg's frame");
+        for j in [i.wrapping_sub(1), i + 1] {
+            if let Some(r) = refs.get(j) {
+                assert!(own < dist(&t, r), "frame {i} looks more like ffmpeg's frame {j}");
+            }
+        }
+    }
+}
+
+#[test]
+fn out_of_range_frame_is_an_error_naming_the_file() {
+    let mut s = io::open(&data("bframes_high.mp4")).unwrap();
+    let e = s.frame(96).unwrap_err().to_string();
+    assert!(e.contains("bframes_high.mp4") && e.contains("96"), "{e}");
+}
+
+fn write_png(path: &Path, w: u32, h: u32, v: u8) {
+    image::RgbImage::from_pixel(w, h, image::Rgb([v, v, v])).save(path).unwrap();
+}
+
+#[test]
+fn folder_frames_follow_numeric_order_of_names() {
+    let dir = tempfile::tempdir().unwrap();
+    // Numbers out of lexical order, a prefix, and a start that is not 0.
+    for (name, v) in [("frame_10.png", 30u8), ("frame_9.png", 20), ("frame_100.png", 40), ("frame_8.png", 10)] {
+        write_png(&dir.path().join(name), 8, 6, v);
+    }
+    std::fs::write(dir.path().join("notes.txt"), "not a frame").unwrap();
+    let mut s = io::open(dir.path()).unwrap();
+    assert_eq!(s.info().frames, 4);
+    let values: Vec<u8> = (0..4).map(|i| s.frame(i).unwrap().data[0]).collect();
+    assert_eq!(values, vec![10, 20, 30, 40]);
+
+    let dir = tempfile::tempdir().unwrap();
+    for (name, v) in [("000124.png", 2u8), ("000123.png", 1), ("000125.jpg", 250)] {
+        let p = dir.path().join(name);
+        if name.ends_with(".jpg") {
+            image::RgbImage::from_pixel(8, 6, image::Rgb([v, v, v])).save(&p).unwrap();
+        } else {
+            write_png(&p, 8, 6, v);
+        }
+    }
+    let mut s = io::open(dir.path()).unwrap();
+    assert_eq!(s.frame(0).unwrap().data[0], 1, "index 0 is the first file, whatever its number");
+    assert_eq!(s.frame(1).unwrap().data[0], 2);
+    assert!(s.frame(2).unwrap().data[0] > 240);
+}
+
+#[test]
+fn dataset_folder_with_frames_subfolder_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("frames")).unwrap();
+    write_png(&dir.path().join("frames/000001.png"), 4, 4, 9);
+    let s = io::open(dir.path()).unwrap();
+    assert_eq!(s.info().frames, 1);
+}
+
+#[test]
+fn ffmpeg_source_reads_mjpeg_avi_frame_exactly() {
+    // CI installs ffmpeg (.ci/run); this path is the one for every other container.
+    assert!(io::ffmpeg::available(), "ffmpeg and ffprobe must be installed for this test (see .ci/run)");
+    let dir = tempfile::tempdir().unwrap();
+    let avi = dir.path().join("clip.avi");
+    let ok = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(data("bframes_high.mp4"))
+        .args(["-c:v", "mjpeg", "-q:v", "3"])
+        .arg(&avi)
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let mut s = io::open(&avi).unwrap();
+    assert_eq!(s.info().backend, "ffmpeg");
+    assert_eq!((s.info().frames, s.info().width, s.info().height), (96, 160, 128));
+    let seq: Vec<RgbFrame> = (0..40).map(|i| s.frame(i).unwrap()).collect();
+    let mut jump = s.reopen().unwrap();
+    for &n in &[33usize, 5, 0, 39, 17] {
+        assert!(jump.frame(n).unwrap() == seq[n], "ffmpeg frame {n} differs after a seek");
+    }
+}

@@ -1,1 +1,51 @@
-fn main(){}
+//! Step 1 per frame: grayscale, FOV stretch, threshold, labelling, qualifying
+//! and one tracker update, at 640×512 and 1280×1024.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use std::hint::black_box;
+
+use stenoscope::pipeline::fov::FovMask;
+use stenoscope::pipeline::frame::{GrayPlane, RgbFrame};
+use stenoscope::pipeline::segment::{SegmentParams, gray_into, lumen_gray};
+use stenoscope::pipeline::track::{KeyframeSelector, TrackParams};
+
+/// A bronchoscopy-like frame: mucosa texture, a dark lumen off-centre and a vignette.
+fn frame(w: usize, h: usize) -> RgbFrame {
+    let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
+    let (cx, cy) = (w as f64 * 0.55, h as f64 * 0.45);
+    for y in 0..h {
+        for x in 0..w {
+            let (xf, yf) = (x as f64, y as f64);
+            let r = (xf - cx).hypot(yf - cy) / (w as f64 * 0.12);
+            let lit = (1.0 - (-r * r).exp()) * (1.0 - 0.4 * ((xf - w as f64 / 2.0).hypot(yf - h as f64 / 2.0) / w as f64));
+            let tex = 0.85 + 0.15 * ((xf * 0.05).sin() * (yf * 0.07).cos());
+            let v = (230.0 * lit * tex) as u8;
+            f.set(x, y, [v, (f64::from(v) * 0.55) as u8, (f64::from(v) * 0.45) as u8]);
+        }
+    }
+    f
+}
+
+fn bench(c: &mut Criterion) {
+    let mut g = c.benchmark_group("step1_per_frame");
+    for (w, h) in [(640usize, 512usize), (1280, 1024)] {
+        let f = frame(w, h);
+        let fov = FovMask::full(w, h);
+        let params = SegmentParams::default();
+        let mut gray = GrayPlane { width: 0, height: 0, data: Vec::with_capacity(w * h) };
+        let mut sel = KeyframeSelector::new(TrackParams::default());
+        let mut i = 0usize;
+        g.bench_with_input(BenchmarkId::new("segment_track", format!("{w}x{h}")), &f, |b, f| {
+            b.iter(|| {
+                gray_into(black_box(f), &mut gray);
+                let s = lumen_gray(&gray, &fov, &params).unwrap_or_default();
+                i += 1;
+                black_box(sel.push(i, &s.detections))
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

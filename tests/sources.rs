@@ -149,3 +149,38 @@ fn ffmpeg_source_reads_mjpeg_avi_frame_exactly() {
         assert!(jump.frame(n).unwrap() == seq[n], "ffmpeg frame {n} differs after a seek");
     }
 }
+
+#[test]
+fn encoder_round_trip_through_our_own_mp4_writer() {
+    use stenoscope::io::mp4_writer::Mp4Encoder;
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("written.mp4");
+    let (w, h) = (64usize, 48usize);
+    let make = |i: usize| {
+        let mut f = RgbFrame::filled(w, h, [20, 20, 20]);
+        // A bright square that moves one pixel per frame.
+        for y in 10..26 {
+            for x in i..i + 16 {
+                f.set(x, y, [230, 200, 180]);
+            }
+        }
+        f
+    };
+    let mut enc = Mp4Encoder::create(&p, w, h, 25.0, 2_000_000, 10).unwrap();
+    for i in 0..30 {
+        enc.push(&make(i)).unwrap();
+    }
+    enc.finish().unwrap();
+    let mut s = io::open(&p).unwrap();
+    assert_eq!((s.info().frames, s.info().width, s.info().height), (30, w, h));
+    assert!((s.info().fps - 25.0).abs() < 0.01);
+    assert_eq!(s.chunk_starts(), vec![0, 10, 20]);
+    for i in [0usize, 7, 29, 15] {
+        let got = s.frame(i).unwrap();
+        let want = make(i);
+        let err: f64 = got.data.iter().zip(&want.data).map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs()).sum::<f64>()
+            / want.data.len() as f64;
+        assert!(err < 6.0, "frame {i}: mean abs error {err}");
+    }
+    assert!(Mp4Encoder::create(&dir.path().join("odd.mp4"), 63, 48, 25.0, 1_000_000, 10).is_err());
+}

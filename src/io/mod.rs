@@ -3,6 +3,7 @@
 pub mod ffmpeg;
 pub mod folder;
 pub mod mp4;
+pub mod mp4_writer;
 pub mod source;
 
 pub use source::{FrameSource, SourceError, SourceInfo, open};

@@ -1,5 +1,6 @@
 //! Input and output with no GUI and no GPU: frame sources.
 
+pub mod calib;
 pub mod ffmpeg;
 pub mod folder;
 pub mod mp4;

@@ -1,0 +1,282 @@
+//! Calibration files: the project's `calib.json`, and EndoMapper vicalib XML.
+//!
+//! `calib.json`:
+//! ```json
+//! {"model": "pinhole"|"kannala_brandt", "width", "height", "fx", "fy", "cx", "cy",
+//!  "distortion": [k1,k2,k3,k4],
+//!  "light": {"gamma": 2.2, "spot_mu": 2.767, "vignetting_k": 0},
+//!  "fov": {"circle": [cx, cy, r]}}
+//! ```
+//! `distortion` is for kannala_brandt only; `light` and `fov` are optional.
+//!
+//! vicalib XML: `<camera_model … type="calibu_fu_fv_u0_v0_kb4">` (or
+//! `calibu_fu_fv_u0_v0` for pinhole) with `<width>`, `<height>` and
+//! `<params>[fx; fy; cx; cy; k1; k2; k3; k4]</params>`.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use crate::pipeline::camera::{Camera, LensModel};
+use crate::pipeline::light::LightParams;
+
+/// A camera calibration with its light model and optional FOV circle.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibration {
+    pub camera: Camera,
+    pub light: LightParams,
+    /// (cx, cy, r) in pixels at the calibrated size.
+    pub fov_circle: Option<[f64; 3]>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CalibError {
+    #[error("{path}: cannot read: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: not valid JSON: {reason}")]
+    Json { path: PathBuf, reason: String },
+    #[error("{path}: {reason}")]
+    Invalid { path: PathBuf, reason: String },
+}
+
+fn invalid(path: &Path, reason: impl Into<String>) -> CalibError {
+    CalibError::Invalid { path: path.to_path_buf(), reason: reason.into() }
+}
+
+/// Reads `calib.json` or a vicalib `.xml`, chosen by content.
+///
+/// # Errors
+/// [`CalibError`] naming the file and the field at fault.
+pub fn load(path: &Path) -> Result<Calibration, CalibError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CalibError::Io { path: path.to_path_buf(), source: e })?;
+    if text.trim_start().starts_with('<') {
+        parse_vicalib(&text, path)
+    } else {
+        parse_json(&text, path)
+    }
+}
+
+fn positive(v: &Value, key: &str, path: &Path) -> Result<f64, CalibError> {
+    let x = v
+        .get(key)
+        .ok_or_else(|| invalid(path, format!("missing field '{key}'")))?
+        .as_f64()
+        .ok_or_else(|| invalid(path, format!("field '{key}' must be a number")))?;
+    if !(x.is_finite() && x > 0.0) {
+        return Err(invalid(path, format!("field '{key}' must be positive, got {x}")));
+    }
+    Ok(x)
+}
+
+fn number(v: &Value, key: &str, path: &Path) -> Result<f64, CalibError> {
+    let x = v
+        .get(key)
+        .ok_or_else(|| invalid(path, format!("missing field '{key}'")))?
+        .as_f64()
+        .ok_or_else(|| invalid(path, format!("field '{key}' must be a number")))?;
+    if !x.is_finite() {
+        return Err(invalid(path, format!("field '{key}' must be finite")));
+    }
+    Ok(x)
+}
+
+fn lens(model: &str, distortion: Option<Vec<f64>>, path: &Path) -> Result<LensModel, CalibError> {
+    match model {
+        "pinhole" => match distortion {
+            Some(d) if d.iter().any(|&k| k != 0.0) => {
+                Err(invalid(path, "'distortion' is for kannala_brandt only; a pinhole model has none"))
+            }
+            _ => Ok(LensModel::Pinhole),
+        },
+        "kannala_brandt" => {
+            let d = distortion.ok_or_else(|| invalid(path, "kannala_brandt needs 'distortion': [k1, k2, k3, k4]"))?;
+            let k: [f64; 4] = d.as_slice().try_into().map_err(|_| {
+                invalid(path, format!("kannala_brandt needs 4 distortion terms [k1, k2, k3, k4], got {}", d.len()))
+            })?;
+            if k.iter().any(|x| !x.is_finite()) {
+                return Err(invalid(path, "distortion terms must be finite"));
+            }
+            Ok(LensModel::KannalaBrandt { k })
+        }
+        other => Err(invalid(path, format!("unknown model '{other}': expected \"pinhole\" or \"kannala_brandt\""))),
+    }
+}
+
+/// Parses the project's JSON calibration.
+///
+/// # Errors
+/// [`CalibError`] for bad JSON, missing or non-positive focal lengths or sizes,
+/// an unknown model, or a wrong count of distortion terms.
+pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
+    let v: Value = serde_json::from_str(text).map_err(|e| CalibError::Json { path: path.to_path_buf(), reason: e.to_string() })?;
+    let model = v.get("model").and_then(Value::as_str).ok_or_else(|| invalid(path, "missing field 'model'"))?;
+    let distortion = match v.get("distortion") {
+        None | Some(Value::Null) => None,
+        Some(Value::Array(a)) => Some(
+            a.iter()
+                .map(|x| x.as_f64().ok_or_else(|| invalid(path, "distortion terms must be numbers")))
+                .collect::<Result<Vec<f64>, _>>()?,
+        ),
+        Some(_) => return Err(invalid(path, "'distortion' must be an array")),
+    };
+    let model = lens(model, distortion, path)?;
+    let width = positive(&v, "width", path)?;
+    let height = positive(&v, "height", path)?;
+    if width.fract() != 0.0 || height.fract() != 0.0 {
+        return Err(invalid(path, "'width' and 'height' must be whole pixel counts"));
+    }
+    let camera = Camera {
+        model,
+        width: width as usize,
+        height: height as usize,
+        fx: positive(&v, "fx", path)?,
+        fy: positive(&v, "fy", path)?,
+        cx: number(&v, "cx", path)?,
+        cy: number(&v, "cy", path)?,
+    };
+    let light = match v.get("light") {
+        None | Some(Value::Null) => LightParams::default(),
+        Some(l) => {
+            let light: LightParams =
+                serde_json::from_value(l.clone()).map_err(|e| invalid(path, format!("bad 'light': {e}")))?;
+            if !(light.gamma > 0.0 && light.spot_mu >= 0.0 && light.vignetting_k >= 0.0) {
+                return Err(invalid(path, "'light' needs gamma > 0, spot_mu ≥ 0 and vignetting_k ≥ 0"));
+            }
+            light
+        }
+    };
+    let fov_circle = match v.get("fov").and_then(|f| f.get("circle")) {
+        None | Some(Value::Null) => None,
+        Some(c) => {
+            let a: Vec<f64> = c.as_array().map(|a| a.iter().filter_map(Value::as_f64).collect()).unwrap_or_default();
+            match a.as_slice() {
+                [x, y, r] if *r > 0.0 => Some([*x, *y, *r]),
+                _ => return Err(invalid(path, "'fov.circle' must be [cx, cy, r] with r > 0")),
+            }
+        }
+    };
+    Ok(Calibration { camera, light, fov_circle })
+}
+
+/// The text between `<tag>` and `</tag>`, if present.
+fn tag<'a>(text: &'a str, name: &str) -> Option<&'a str> {
+    let open = format!("<{name}>");
+    let close = format!("</{name}>");
+    let a = text.find(&open)? + open.len();
+    let b = a + text[a..].find(&close)?;
+    Some(text[a..b].trim())
+}
+
+/// Parses an EndoMapper vicalib XML calibration.
+///
+/// # Errors
+/// [`CalibError::Invalid`] naming the missing or malformed element.
+pub fn parse_vicalib(text: &str, path: &Path) -> Result<Calibration, CalibError> {
+    let ty = text
+        .split("type=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .ok_or_else(|| invalid(path, "no camera model type attribute (e.g. type=\"calibu_fu_fv_u0_v0_kb4\")"))?;
+    let int = |name: &str| -> Result<usize, CalibError> {
+        tag(text, name)
+            .and_then(|s| s.parse::<usize>().ok())
+            .filter(|&n| n > 0)
+            .ok_or_else(|| invalid(path, format!("missing or bad <{name}>")))
+    };
+    let (width, height) = (int("width")?, int("height")?);
+    let params: Vec<f64> = tag(text, "params")
+        .ok_or_else(|| invalid(path, "missing <params>"))?
+        .trim_matches(|c| c == '[' || c == ']' || char::is_whitespace(c))
+        .split(';')
+        .map(|s| s.trim().parse::<f64>().map_err(|_| invalid(path, format!("bad number '{}' in <params>", s.trim()))))
+        .collect::<Result<_, _>>()?;
+    let (model, want) = match ty {
+        "calibu_fu_fv_u0_v0_kb4" => ("kannala_brandt", 8),
+        "calibu_fu_fv_u0_v0" => ("pinhole", 4),
+        other => return Err(invalid(path, format!("unknown camera model type '{other}'"))),
+    };
+    if params.len() != want {
+        return Err(invalid(path, format!("{ty} needs {want} params [fx; fy; cx; cy{}], got {}", if want == 8 { "; k1..k4" } else { "" }, params.len())));
+    }
+    let v = json!({
+        "model": model, "width": width, "height": height,
+        "fx": params[0], "fy": params[1], "cx": params[2], "cy": params[3],
+        "distortion": if want == 8 { json!(params[4..8]) } else { Value::Null },
+    });
+    parse_json(&v.to_string(), path)
+}
+
+/// The JSON form of a calibration.
+pub fn to_json(c: &Calibration) -> Value {
+    let (model, distortion) = match c.camera.model {
+        LensModel::Pinhole => ("pinhole", Value::Null),
+        LensModel::KannalaBrandt { k } => ("kannala_brandt", json!(k)),
+    };
+    let mut v = json!({
+        "model": model,
+        "width": c.camera.width, "height": c.camera.height,
+        "fx": c.camera.fx, "fy": c.camera.fy, "cx": c.camera.cx, "cy": c.camera.cy,
+    });
+    if !distortion.is_null() {
+        v["distortion"] = distortion;
+    }
+    v["light"] = json!(c.light);
+    if let Some(circle) = c.fov_circle {
+        v["fov"] = json!({ "circle": circle });
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p() -> &'static Path {
+        Path::new("calib.json")
+    }
+
+    const GOOD: &str = r#"{"model": "kannala_brandt", "width": 640, "height": 512, "fx": 260, "fy": 258,
+        "cx": 320, "cy": 256, "distortion": [-0.13, 0.01, 0, 0], "fov": {"circle": [320, 256, 250]}}"#;
+
+    #[test]
+    fn reads_json_with_defaults() {
+        let c = parse_json(GOOD, p()).unwrap();
+        assert_eq!(c.camera.model, LensModel::KannalaBrandt { k: [-0.13, 0.01, 0.0, 0.0] });
+        assert_eq!(c.light, LightParams::default());
+        assert_eq!(c.fov_circle, Some([320.0, 256.0, 250.0]));
+        let back = parse_json(&to_json(&c).to_string(), p()).unwrap();
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn rejects_bad_fields_with_clear_reasons() {
+        let cases = [
+            (GOOD.replace(r#""fx": 260, "#, ""), "missing field 'fx'"),
+            (GOOD.replace(r#""fy": 258"#, r#""fy": -258"#), "'fy' must be positive"),
+            (GOOD.replace("kannala_brandt", "fisheye62"), "unknown model 'fisheye62'"),
+            (GOOD.replace("[-0.13, 0.01, 0, 0]", "[-0.13, 0.01]"), "4 distortion terms"),
+            (GOOD.replace("kannala_brandt", "pinhole"), "kannala_brandt only"),
+            ("{not json".to_string(), "not valid JSON"),
+        ];
+        for (text, needle) in cases {
+            let e = parse_json(&text, p()).unwrap_err().to_string();
+            assert!(e.contains(needle) && e.contains("calib.json"), "{e} lacks {needle}");
+        }
+    }
+
+    #[test]
+    fn reads_vicalib_xml() {
+        let xml = r#"<rig><camera><camera_model name="" index="0" serialno="-1" type="calibu_fu_fv_u0_v0_kb4" version="9">
+            <width> 1440 </width><height> 1080 </height>
+            <params> [ 717.2; 717.5; 735.3; 552.7; -0.13; -0.012; 0.0016; -0.0002 ] </params>
+            </camera_model></camera></rig>"#;
+        let c = parse_vicalib(xml, Path::new("c.xml")).unwrap();
+        assert_eq!((c.camera.width, c.camera.height), (1440, 1080));
+        assert_eq!(c.camera.fx, 717.2);
+        assert_eq!(c.camera.model, LensModel::KannalaBrandt { k: [-0.13, -0.012, 0.0016, -0.0002] });
+        let pin = xml.replace("_kb4", "").replace("; -0.13; -0.012; 0.0016; -0.0002", "");
+        assert_eq!(parse_vicalib(&pin, Path::new("c.xml")).unwrap().camera.model, LensModel::Pinhole);
+        let short = xml.replace("; -0.0002", "");
+        assert!(parse_vicalib(&short, Path::new("c.xml")).unwrap_err().to_string().contains("needs 8 params"));
+    }
+}

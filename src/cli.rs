@@ -25,6 +25,53 @@ struct Cli {
 enum Command {
     /// Segment and track the lumen, and pick the keyframe (paper step 1).
     Keyframe(KeyframeArgs),
+    /// Render a phantom procedure with ground truth.
+    Synth(SynthArgs),
+}
+
+#[derive(Args)]
+struct SynthArgs {
+    /// Output folder (created).
+    out: PathBuf,
+    #[arg(long, default_value_t = 150)]
+    frames: usize,
+    /// Frame size, WxH (even).
+    #[arg(long, default_value = "320x256")]
+    size: String,
+    #[arg(long, value_enum, default_value = "pinhole")]
+    lens: LensArg,
+    /// Horizontal field of view, degrees.
+    #[arg(long, default_value_t = 110.0)]
+    fov_deg: f64,
+    /// Black border outside a circular field of view, with a text overlay.
+    #[arg(long)]
+    fov_border: bool,
+    /// Relative semi-axes and centre offset of the narrowest section: AX AY OX OY.
+    #[arg(long, num_args = 4, value_names = ["AX", "AY", "OX", "OY"], allow_negative_numbers = true)]
+    stenosis: Option<Vec<f64>>,
+    /// Stenosis length (full width at half narrowing), mm.
+    #[arg(long, default_value_t = 5.5)]
+    stenosis_length: f64,
+    /// No stenosis.
+    #[arg(long, conflicts_with = "stenosis")]
+    healthy: bool,
+    /// Sensor noise, standard deviation in 8-bit levels.
+    #[arg(long, default_value_t = 2.0)]
+    noise: f64,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Patient label written to gt.json.
+    #[arg(long)]
+    patient: Option<String>,
+    /// H.264 bitrate of video.mp4, bits per second.
+    #[arg(long, default_value_t = 1_500_000)]
+    bitrate: u32,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum LensArg {
+    Pinhole,
+    Fisheye,
 }
 
 /// Step-1 parameters shared by the subcommands.
@@ -144,10 +191,56 @@ fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
     write_json(&out, args.json.as_deref())
 }
 
+fn parse_size(s: &str) -> anyhow::Result<(usize, usize)> {
+    let (w, h) = s.split_once(['x', 'X']).with_context(|| format!("--size must be WxH, got '{s}'"))?;
+    Ok((w.trim().parse().with_context(|| format!("bad width in --size '{s}'"))?, h.trim().parse().with_context(|| format!("bad height in --size '{s}'"))?))
+}
+
+fn synth(args: &SynthArgs) -> anyhow::Result<()> {
+    use stenoscope::synth::{Lens, SynthParams, airway::Stenosis};
+    let (width, height) = parse_size(&args.size)?;
+    let stenosis = if args.healthy {
+        None
+    } else {
+        let v = args.stenosis.clone().unwrap_or_else(|| {
+            let d = Stenosis::default();
+            vec![d.ax, d.ay, d.ox, d.oy]
+        });
+        Some(Stenosis { ax: v[0], ay: v[1], ox: v[2], oy: v[3], length_mm: args.stenosis_length })
+    };
+    let params = SynthParams {
+        frames: args.frames,
+        width,
+        height,
+        lens: match args.lens {
+            LensArg::Pinhole => Lens::Pinhole,
+            LensArg::Fisheye => Lens::Fisheye,
+        },
+        fov_deg: args.fov_deg,
+        fov_border: args.fov_border,
+        stenosis,
+        noise: args.noise,
+        seed: args.seed,
+        patient: args.patient.clone(),
+        ..SynthParams::default()
+    };
+    let bar = progress_bar(args.frames as u64, "rendering");
+    let written = stenoscope::synth::output::write(&args.out, &params, args.bitrate, &|done, _| bar.set_position(done as u64))?;
+    bar.finish_and_clear();
+    let out = json!({
+        "out": written.dir,
+        "frames": written.frames,
+        "keyframe_interval": written.interval.map(|(a, b)| [a, b]),
+        "psa": written.psa,
+    });
+    write_json(&out, None)
+}
+
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Keyframe(a) => keyframe(a),
+        Command::Synth(a) => synth(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -8,4 +8,5 @@
 
 pub mod io;
 pub mod pipeline;
+pub mod synth;
 pub mod workflow;

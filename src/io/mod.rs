@@ -5,6 +5,7 @@ pub mod ffmpeg;
 pub mod folder;
 pub mod mp4;
 pub mod mp4_writer;
+pub mod npy;
 pub mod source;
 
 pub use source::{FrameSource, SourceError, SourceInfo, open};

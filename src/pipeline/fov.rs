@@ -189,6 +189,10 @@ const LIT_LEVEL: u8 = 24;
 const BORDER_DARK_FRACTION: f64 = 0.85;
 /// A border thinner than this fraction of the frame is no border.
 const MIN_BORDER_FRACTION: f64 = 0.004;
+/// The detected mask stays this far inside the lit region's hull (pixels)...
+const EDGE_MARGIN_PX: f64 = 1.0;
+/// ...or this fraction of its equivalent radius, whichever is larger.
+const EDGE_MARGIN_FRACTION: f64 = 0.004;
 /// The FOV edge is sharp: mean brightness just inside must exceed just outside by this much.
 const EDGE_CONTRAST: f64 = 20.0;
 
@@ -238,7 +242,10 @@ pub fn detect(frames: &[GrayPlane]) -> Result<FovMask, FovError> {
         pts.push((b, y));
     }
     let hull = convex_hull(pts);
-    let spans = fill_polygon(&hull, w, h);
+    // Shrink the hull away from the FOV edge, where compression ringing and
+    // blur light pixels that belong to the black border.
+    let r_eq = (biggest.area as f64 / std::f64::consts::PI).sqrt();
+    let spans = fill_convex(&hull, w, h, EDGE_MARGIN_PX.max(EDGE_MARGIN_FRACTION * r_eq));
     let mut mask = FovMask { kind: FovKind::Full, width: w, height: h, spans };
     let total = (w * h) as f64;
     let outside = total - mask.area_px() as f64;
@@ -373,37 +380,54 @@ fn convex_hull(mut pts: Vec<(i64, i64)>) -> Vec<(i64, i64)> {
     lower
 }
 
-/// Row spans of a convex polygon whose vertices are pixel centres; a pixel is
-/// inside when its centre lies in the polygon (edges included).
-fn fill_polygon(poly: &[(i64, i64)], width: usize, height: usize) -> Vec<(u32, u32)> {
+/// Row spans of a convex polygon (vertices at pixel centres) shrunk by `margin`
+/// pixels: the intersection of its edges' half-planes, each moved inward, except
+/// edges that lie on the frame border, which are the frame's limits and not the FOV's.
+fn fill_convex(poly: &[(i64, i64)], width: usize, height: usize, margin: f64) -> Vec<(u32, u32)> {
     let mut spans = vec![(0u32, 0u32); height];
-    if poly.is_empty() {
+    if poly.len() < 3 {
         return spans;
+    }
+    let n = poly.len() as f64;
+    let (mx, my) = (poly.iter().map(|p| p.0 as f64).sum::<f64>() / n, poly.iter().map(|p| p.1 as f64).sum::<f64>() / n);
+    let (wmax, hmax) = (width as i64 - 1, height as i64 - 1);
+    // Constraints a·x + b·y ≤ c.
+    let mut cons: Vec<(f64, f64, f64)> = Vec::with_capacity(poly.len());
+    for i in 0..poly.len() {
+        let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
+        let (dx, dy) = ((q.0 - p.0) as f64, (q.1 - p.1) as f64);
+        let len = dx.hypot(dy);
+        if len == 0.0 {
+            continue;
+        }
+        let (mut a, mut b) = (dy / len, -dx / len);
+        let mut c = a * p.0 as f64 + b * p.1 as f64;
+        if a * mx + b * my > c {
+            (a, b, c) = (-a, -b, -c);
+        }
+        let on_border = (p.0 == q.0 && (p.0 == 0 || p.0 == wmax)) || (p.1 == q.1 && (p.1 == 0 || p.1 == hmax));
+        cons.push((a, b, if on_border { c + 0.5 } else { c - margin }));
     }
     for (y, span) in spans.iter_mut().enumerate() {
         let yf = y as f64;
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for i in 0..poly.len() {
-            let (x0, y0) = (poly[i].0 as f64, poly[i].1 as f64);
-            let (x1, y1) = (poly[(i + 1) % poly.len()].0 as f64, poly[(i + 1) % poly.len()].1 as f64);
-            if (y0 - yf).abs() < 1e-9 && (y1 - yf).abs() < 1e-9 {
-                lo = lo.min(x0.min(x1));
-                hi = hi.max(x0.max(x1));
-            } else if (y0 <= yf && yf <= y1) || (y1 <= yf && yf <= y0) {
-                let x = x0 + (yf - y0) / (y1 - y0) * (x1 - x0);
-                lo = lo.min(x);
-                hi = hi.max(x);
+        let (mut lo, mut hi) = (0.0f64, (width - 1) as f64);
+        for &(a, b, c) in &cons {
+            let rhs = c - b * yf;
+            if a.abs() < 1e-12 {
+                if rhs < -1e-9 {
+                    lo = f64::INFINITY;
+                }
+            } else if a > 0.0 {
+                hi = hi.min(rhs / a);
+            } else {
+                lo = lo.max(rhs / a);
             }
         }
-        if poly.len() == 1 && poly[0].1 == y as i64 {
-            lo = poly[0].0 as f64;
-            hi = lo;
-        }
         if lo <= hi {
-            let a = (lo - 1e-9).ceil().max(0.0);
-            let b = ((hi + 1e-9).floor() + 1.0).min(width as f64);
-            if b > a {
-                *span = (a as u32, b as u32);
+            let x0 = (lo - 1e-9).ceil().max(0.0);
+            let x1 = ((hi + 1e-9).floor() + 1.0).min(width as f64);
+            if x1 > x0 {
+                *span = (x0 as u32, x1 as u32);
             }
         }
     }
@@ -462,7 +486,7 @@ mod tests {
         let m = detect(&frames(w, h, &inside, true)).unwrap();
         assert_eq!(m.kind, FovKind::Circle);
         let iou = m.iou(&truth(w, h, inside));
-        assert!(iou > 0.985, "iou {iou}");
+        assert!(iou > 0.97, "iou {iou}");
     }
 
     #[test]
@@ -474,7 +498,7 @@ mod tests {
         };
         let m = detect(&frames(w, h, &inside, true)).unwrap();
         assert_eq!(m.kind, FovKind::Octagon);
-        assert!(m.iou(&truth(w, h, inside)) > 0.985);
+        assert!(m.iou(&truth(w, h, inside)) > 0.97);
     }
 
     #[test]
@@ -487,7 +511,7 @@ mod tests {
         };
         let m = detect(&frames(w, h, &inside, false)).unwrap();
         assert_eq!(m.kind, FovKind::RoundedRect);
-        assert!(m.iou(&truth(w, h, inside)) > 0.985);
+        assert!(m.iou(&truth(w, h, inside)) > 0.97);
     }
 
     #[test]

@@ -16,7 +16,7 @@ fn clip(w: usize, h: usize) -> PathBuf {
     if path.exists() {
         return path;
     }
-    let mut enc = Mp4Encoder::create(&path, w, h, 25.0, 8_000_000, 25).unwrap_or_else(|e| panic!("{e}"));
+    let mut enc = Mp4Encoder::create(&path, w, h, 25.0, 28, 25).unwrap_or_else(|e| panic!("{e}"));
     for i in 0..FRAMES {
         let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
         for y in 0..h {

@@ -9,6 +9,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use serde_json::json;
 
+use stenoscope::io::calib::{self, Calibration};
 use stenoscope::pipeline::fov::FovSpec;
 use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::track::TrackParams;
@@ -63,9 +64,9 @@ struct SynthArgs {
     /// Patient label written to gt.json.
     #[arg(long)]
     patient: Option<String>,
-    /// H.264 bitrate of video.mp4, bits per second.
-    #[arg(long, default_value_t = 1_500_000)]
-    bitrate: u32,
+    /// Largest H.264 quantiser of video.mp4 (0–51; lower is larger and closer to the PNG frames).
+    #[arg(long, default_value_t = 34)]
+    max_qp: u8,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -98,6 +99,9 @@ struct Step1Args {
     /// Decoding threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Camera calibration (calib.json or vicalib XML); its FOV circle replaces auto-detection.
+    #[arg(long)]
+    calib: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -115,6 +119,24 @@ struct KeyframeArgs {
 }
 
 impl Step1Args {
+    /// Loads the calibration, checks it against the video size, and resolves the FOV.
+    fn calibration(&self, width: usize, height: usize) -> anyhow::Result<(Option<Calibration>, FovSpec)> {
+        let Some(path) = &self.calib else { return Ok((None, self.fov)) };
+        let cal = calib::load(path)?;
+        let camera = cal
+            .camera
+            .for_size(width, height)
+            .with_context(|| format!("calibration {} does not fit the video", path.display()))?;
+        let fov = match (self.fov, cal.fov_circle) {
+            (FovSpec::Auto, Some([cx, cy, r])) => {
+                let s = width as f64 / cal.camera.width as f64;
+                FovSpec::Circle { cx: (cx + 0.5) * s - 0.5, cy: (cy + 0.5) * s - 0.5, r: r * s }
+            }
+            (spec, _) => spec,
+        };
+        Ok((Some(Calibration { camera, ..cal }), fov))
+    }
+
     fn params(&self) -> anyhow::Result<Step1Params> {
         if !(0.0..1.0).contains(&self.iou) {
             anyhow::bail!("--iou must be in [0, 1), got {}", self.iou);
@@ -156,12 +178,8 @@ fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
     let params = args.step1.params()?;
     let mut source = stenoscope::io::open(&args.input)?;
     let info = source.info().clone();
-    let opts = Step1Options {
-        start: args.step1.start,
-        stop_at_keyframe: !args.per_frame,
-        threads: args.step1.threads,
-        fov: args.step1.fov,
-    };
+    let (_calibration, fov) = args.step1.calibration(info.width, info.height)?;
+    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: !args.per_frame, threads: args.step1.threads, fov };
     let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
     let cancel = AtomicBool::new(false);
     let result = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
@@ -180,6 +198,7 @@ fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
         "width": info.width,
         "height": info.height,
         "decoder": info.backend,
+        "calibration": args.step1.calib,
         "tracking_start": opts.start,
         "fov": result.fov.report(),
         "keyframe": result.keyframe,
@@ -225,7 +244,7 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
         ..SynthParams::default()
     };
     let bar = progress_bar(args.frames as u64, "rendering");
-    let written = stenoscope::synth::output::write(&args.out, &params, args.bitrate, &|done, _| bar.set_position(done as u64))?;
+    let written = stenoscope::synth::output::write(&args.out, &params, args.max_qp, &|done, _| bar.set_position(done as u64))?;
     bar.finish_and_clear();
     let out = json!({
         "out": written.dir,

@@ -203,3 +203,18 @@ fn depth_is_written_for_at_least_three_frames_inside_the_interval() {
     }
     assert_eq!(std::fs::read_dir(dir.join("frames")).unwrap().count(), params.frames);
 }
+
+#[test]
+fn committed_demo_procedure_finds_its_keyframe_in_the_interval() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
+    let gt = common::gt(&dir);
+    let (a, b) = common::interval(&gt);
+    let cal = calib::load(&dir.join("calib.json")).unwrap();
+    let [cx, cy, r] = cal.fov_circle.unwrap();
+    let mut src = io::open(&dir.join("video.mp4")).unwrap();
+    let opts = Step1Options { fov: stenoscope::pipeline::fov::FovSpec::Circle { cx, cy, r }, ..Step1Options::default() };
+    let res = step1::run(src.as_mut(), &Step1Params::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
+    let k = res.keyframe.unwrap();
+    assert!(a <= k && k <= b, "demo keyframe {k} outside [{a}, {b}]");
+    assert!(gt["psa"].as_f64().unwrap() > 50.0);
+}

@@ -166,7 +166,7 @@ fn encoder_round_trip_through_our_own_mp4_writer() {
         }
         f
     };
-    let mut enc = Mp4Encoder::create(&p, w, h, 25.0, 2_000_000, 10).unwrap();
+    let mut enc = Mp4Encoder::create(&p, w, h, 25.0, 26, 10).unwrap();
     for i in 0..30 {
         enc.push(&make(i)).unwrap();
     }
@@ -182,5 +182,20 @@ fn encoder_round_trip_through_our_own_mp4_writer() {
             / want.data.len() as f64;
         assert!(err < 6.0, "frame {i}: mean abs error {err}");
     }
-    assert!(Mp4Encoder::create(&dir.path().join("odd.mp4"), 63, 48, 25.0, 1_000_000, 10).is_err());
+    assert!(Mp4Encoder::create(&dir.path().join("odd.mp4"), 63, 48, 25.0, 30, 10).is_err());
+}
+
+#[test]
+fn committed_calibration_samples_load() {
+    use stenoscope::io::calib;
+    use stenoscope::pipeline::camera::LensModel;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calib");
+    let kb = calib::load(&root.join("sample_kb4.json")).unwrap();
+    assert!(matches!(kb.camera.model, LensModel::KannalaBrandt { .. }));
+    assert_eq!(kb.fov_circle, Some([319.5, 255.5, 250.0]));
+    let pin = calib::load(&root.join("sample_pinhole.json")).unwrap();
+    assert_eq!(pin.camera.model, LensModel::Pinhole);
+    assert_eq!(pin.light.gamma, 2.2);
+    let xml = calib::load(&root.join("sample_vicalib.xml")).unwrap();
+    assert_eq!((xml.camera.width, xml.camera.height, xml.camera.fx), (1440, 1080, 717.2));
 }

@@ -6,7 +6,7 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use openh264::OpenH264API;
-use openh264::encoder::{BitRate, Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod};
+use openh264::encoder::{Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, QpRange, RateControlMode};
 use openh264::formats::{RgbSliceU8, YUVBuffer};
 
 use crate::pipeline::frame::RgbFrame;
@@ -38,19 +38,24 @@ pub struct Mp4Encoder {
 const TIMESCALE: u32 = 90_000;
 
 impl Mp4Encoder {
-    /// Creates `path` for a `width × height` video at `fps`, one keyframe every `gop` frames.
+    /// Creates `path` for a `width × height` video at `fps`, one keyframe every
+    /// `gop` frames, quantised with QP at most `max_qp` (0–51; about 24 is
+    /// visually lossless, 38 small). Frames are never skipped.
     ///
     /// # Errors
     /// [`WriteError`] naming the file.
-    pub fn create(path: &Path, width: usize, height: usize, fps: f64, bitrate_bps: u32, gop: u32) -> Result<Self, WriteError> {
+    pub fn create(path: &Path, width: usize, height: usize, fps: f64, max_qp: u8, gop: u32) -> Result<Self, WriteError> {
         if width % 2 == 1 || height % 2 == 1 || width == 0 || height == 0 {
             return Err(WriteError::OddSize { path: path.to_path_buf(), width, height });
         }
         let io = |e: &dyn std::fmt::Display| WriteError::Io { path: path.to_path_buf(), reason: e.to_string() };
+        let max_qp = max_qp.min(51);
         let config = EncoderConfig::new()
-            .bitrate(BitRate::from_bps(bitrate_bps))
             .max_frame_rate(FrameRate::from_hz(fps as f32))
-            .intra_frame_period(IntraFramePeriod::from_num_frames(gop));
+            .intra_frame_period(IntraFramePeriod::from_num_frames(gop))
+            .skip_frames(false)
+            .rate_control_mode(RateControlMode::Bufferbased)
+            .qp(QpRange::new(max_qp.saturating_sub(14), max_qp));
         let encoder = Encoder::with_api_config(OpenH264API::from_source(), config).map_err(|e| io(&e))?;
         let file = File::create(path).map_err(|e| io(&e))?;
         Ok(Self {

@@ -269,7 +269,7 @@ mod tests {
         let t = a.intersect([0.0, 0.0, 8.0], [1.0, 0.0, 0.0], 1.0).unwrap();
         assert!((t - 7.5).abs() < 1e-6, "t {t}");
         // A slanted ray hits the stenosis's converging wall.
-        let d = [0.2f64, 0.0, 1.0];
+        let d = [0.35f64, 0.0, 1.0];
         let n = (d[0] * d[0] + 1.0f64).sqrt();
         let t = a.intersect([0.0, 0.0, 8.0], [d[0] / n, 0.0, 1.0 / n], 1.0).unwrap();
         let p = [t * d[0] / n, 0.0, 8.0 + t / n];

@@ -47,7 +47,7 @@ pub fn depth_frames(interval: Option<(usize, usize)>) -> Vec<usize> {
 ///
 /// # Errors
 /// [`OutputError`] naming the file that could not be written.
-pub fn write(out: &Path, params: &SynthParams, bitrate_bps: u32, progress: &dyn Fn(usize, usize)) -> Result<Written, OutputError> {
+pub fn write(out: &Path, params: &SynthParams, max_qp: u8, progress: &dyn Fn(usize, usize)) -> Result<Written, OutputError> {
     let ph = Phantom::plan(params)?;
     let frames_dir = out.join("frames");
     let depth_dir = out.join("depth");
@@ -56,7 +56,7 @@ pub fn write(out: &Path, params: &SynthParams, bitrate_bps: u32, progress: &dyn 
     }
     let rays = render::rays(&ph.camera);
     let video = out.join("video.mp4");
-    let mut enc = Mp4Encoder::create(&video, params.width, params.height, params.fps, bitrate_bps, 25)?;
+    let mut enc = Mp4Encoder::create(&video, params.width, params.height, params.fps, max_qp, 25)?;
     let with_depth = depth_frames(ph.interval);
     for i in 0..params.frames {
         let r = ph.render(i, &rays);

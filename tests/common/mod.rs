@@ -61,7 +61,7 @@ pub fn phantom(name: &str, params: &SynthParams) -> PathBuf {
     // Render beside, then rename, so parallel tests never see half a phantom.
     let tmp = root.join(format!(".tmp-{name}-{}-{:?}", std::process::id(), std::thread::current().id()));
     let _ = std::fs::remove_dir_all(&tmp);
-    stenoscope::synth::output::write(&tmp, params, 800_000, &|_, _| {}).unwrap();
+    stenoscope::synth::output::write(&tmp, params, 30, &|_, _| {}).unwrap();
     if std::fs::rename(&tmp, &dir).is_err() {
         // Another test won the race; its copy is identical.
         let _ = std::fs::remove_dir_all(&tmp);

@@ -35,6 +35,11 @@ fn bench(c: &mut Criterion) {
         let mut gray = GrayPlane { width: 0, height: 0, data: Vec::with_capacity(w * h) };
         let mut sel = KeyframeSelector::new(TrackParams::default());
         let mut i = 0usize;
+        let mut gray2 = GrayPlane { width: 0, height: 0, data: Vec::with_capacity(w * h) };
+        g.bench_with_input(BenchmarkId::new("gray", format!("{w}x{h}")), &f, |b, f| b.iter(|| gray_into(black_box(f), &mut gray2)));
+        g.bench_with_input(BenchmarkId::new("lumen_on_gray", format!("{w}x{h}")), &gray2, |b, g| {
+            b.iter(|| black_box(lumen_gray(black_box(g), &fov, &params).unwrap_or_default()))
+        });
         g.bench_with_input(BenchmarkId::new("segment_track", format!("{w}x{h}")), &f, |b, f| {
             b.iter(|| {
                 gray_into(black_box(f), &mut gray);

@@ -9,6 +9,7 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use serde_json::json;
 
+use stenoscope::io::Decoder;
 use stenoscope::io::calib::{self, Calibration};
 use stenoscope::pipeline::fov::FovSpec;
 use stenoscope::pipeline::segment::SegmentParams;
@@ -99,9 +100,29 @@ struct Step1Args {
     /// Decoding threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Video decoder for the pass over the frames: auto (ffmpeg when installed, else openh264), openh264 or ffmpeg.
+    #[arg(long, value_enum, default_value = "auto")]
+    decoder: DecoderArg,
     /// Camera calibration (calib.json or vicalib XML); its FOV circle replaces auto-detection.
     #[arg(long)]
     calib: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum DecoderArg {
+    Auto,
+    Openh264,
+    Ffmpeg,
+}
+
+impl From<DecoderArg> for Decoder {
+    fn from(d: DecoderArg) -> Self {
+        match d {
+            DecoderArg::Auto => Decoder::Auto,
+            DecoderArg::Openh264 => Decoder::Openh264,
+            DecoderArg::Ffmpeg => Decoder::Ffmpeg,
+        }
+    }
 }
 
 #[derive(Args)]
@@ -176,7 +197,7 @@ fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<(
 
 fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
     let params = args.step1.params()?;
-    let mut source = stenoscope::io::open(&args.input)?;
+    let mut source = stenoscope::io::open_with(&args.input, args.step1.decoder.into())?;
     let info = source.info().clone();
     let (_calibration, fov) = args.step1.calibration(info.width, info.height)?;
     let opts = Step1Options { start: args.step1.start, stop_at_keyframe: !args.per_frame, threads: args.step1.threads, fov };

@@ -42,6 +42,8 @@ impl Drop for Stream {
 pub struct FfmpegSource {
     info: SourceInfo,
     stream: Option<Stream>,
+    /// Frames where decoding can start cheaply (keyframes), when known.
+    chunks: Vec<usize>,
 }
 
 fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
@@ -74,6 +76,21 @@ fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
     Ok(SourceInfo { path: path.to_path_buf(), frames, fps, width, height, backend: "ffmpeg" })
 }
 
+/// Raises the pipe buffer from 64 KiB to 1 MiB: whole frames then cross in a
+/// few system calls, which halves the cost of streaming raw video.
+#[cfg(target_os = "linux")]
+fn widen_pipe(pipe: &ChildStdout) {
+    use std::os::fd::AsRawFd;
+    const F_SETPIPE_SZ: libc::c_int = 1031;
+    // SAFETY: fcntl on a file descriptor we own; failure only leaves the default size.
+    unsafe {
+        libc::fcntl(pipe.as_raw_fd(), F_SETPIPE_SZ, 1 << 20);
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn widen_pipe(_pipe: &ChildStdout) {}
+
 impl FfmpegSource {
     /// Probes a file with ffprobe.
     ///
@@ -83,13 +100,41 @@ impl FfmpegSource {
         if !available() {
             return Err(SourceError::FfmpegMissing { path: path.to_path_buf() });
         }
-        Ok(Self { info: probe(path)?, stream: None })
+        Ok(Self { info: probe(path)?, stream: None, chunks: vec![0] })
+    }
+
+    /// Declares keyframe positions (from a container index), so that several
+    /// single-threaded ffmpeg processes can decode chunks in parallel.
+    /// Only as many chunks as cores are kept, evenly spaced, since every chunk
+    /// costs an ffmpeg start.
+    pub fn with_chunks(mut self, chunks: Vec<usize>) -> Self {
+        if chunks.first() != Some(&0) {
+            return self;
+        }
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let n = self.info.frames;
+        let mut kept = vec![0];
+        for k in 1..cores {
+            let target = n * k / cores;
+            // The keyframe nearest the even split.
+            if let Some(&c) = chunks.iter().min_by_key(|&&c| c.abs_diff(target))
+                && c > *kept.last().unwrap_or(&0)
+            {
+                kept.push(c);
+            }
+        }
+        self.chunks = kept;
+        self
     }
 
     fn start(&mut self, index: usize) -> Result<(), SourceError> {
         let path: PathBuf = self.info.path.clone();
         let mut cmd = Command::new("ffmpeg");
         cmd.args(["-v", "error", "-nostdin"]);
+        if self.chunks.len() > 1 {
+            // Chunks are decoded by parallel processes: one thread each.
+            cmd.args(["-threads", "1"]);
+        }
         if index > 0 {
             // Half a frame early: the first frame at or after this time is frame `index`.
             let t = (index as f64 - 0.5) / self.info.fps;
@@ -107,6 +152,7 @@ impl FfmpegSource {
             .stdout
             .take()
             .ok_or_else(|| SourceError::Ffmpeg { path: path.clone(), reason: "no output pipe".into() })?;
+        widen_pipe(&stdout);
         self.stream = Some(Stream { child, stdout, next: index });
         Ok(())
     }
@@ -118,17 +164,25 @@ impl FrameSource for FfmpegSource {
     }
 
     fn frame(&mut self, index: usize) -> Result<RgbFrame, SourceError> {
+        let mut f = RgbFrame { width: 0, height: 0, data: Vec::new() };
+        self.frame_into(index, &mut f)?;
+        Ok(f)
+    }
+
+    fn frame_into(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
         self.check_index(index)?;
         if self.stream.as_ref().is_none_or(|s| s.next != index) {
             self.start(index)?;
         }
         let (w, h) = (self.info.width, self.info.height);
-        let mut data = vec![0u8; w * h * 3];
+        dst.width = w;
+        dst.height = h;
+        dst.data.resize(w * h * 3, 0);
         let stream = self.stream.as_mut().ok_or_else(|| SourceError::Ffmpeg {
             path: self.info.path.clone(),
             reason: "ffmpeg did not start".into(),
         })?;
-        if let Err(e) = stream.stdout.read_exact(&mut data) {
+        if let Err(e) = stream.stdout.read_exact(&mut dst.data) {
             self.stream = None;
             return Err(SourceError::Ffmpeg {
                 path: self.info.path.clone(),
@@ -136,10 +190,14 @@ impl FrameSource for FfmpegSource {
             });
         }
         stream.next += 1;
-        Ok(RgbFrame { width: w, height: h, data })
+        Ok(())
+    }
+
+    fn chunk_starts(&self) -> Vec<usize> {
+        self.chunks.clone()
     }
 
     fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
-        Ok(Box::new(Self { info: self.info.clone(), stream: None }))
+        Ok(Box::new(Self { info: self.info.clone(), stream: None, chunks: self.chunks.clone() }))
     }
 }

@@ -8,4 +8,4 @@ pub mod mp4_writer;
 pub mod npy;
 pub mod source;
 
-pub use source::{FrameSource, SourceError, SourceInfo, open};
+pub use source::{Decoder, FrameSource, SourceError, SourceInfo, open, open_with};

@@ -59,6 +59,13 @@ pub trait FrameSource: Send {
     /// is fast; any other index seeks exactly.
     fn frame(&mut self, index: usize) -> Result<RgbFrame, SourceError>;
 
+    /// As [`FrameSource::frame`], into a reused buffer (no allocation per frame
+    /// where the source supports it).
+    fn frame_into(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
+        *dst = self.frame(index)?;
+        Ok(())
+    }
+
     /// Indices where decoding can start without earlier frames (sync samples for
     /// MP4). Consecutive chunks can be decoded in parallel by reopened sources.
     fn chunk_starts(&self) -> Vec<usize> {
@@ -77,6 +84,50 @@ pub trait FrameSource: Send {
             Err(SourceError::OutOfRange { path: info.path.clone(), index, frames: info.frames })
         }
     }
+}
+
+/// Which decoder reads a video file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Decoder {
+    /// For a pass over the whole video: the ffmpeg CLI when it is installed
+    /// (the decoder and colour conversion OpenCV uses, so step 1 matches an
+    /// OpenCV implementation pixel for pixel), openh264 otherwise.
+    #[default]
+    Auto,
+    /// openh264 for H.264 MP4 (fast exact seeks), ffmpeg for other formats.
+    Openh264,
+    /// The ffmpeg CLI for every video file.
+    Ffmpeg,
+}
+
+/// Opens a procedure for a sequential pass, with the decoder chosen as `choice` says.
+/// Frame folders are read directly whatever the choice.
+///
+/// # Errors
+/// As [`open`]; [`SourceError::FfmpegMissing`] when ffmpeg is asked for and missing.
+pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, SourceError> {
+    let is_file = std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.len() > 0);
+    let use_ffmpeg = match choice {
+        Decoder::Openh264 => false,
+        Decoder::Ffmpeg => true,
+        Decoder::Auto => super::ffmpeg::available(),
+    };
+    if is_file && use_ffmpeg {
+        // Reject renamed non-MP4 files with the same message either way.
+        if super::mp4::looks_like_mp4(path)? {
+            // Our own MP4 checks first (truncation, damage), and the index gives
+            // the keyframes, so chunks decode in parallel.
+            let chunks = match super::mp4::Mp4Source::open(path) {
+                Ok(m) => m.chunk_starts(),
+                Err(SourceError::NoVideoTrack { .. }) => vec![0],
+                Err(e) => return Err(e),
+            };
+            return Ok(Box::new(super::ffmpeg::FfmpegSource::open(path)?.with_chunks(chunks)));
+        }
+        return Ok(Box::new(super::ffmpeg::FfmpegSource::open(path)?));
+    }
+    open(path)
 }
 
 /// Opens a procedure: a folder of frames, an H.264 MP4 through openh264, or

@@ -173,6 +173,7 @@ pub fn run(
             handles.push(scope.spawn(move || {
                 let mut src = handle;
                 let mut gray = crate::pipeline::frame::GrayPlane { width: 0, height: 0, data: Vec::new() };
+                let mut frame = crate::pipeline::frame::RgbFrame { width: 0, height: 0, data: Vec::new() };
                 loop {
                     let c = next_chunk.fetch_add(1, Ordering::SeqCst);
                     let Some(&(a, b)) = chunks.get(c) else { break };
@@ -180,7 +181,7 @@ pub fn run(
                         if stop.load(Ordering::Relaxed) {
                             return;
                         }
-                        let msg = src.frame(f).map_err(Step1Error::from).and_then(|frame| {
+                        let msg = src.frame_into(f, &mut frame).map_err(Step1Error::from).and_then(|()| {
                             segment::gray_into(&frame, &mut gray);
                             segment::lumen_gray(&gray, fov, seg)
                                 .map(|s| (f, s.detections, s.darkest))

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use stenoscope::io::{self, FrameSource};
+use stenoscope::io;
 use stenoscope::pipeline::frame::RgbFrame;
 use stenoscope::pipeline::segment::gray;
 

@@ -1,9 +1,14 @@
 //! Pure pipeline stages: no GUI, GPU, inference runtime or codec in here.
 
 pub mod camera;
+pub mod cloud;
+pub mod depth;
 pub mod fov;
 pub mod frame;
+pub mod grade;
 pub mod label;
 pub mod light;
+pub mod section;
 pub mod segment;
+pub mod stenosis;
 pub mod track;

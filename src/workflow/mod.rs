@@ -2,3 +2,4 @@
 //! live here so that the stages stay pure.
 
 pub mod step1;
+pub mod step2;

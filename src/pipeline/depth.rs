@@ -1,0 +1,390 @@
+//! Depth from a single frame, behind one trait (paper §3.3, METHOD step 2).
+//!
+//! The default is a training-free inversion of the METHOD light model. The
+//! sensor sees, for a wall point at distance d along the ray r (unit, camera
+//! frame), with incidence cosine cos θ = n·ωi and ray angle ψ from the axis
+//! (cos ψ = r_z):
+//!
+//! I = (g · ρ/π · exp(−μ(1 − cos ψ)) · V(ψ) · cos θ / d²)^(1/γ)
+//!
+//! so, up to the unknown scale √(g ρ/π),
+//!
+//! d = √( exp(−μ(1 − cos ψ)) · V(ψ) · cos θ / I^γ ),   z = d · cos ψ.
+//!
+//! cos θ depends on the surface, which depends on d. A naive closed form sets
+//! cos θ = 1; on an airway, where the far walls are seen at grazing angles, that
+//! inflates their depth and can collapse PSA to 0. Here the normals are taken
+//! from the current estimate and d is solved again, a few times (a fixed-point
+//! iteration damped in log-depth).
+//!
+//! Albedo: the red channel is used, where haemoglobin's vessels and the whiter
+//! cords differ least from the mucosa; a median filter removes thin vessels that
+//! remain. Pixels at or above the saturation level (specular highlights) carry no
+//! depth and are filled from their neighbours. Pixels darker than the noise
+//! floor are the far lumen: they get no depth (NaN).
+
+use super::camera::Camera;
+use super::fov::FovMask;
+use super::frame::RgbFrame;
+use super::light::LightParams;
+
+/// A z-depth map in relative units (up to scale); NaN where no depth is known.
+#[derive(Clone, Debug, PartialEq)]
+pub struct DepthMap {
+    pub width: usize,
+    pub height: usize,
+    pub z: Vec<f32>,
+}
+
+impl DepthMap {
+    pub fn get(&self, x: usize, y: usize) -> Option<f32> {
+        if x >= self.width || y >= self.height {
+            return None;
+        }
+        self.z.get(y * self.width + x).copied().filter(|v| v.is_finite())
+    }
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DepthError {
+    #[error("frame of {got_w}x{got_h} does not match the camera's {want_w}x{want_h}")]
+    SizeMismatch { got_w: usize, got_h: usize, want_w: usize, want_h: usize },
+    #[error("the depth model returned {what}")]
+    BadOutput { what: String },
+    #[error("the depth model failed: {0}")]
+    Model(String),
+}
+
+/// Anything that maps a frame to an up-to-scale z-depth map.
+pub trait DepthEstimator: Send {
+    /// A short description for reports, e.g. "photometric" or "model.onnx (tract)".
+    fn name(&self) -> String;
+
+    /// Estimates z-depth for `frame`, seen through `camera`, inside `fov`.
+    ///
+    /// # Errors
+    /// [`DepthError`] when sizes disagree or a model misbehaves.
+    fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError>;
+}
+
+/// The training-free photometric estimator.
+#[derive(Clone, Debug)]
+pub struct Photometric {
+    pub light: LightParams,
+    /// 8-bit level at or above which a pixel is saturated.
+    pub saturation: u8,
+    /// 8-bit level below which a pixel is noise (the far lumen).
+    pub dark_floor: u8,
+    /// Fixed-point iterations for the incidence cosine.
+    pub iterations: usize,
+    rays: Option<(Camera, Vec<[f32; 3]>)>,
+}
+
+impl Photometric {
+    pub fn new(light: LightParams) -> Self {
+        Self { light, saturation: 250, dark_floor: 6, iterations: 0, rays: None }
+    }
+
+    /// The naive closed form (cos θ = 1, no iteration), for comparison and the ONNX test model.
+    pub fn closed_form(light: LightParams) -> Self {
+        Self { iterations: 0, ..Self::new(light) }
+    }
+
+    fn rays(&mut self, camera: &Camera) -> &[[f32; 3]] {
+        let stale = self.rays.as_ref().is_none_or(|(c, _)| c != camera);
+        if stale {
+            let mut v = Vec::with_capacity(camera.width * camera.height);
+            for y in 0..camera.height {
+                for x in 0..camera.width {
+                    let r = camera.unproject([x as f64, y as f64]).unwrap_or([0.0, 0.0, 1.0]);
+                    v.push([r[0] as f32, r[1] as f32, r[2] as f32]);
+                }
+            }
+            self.rays = Some((*camera, v));
+        }
+        self.rays.as_ref().map_or(&[], |(_, v)| v.as_slice())
+    }
+}
+
+/// Median of a 5×5 window over finite values, in place (NaN stays NaN).
+fn median5(w: usize, h: usize, v: &mut [f32]) {
+    let src = v.to_vec();
+    let mut win: Vec<f32> = Vec::with_capacity(25);
+    for y in 0..h {
+        for x in 0..w {
+            if !src[y * w + x].is_finite() {
+                continue;
+            }
+            win.clear();
+            for yy in y.saturating_sub(2)..(y + 3).min(h) {
+                for xx in x.saturating_sub(2)..(x + 3).min(w) {
+                    let s = src[yy * w + xx];
+                    if s.is_finite() {
+                        win.push(s);
+                    }
+                }
+            }
+            let k = win.len() / 2;
+            win.select_nth_unstable_by(k, f32::total_cmp);
+            v[y * w + x] = win[k];
+        }
+    }
+}
+
+/// Box blur of radius r over finite values (NaN stays NaN), separable.
+fn box_blur(w: usize, h: usize, v: &[f32], r: usize) -> Vec<f32> {
+    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
+        let mut out = vec![f32::NAN; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                if !src[y * w + x].is_finite() {
+                    continue;
+                }
+                let (mut s, mut n) = (0.0f32, 0.0f32);
+                let (lo, hi, fixed) = if horizontal { (x.saturating_sub(r), (x + r + 1).min(w), y) } else { (y.saturating_sub(r), (y + r + 1).min(h), x) };
+                for k in lo..hi {
+                    let val = if horizontal { src[fixed * w + k] } else { src[k * w + fixed] };
+                    if val.is_finite() {
+                        s += val;
+                        n += 1.0;
+                    }
+                }
+                out[y * w + x] = s / n;
+            }
+        }
+        out
+    };
+    pass(&pass(v, true), false)
+}
+
+/// Fills NaN holes marked in `fill` from their finite neighbours (repeated dilation).
+fn fill_holes(w: usize, h: usize, v: &mut [f32], fill: &[bool]) {
+    for _ in 0..32 {
+        let src = v.to_vec();
+        let mut left = false;
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                if !fill[i] || src[i].is_finite() {
+                    continue;
+                }
+                let (mut s, mut n) = (0.0f32, 0.0f32);
+                for (dx, dy) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
+                        let q = src[ny as usize * w + nx as usize];
+                        if q.is_finite() {
+                            s += q;
+                            n += 1.0;
+                        }
+                    }
+                }
+                if n > 0.0 {
+                    v[i] = s / n;
+                } else {
+                    left = true;
+                }
+            }
+        }
+        if !left {
+            break;
+        }
+    }
+}
+
+impl DepthEstimator for Photometric {
+    fn name(&self) -> String {
+        if self.iterations == 0 { "photometric (closed form)".into() } else { "photometric".into() }
+    }
+
+    fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError> {
+        let (w, h) = (frame.width, frame.height);
+        if (w, h) != (camera.width, camera.height) || (w, h) != (fov.width, fov.height) {
+            return Err(DepthError::SizeMismatch { got_w: w, got_h: h, want_w: camera.width, want_h: camera.height });
+        }
+        let light = self.light;
+        let (sat, floor, iters) = (self.saturation, self.dark_floor, self.iterations);
+        let rays = self.rays(camera).to_vec();
+        // Linear radiance of the red channel, corrected for the spotlight and vignetting:
+        // q = I^γ / (spot(ψ) V(ψ)), so that d = √(cos θ / q).
+        let mut q = vec![f32::NAN; w * h];
+        let mut saturated = vec![false; w * h];
+        for y in 0..h {
+            let (a, b) = fov.span(y);
+            for x in a..b {
+                let i = y * w + x;
+                let red = frame.data[i * 3];
+                if red >= sat {
+                    saturated[i] = true;
+                    continue;
+                }
+                if red < floor {
+                    continue;
+                }
+                let cos_psi = f64::from(rays[i][2]);
+                let lin = light.inverse_response(f64::from(red) / 255.0);
+                q[i] = (lin / (light.spot(cos_psi) * light.vignetting(cos_psi))) as f32;
+            }
+        }
+        // Distance along the ray with cos θ = 1 (the closed form).
+        let mut logd: Vec<f32> = q.iter().map(|&v| if v > 0.0 { -0.5 * v.ln() } else { f32::NAN }).collect();
+        fill_holes(w, h, &mut logd, &saturated);
+        median5(w, h, &mut logd);
+        let log_q: Vec<f32> = logd.iter().map(|&l| -2.0 * l).collect(); // ln q, holes filled
+        // The normals' feedback is unstable at pixel scale (it differentiates the
+        // image), so they come from a strongly smoothed surface: the incidence
+        // correction is a low-frequency field on an airway.
+        let radius = (w.max(h) / 48).max(2);
+        let step = radius;
+        for _ in 0..iters {
+            let smooth = box_blur(w, h, &box_blur(w, h, &logd, radius), radius);
+            let p = |x: usize, y: usize| -> Option<[f32; 3]> {
+                let l = smooth[y * w + x];
+                l.is_finite().then(|| {
+                    let d = l.exp();
+                    let r = rays[y * w + x];
+                    [r[0] * d, r[1] * d, r[2] * d]
+                })
+            };
+            let mut next = logd.clone();
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    if !logd[i].is_finite() {
+                        continue;
+                    }
+                    let (x0, x1) = (x.saturating_sub(step), (x + step).min(w - 1));
+                    let (y0, y1) = (y.saturating_sub(step), (y + step).min(h - 1));
+                    let (Some(xl), Some(xr), Some(yu), Some(yd)) = (p(x0, y), p(x1, y), p(x, y0), p(x, y1)) else {
+                        continue;
+                    };
+                    let du = [xr[0] - xl[0], xr[1] - xl[1], xr[2] - xl[2]];
+                    let dv = [yd[0] - yu[0], yd[1] - yu[1], yd[2] - yu[2]];
+                    let n = [du[1] * dv[2] - du[2] * dv[1], du[2] * dv[0] - du[0] * dv[2], du[0] * dv[1] - du[1] * dv[0]];
+                    let nn = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                    if nn <= 0.0 {
+                        continue;
+                    }
+                    let r = rays[i];
+                    let cos_t = ((n[0] * r[0] + n[1] * r[1] + n[2] * r[2]) / nn).abs().clamp(0.12, 1.0);
+                    // d = √(cos θ / q)  ⇒  ln d = ½ (ln cos θ − ln q); damped update.
+                    let target = 0.5 * (cos_t.ln() - log_q[i]);
+                    next[i] = 0.5 * logd[i] + 0.5 * target;
+                }
+            }
+            logd = next;
+        }
+        let z = logd
+            .iter()
+            .zip(&rays)
+            .map(|(&l, r)| if l.is_finite() { l.exp() * r[2] } else { f32::NAN })
+            .collect();
+        Ok(DepthMap { width: w, height: h, z })
+    }
+}
+
+/// The paper's shorthand I ≈ (1/d²)^(1/γ), inverted per pixel:
+/// d = max(I, 1/255)^(−γ/2), with I the red channel in [0, 1].
+/// The committed test ONNX model computes exactly this.
+pub fn shorthand_depth(red01: f32, gamma: f32) -> f32 {
+    red01.max(1.0 / 255.0).powf(-0.5 * gamma)
+}
+
+/// Checks a model's depth for NaN, infinite, negative or constant values inside the FOV.
+///
+/// # Errors
+/// [`DepthError::BadOutput`] saying what was wrong.
+pub fn validate(depth: &DepthMap, fov: &FovMask) -> Result<(), DepthError> {
+    let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0usize);
+    for y in 0..depth.height {
+        let (a, b) = fov.span(y);
+        for x in a..b {
+            let v = depth.z[y * depth.width + x];
+            if !v.is_finite() || v <= 0.0 {
+                bad += 1;
+            } else {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    if bad > 0 {
+        return Err(DepthError::BadOutput { what: format!("{bad} NaN, infinite or non-positive depth values inside the field of view") });
+    }
+    if !(hi > lo) {
+        return Err(DepthError::BadOutput { what: "a constant depth map".into() });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::camera::LensModel;
+
+    fn camera(w: usize, h: usize) -> Camera {
+        Camera { model: LensModel::Pinhole, width: w, height: h, fx: 30.0, fy: 30.0, cx: (w as f64 - 1.0) / 2.0, cy: (h as f64 - 1.0) / 2.0 }
+    }
+
+    /// Renders a fronto-parallel plane at z = 10 with the light model, then checks
+    /// the estimate is flat (up to scale) once the spotlight fall-off is undone.
+    #[test]
+    fn recovers_a_fronto_parallel_plane() {
+        let (w, h) = (64, 48);
+        let cam = camera(w, h);
+        let light = LightParams::default();
+        let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
+        for y in 0..h {
+            for x in 0..w {
+                let r = cam.unproject([x as f64, y as f64]).unwrap();
+                let d = 10.0 / r[2];
+                let cos_t = r[2]; // plane normal is the axis
+                let lin = 60.0 * light.spot(r[2]) * cos_t / (d * d);
+                let v = (light.response(lin) * 255.0).round() as u8;
+                f.set(x, y, [v, v / 2, v / 2]);
+            }
+        }
+        let fov = FovMask::full(w, h);
+        let mut est = Photometric::new(light);
+        let d = est.estimate(&f, &cam, &fov).unwrap();
+        let spread = |d: &DepthMap| {
+            let inner: Vec<f32> = (8..h - 8).flat_map(|y| (8..w - 8).map(move |x| (x, y))).filter_map(|(x, y)| d.get(x, y)).collect();
+            let mean = inner.iter().sum::<f32>() / inner.len() as f32;
+            inner.iter().map(|v| (v - mean).abs() / mean).fold(0.0f32, f32::max)
+        };
+        let s = spread(&d);
+        assert!(s < 0.08, "relative spread {s}");
+        // The closed form, ignoring cos θ, bends the plane away towards the edges.
+        let naive = Photometric::closed_form(light).estimate(&f, &cam, &fov).unwrap();
+        assert!(spread(&naive) > 2.0 * s, "naive spread {} vs iterated {s}", spread(&naive));
+    }
+
+    #[test]
+    fn saturated_pixels_are_filled_and_dark_pixels_have_no_depth() {
+        let (w, h) = (32, 32);
+        let mut f = RgbFrame::filled(w, h, [120, 60, 50]);
+        f.set(10, 10, [255, 255, 255]);
+        for y in 20..26 {
+            for x in 20..26 {
+                f.set(x, y, [1, 0, 0]);
+            }
+        }
+        let d = Photometric::new(LightParams::default()).estimate(&f, &camera(w, h), &FovMask::full(w, h)).unwrap();
+        assert!(d.get(10, 10).is_some(), "highlight filled from neighbours");
+        assert!(d.get(22, 22).is_none(), "the dark lumen carries no depth");
+    }
+
+    #[test]
+    fn validate_rejects_nan_and_constant_maps() {
+        let fov = FovMask::full(4, 4);
+        let mut d = DepthMap { width: 4, height: 4, z: (0..16).map(|i| 1.0 + i as f32).collect() };
+        assert!(validate(&d, &fov).is_ok());
+        d.z[3] = f32::NAN;
+        assert!(validate(&d, &fov).unwrap_err().to_string().contains("NaN"));
+        d.z = vec![2.0; 16];
+        assert!(validate(&d, &fov).unwrap_err().to_string().contains("constant"));
+        assert!(Photometric::new(LightParams::default())
+            .estimate(&RgbFrame::filled(4, 4, [9, 9, 9]), &camera(5, 4), &FovMask::full(4, 4))
+            .is_err());
+    }
+}

@@ -1,0 +1,388 @@
+//! Cross-sections of the 3D model by planes, and their area, angular coverage,
+//! circle and ellipse fits (paper §3.3).
+//!
+//! A plane cuts every mesh edge whose ends lie on opposite sides; the cut points
+//! (interpolated linearly) trace the airway wall in the plane. Around a centre,
+//! the cut points fall into 5° sectors: the share of occupied sectors is the
+//! section's angular coverage, and the mean radius per sector gives a polygon
+//! whose area is the section's area.
+
+use serde::Serialize;
+
+use super::cloud::Cloud;
+
+/// Sectors around a section's centre.
+pub const SECTORS: usize = 72;
+
+/// A plane n·x = n·p.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Plane {
+    pub normal: [f64; 3],
+    pub point: [f64; 3],
+}
+
+impl Plane {
+    /// The plane z = depth (perpendicular to the camera axis).
+    pub fn at_depth(depth: f64) -> Self {
+        Self { normal: [0.0, 0.0, 1.0], point: [0.0, 0.0, depth] }
+    }
+
+    fn signed(&self, p: [f32; 3]) -> f64 {
+        let n = self.normal;
+        n[0] * (f64::from(p[0]) - self.point[0]) + n[1] * (f64::from(p[1]) - self.point[1]) + n[2] * (f64::from(p[2]) - self.point[2])
+    }
+
+    /// An orthonormal basis (u, v) of the plane.
+    pub fn basis(&self) -> ([f64; 3], [f64; 3]) {
+        let n = normalize(self.normal);
+        let helper = if n[0].abs() < 0.9 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] };
+        let u = normalize(cross(helper, n));
+        let v = cross(n, u);
+        (u, v)
+    }
+
+    /// Plane coordinates of a 3D point.
+    pub fn to_2d(&self, p: [f64; 3]) -> [f64; 2] {
+        let (u, v) = self.basis();
+        let d = [p[0] - self.point[0], p[1] - self.point[1], p[2] - self.point[2]];
+        [dot(d, u), dot(d, v)]
+    }
+}
+
+pub fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+pub fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+pub fn normalize(a: [f64; 3]) -> [f64; 3] {
+    let n = dot(a, a).sqrt().max(1e-300);
+    [a[0] / n, a[1] / n, a[2] / n]
+}
+
+/// Cut points (3D) of the mesh with a plane.
+pub fn cut(cloud: &Cloud, plane: &Plane) -> Vec<[f64; 3]> {
+    let mut out = Vec::new();
+    for (p, q) in cloud.edges() {
+        let (sp, sq) = (plane.signed(p), plane.signed(q));
+        if (sp <= 0.0 && sq > 0.0) || (sp > 0.0 && sq <= 0.0) {
+            let t = sp / (sp - sq);
+            out.push([
+                f64::from(p[0]) + t * f64::from(q[0] - p[0]),
+                f64::from(p[1]) + t * f64::from(q[1] - p[1]),
+                f64::from(p[2]) + t * f64::from(q[2] - p[2]),
+            ]);
+        }
+    }
+    out
+}
+
+/// Cut points (x, y) of the mesh with many planes z = depths[k] at once (depths ascending).
+pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
+    let mut out = vec![Vec::new(); depths.len()];
+    for (p, q) in cloud.edges() {
+        let (z0, z1) = (f64::from(p[2].min(q[2])), f64::from(p[2].max(q[2])));
+        if z1 <= z0 {
+            continue;
+        }
+        let start = depths.partition_point(|&d| d < z0);
+        for (k, &d) in depths.iter().enumerate().skip(start) {
+            if d >= z1 {
+                break;
+            }
+            let t = (d - f64::from(p[2])) / f64::from(q[2] - p[2]);
+            out[k].push([f64::from(p[0]) + t * f64::from(q[0] - p[0]), f64::from(p[1]) + t * f64::from(q[1] - p[1])]);
+        }
+    }
+    out
+}
+
+/// What one section measures.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SectionStats {
+    /// Area in the plane (relative units²).
+    pub area: f64,
+    /// Share of the 72 sectors holding wall points, in [0, 1].
+    pub coverage: f64,
+    /// Centre in plane coordinates.
+    pub centre: [f64; 2],
+    /// Diameter of the least-squares (geometric) circle through the sector polygon.
+    pub circle_diameter: f64,
+    /// True when the area comes from an ellipse fitted to the visible arc.
+    pub completed: bool,
+    pub points: usize,
+}
+
+/// Mean radius per sector around `c`; `None` for empty sectors.
+fn sector_radii(pts: &[[f64; 2]], c: [f64; 2]) -> Vec<Option<f64>> {
+    let mut sum = vec![0.0; SECTORS];
+    let mut n = vec![0usize; SECTORS];
+    for p in pts {
+        let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
+        let a = dy.atan2(dx);
+        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1);
+        sum[k] += dx.hypot(dy);
+        n[k] += 1;
+    }
+    sum.iter().zip(&n).map(|(s, &k)| (k > 0).then(|| s / k as f64)).collect()
+}
+
+fn sector_angle(k: usize) -> f64 {
+    -std::f64::consts::PI + (k as f64 + 0.5) * std::f64::consts::TAU / SECTORS as f64
+}
+
+/// Fills empty sectors by linear interpolation between the nearest occupied ones (circularly).
+fn fill_sectors(r: &[Option<f64>]) -> Option<Vec<f64>> {
+    let occupied: Vec<usize> = (0..SECTORS).filter(|&k| r[k].is_some()).collect();
+    if occupied.is_empty() {
+        return None;
+    }
+    let mut out = vec![0.0; SECTORS];
+    for k in 0..SECTORS {
+        if let Some(v) = r[k] {
+            out[k] = v;
+            continue;
+        }
+        let prev = (1..SECTORS).map(|d| (k + SECTORS - d) % SECTORS).find(|&j| r[j].is_some())?;
+        let next = (1..SECTORS).map(|d| (k + d) % SECTORS).find(|&j| r[j].is_some())?;
+        let dp = (k + SECTORS - prev) % SECTORS;
+        let dn = (next + SECTORS - k) % SECTORS;
+        let t = dp as f64 / (dp + dn) as f64;
+        out[k] = r[prev]? * (1.0 - t) + r[next]? * t;
+    }
+    Some(out)
+}
+
+fn polygon(c: [f64; 2], r: &[f64]) -> Vec<[f64; 2]> {
+    r.iter().enumerate().map(|(k, &rk)| [c[0] + rk * sector_angle(k).cos(), c[1] + rk * sector_angle(k).sin()]).collect()
+}
+
+/// Shoelace area and centroid of a closed polygon.
+fn area_centroid(poly: &[[f64; 2]]) -> (f64, [f64; 2]) {
+    let (mut a, mut cx, mut cy) = (0.0, 0.0, 0.0);
+    for i in 0..poly.len() {
+        let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
+        let c = p[0] * q[1] - q[0] * p[1];
+        a += c;
+        cx += (p[0] + q[0]) * c;
+        cy += (p[1] + q[1]) * c;
+    }
+    if a.abs() < 1e-300 {
+        return (0.0, poly.first().copied().unwrap_or([0.0, 0.0]));
+    }
+    (0.5 * a.abs(), [cx / (3.0 * a), cy / (3.0 * a)])
+}
+
+/// Measures a section from its cut points in plane coordinates.
+///
+/// # Arguments
+/// * `centre_hint` - where the lumen crosses the plane (e.g. the dark region's ray).
+/// * `complete` - coverage at or above which the polygon is used as it is.
+/// * `min_coverage` - coverage at or above which an incomplete section is
+///   completed with an ellipse fitted to its visible arc; below, `None`.
+pub fn measure(pts: &[[f64; 2]], centre_hint: [f64; 2], complete: f64, min_coverage: f64) -> Option<SectionStats> {
+    if pts.len() < 8 {
+        return None;
+    }
+    let mut c = centre_hint;
+    let mut radii = sector_radii(pts, c);
+    // Recentre twice on the polygon's centroid.
+    for _ in 0..2 {
+        let filled = fill_sectors(&radii)?;
+        let (_, centroid) = area_centroid(&polygon(c, &filled));
+        if !(centroid[0].is_finite() && centroid[1].is_finite()) {
+            break;
+        }
+        c = centroid;
+        radii = sector_radii(pts, c);
+    }
+    let coverage = radii.iter().filter(|r| r.is_some()).count() as f64 / SECTORS as f64;
+    let visible: Vec<[f64; 2]> = (0..SECTORS)
+        .filter_map(|k| radii[k].map(|r| [c[0] + r * sector_angle(k).cos(), c[1] + r * sector_angle(k).sin()]))
+        .collect();
+    let circle = fit_circle_geometric(&visible)?;
+    if coverage >= complete {
+        let filled = fill_sectors(&radii)?;
+        let (area, _) = area_centroid(&polygon(c, &filled));
+        return Some(SectionStats { area, coverage, centre: c, circle_diameter: 2.0 * circle.2, completed: false, points: pts.len() });
+    }
+    if coverage < min_coverage {
+        return None;
+    }
+    let e = fit_ellipse(&visible)?;
+    Some(SectionStats {
+        area: std::f64::consts::PI * e.2 * e.3,
+        coverage,
+        centre: [e.0, e.1],
+        circle_diameter: 2.0 * circle.2,
+        completed: true,
+        points: pts.len(),
+    })
+}
+
+/// Least-squares circle: the algebraic (Kåsa) fit refined by Gauss-Newton on the
+/// geometric distances Σ (|p − c| − r)². Returns (cx, cy, r).
+pub fn fit_circle_geometric(pts: &[[f64; 2]]) -> Option<(f64, f64, f64)> {
+    let tuples: Vec<(f64, f64)> = pts.iter().map(|p| (p[0], p[1])).collect();
+    let (mut cx, mut cy, mut r) = super::fov::fit_circle(&tuples)?;
+    for _ in 0..10 {
+        // Residuals e_i = |p_i − c| − r; Jacobian rows [−(x−cx)/d, −(y−cy)/d, −1].
+        let mut jtj = nalgebra::Matrix3::<f64>::zeros();
+        let mut jte = nalgebra::Vector3::<f64>::zeros();
+        for &(x, y) in &tuples {
+            let d = (x - cx).hypot(y - cy).max(1e-12);
+            let j = nalgebra::Vector3::new(-(x - cx) / d, -(y - cy) / d, -1.0);
+            let e = d - r;
+            jtj += j * j.transpose();
+            jte += j * e;
+        }
+        let step = jtj.lu().solve(&(-jte))?;
+        cx += step[0];
+        cy += step[1];
+        r += step[2];
+        if step.norm() < 1e-10 * r.abs().max(1.0) {
+            break;
+        }
+    }
+    (r.is_finite() && r > 0.0).then_some((cx, cy, r))
+}
+
+/// Direct least-squares ellipse fit (Fitzgibbon, in Halíř and Flusser's stable
+/// form). Returns (cx, cy, semi-axis a, semi-axis b), or `None` when the points
+/// do not determine an ellipse.
+pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<(f64, f64, f64, f64)> {
+    use nalgebra::{Matrix3, Vector3};
+    if pts.len() < 6 {
+        return None;
+    }
+    // Centre and scale for conditioning.
+    let n = pts.len() as f64;
+    let (mx, my) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
+    let s = (pts.iter().map(|p| (p[0] - mx).powi(2) + (p[1] - my).powi(2)).sum::<f64>() / n).sqrt().max(1e-12);
+    let (mut s1, mut s2, mut s3) = (Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros());
+    for p in pts {
+        let (x, y) = ((p[0] - mx) / s, (p[1] - my) / s);
+        let d1 = Vector3::new(x * x, x * y, y * y);
+        let d2 = Vector3::new(x, y, 1.0);
+        s1 += d1 * d1.transpose();
+        s2 += d1 * d2.transpose();
+        s3 += d2 * d2.transpose();
+    }
+    let t = -(s3.try_inverse()? * s2.transpose());
+    let m = s1 + s2 * t;
+    // Premultiply by C1⁻¹ for the constraint 4ac − b² = 1.
+    let m = Matrix3::from_rows(&[m.row(2) / 2.0, -m.row(1), m.row(0) / 2.0]);
+    let eig = m.complex_eigenvalues();
+    let mut best: Option<Vector3<f64>> = None;
+    for lambda in eig.iter() {
+        if lambda.im.abs() > 1e-9 * lambda.re.abs().max(1.0) {
+            continue;
+        }
+        let a = m - Matrix3::identity() * lambda.re;
+        // Null vector: the largest cross product of two rows.
+        let cands = [a.row(0).transpose().cross(&a.row(1).transpose()), a.row(0).transpose().cross(&a.row(2).transpose()), a.row(1).transpose().cross(&a.row(2).transpose())];
+        let v = cands.iter().max_by(|p, q| p.norm().total_cmp(&q.norm()))?;
+        if v.norm() < 1e-300 {
+            continue;
+        }
+        if 4.0 * v[0] * v[2] - v[1] * v[1] > 0.0 {
+            best = Some(*v);
+        }
+    }
+    let a1 = best?;
+    let a2 = t * a1;
+    let (a, b, c, d, e, f) = (a1[0], a1[1], a1[2], a2[0], a2[1], a2[2]);
+    // Centre, then semi-axes from the conic at the centre.
+    let den = b * b - 4.0 * a * c;
+    if den.abs() < 1e-300 {
+        return None;
+    }
+    let x0 = (2.0 * c * d - b * e) / den;
+    let y0 = (2.0 * a * e - b * d) / den;
+    let f0 = a * x0 * x0 + b * x0 * y0 + c * y0 * y0 + d * x0 + e * y0 + f;
+    let tr = a + c;
+    let root = ((a - c).powi(2) + b * b).sqrt();
+    let (l1, l2) = ((tr + root) / 2.0, (tr - root) / 2.0);
+    if -f0 / l1 <= 0.0 || -f0 / l2 <= 0.0 {
+        return None;
+    }
+    let (ra, rb) = ((-f0 / l1).sqrt() * s, (-f0 / l2).sqrt() * s);
+    (ra.is_finite() && rb.is_finite()).then_some((x0 * s + mx, y0 * s + my, ra, rb))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ellipse_pts(cx: f64, cy: f64, a: f64, b: f64, from: f64, to: f64, n: usize) -> Vec<[f64; 2]> {
+        (0..n)
+            .map(|i| {
+                let t = from + (to - from) * i as f64 / (n - 1) as f64;
+                [cx + a * t.cos(), cy + b * t.sin()]
+            })
+            .collect()
+    }
+
+    #[test]
+    fn full_ring_measures_its_area_and_coverage() {
+        let pts = ellipse_pts(1.0, -2.0, 5.0, 3.0, 0.0, std::f64::consts::TAU, 2000);
+        let s = measure(&pts, [0.0, 0.0], 0.9, 0.5).unwrap();
+        let truth = std::f64::consts::PI * 15.0;
+        assert!((s.area - truth).abs() / truth < 0.01, "area {}", s.area);
+        assert!(s.coverage > 0.99 && !s.completed);
+        assert!((s.centre[0] - 1.0).abs() < 0.05 && (s.centre[1] + 2.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn partial_arc_is_completed_with_an_ellipse_or_excluded() {
+        // 250° of an ellipse: completed.
+        let pts = ellipse_pts(0.0, 0.0, 6.0, 4.0, 0.0, 250f64.to_radians(), 1500);
+        let s = measure(&pts, [0.5, 0.5], 0.9, 0.5).unwrap();
+        assert!(s.completed);
+        let truth = std::f64::consts::PI * 24.0;
+        assert!((s.area - truth).abs() / truth < 0.03, "area {} vs {truth}", s.area);
+        // 90°: excluded.
+        let pts = ellipse_pts(0.0, 0.0, 6.0, 4.0, 0.0, 90f64.to_radians(), 500);
+        assert!(measure(&pts, [0.0, 0.0], 0.9, 0.5).is_none());
+    }
+
+    #[test]
+    fn circle_and_ellipse_fits_recover_shapes() {
+        let pts = ellipse_pts(3.0, 4.0, 2.0, 2.0, 0.3, 4.0, 200);
+        let (cx, cy, r) = fit_circle_geometric(&pts).unwrap();
+        assert!((cx - 3.0).abs() < 1e-6 && (cy - 4.0).abs() < 1e-6 && (r - 2.0).abs() < 1e-6);
+        let pts = ellipse_pts(-1.0, 2.0, 7.0, 3.0, 0.0, std::f64::consts::TAU, 300);
+        let (x, y, a, b) = fit_ellipse(&pts).unwrap();
+        let (a, b) = (a.max(b), a.min(b));
+        assert!((x + 1.0).abs() < 1e-6 && (y - 2.0).abs() < 1e-6 && (a - 7.0).abs() < 1e-6 && (b - 3.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn planes_cut_a_tube_mesh_into_a_ring() {
+        use crate::pipeline::camera::{Camera, LensModel};
+        use crate::pipeline::depth::DepthMap;
+        // A cylinder of radius 5 along the optical axis, seen from inside.
+        let cam = Camera { model: LensModel::Pinhole, width: 120, height: 120, fx: 40.0, fy: 40.0, cx: 59.5, cy: 59.5 };
+        let z: Vec<f32> = (0..120 * 120)
+            .map(|i| {
+                let (u, v) = ((i % 120) as f64, (i / 120) as f64);
+                let (x, y) = ((u - 59.5) / 40.0, (v - 59.5) / 40.0);
+                let rr = x.hypot(y);
+                if rr < 0.05 { f32::NAN } else { (5.0 / rr) as f32 }
+            })
+            .collect();
+        let cloud = Cloud::from_depth(&DepthMap { width: 120, height: 120, z }, &cam);
+        let depths = [10.0, 15.0, 20.0];
+        let cuts = cut_at_depths(&cloud, &depths);
+        for (k, pts) in cuts.iter().enumerate() {
+            let s = measure(pts, [0.0, 0.0], 0.9, 0.5).unwrap();
+            let truth = std::f64::consts::PI * 25.0;
+            assert!((s.area - truth).abs() / truth < 0.02, "plane {}: {}", depths[k], s.area);
+            assert!((s.circle_diameter - 10.0).abs() < 0.2);
+        }
+        let p = cut(&cloud, &Plane::at_depth(20.0));
+        assert_eq!(p.len(), cuts[2].len());
+    }
+}

@@ -1,0 +1,316 @@
+//! From the 3D model and the dark region to PSA, PSD and the sections used
+//! (paper §3.3, Eq. for PSA and PSD; METHOD "Pitfalls").
+//!
+//! **Profile reading** (default). The dark region says where the lumen is: its
+//! centroid's ray gives each plane's centre and its contour's depth bounds the
+//! search. Planes perpendicular to the camera axis (constant depth, paper §3.3)
+//! cut the model into the area profile A(z), each section with its angular
+//! coverage. The stenosis is the narrowest complete section before the dark
+//! region; the reference is the widest complete (or completed) section between
+//! the camera and the stenosis. This avoids the literal reading's failure when
+//! the dark contour lies on the trachea behind a mild stenosis.
+//!
+//! **Paper reading** (`--reading paper`). A plane fitted to the 3D contour of the
+//! dark region cuts the model: that section is A_stenosis; the reference is the
+//! widest constant-depth section in front of it.
+//!
+//! PSA = (1 − A_stenosis / A_reference)·100, PSD = (1 − d_stenosis / d_reference)·100,
+//! with d from least-squares circle fits.
+
+use serde::Serialize;
+
+use super::camera::Camera;
+use super::cloud::Cloud;
+use super::grade::MyerCotton;
+use super::label::Run;
+use super::section::{self, Plane, SectionStats};
+
+/// Which reading of the measurement.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, serde::Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Reading {
+    #[default]
+    Profile,
+    Paper,
+}
+
+/// Measurement parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct MeasureParams {
+    pub reading: Reading,
+    /// Number of constant-depth planes in the profile.
+    pub planes: usize,
+    /// Coverage at or above which a section is complete.
+    pub complete_coverage: f64,
+    /// Coverage at or above which an incomplete section is completed with an ellipse.
+    pub min_coverage: f64,
+    /// A stenosis narrower than this share of the reference is no detectable lumen (grade IV).
+    pub closed_fraction: f64,
+}
+
+impl Default for MeasureParams {
+    fn default() -> Self {
+        Self { reading: Reading::Profile, planes: 160, complete_coverage: 0.9, min_coverage: 0.6, closed_fraction: 0.02 }
+    }
+}
+
+/// The dark region at the keyframe (step 1's qualifying components).
+#[derive(Clone, Debug)]
+pub struct DarkRegion {
+    pub runs: Vec<Run>,
+}
+
+/// One entry of the area profile.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct ProfileEntry {
+    pub depth: f64,
+    pub area: Option<f64>,
+    pub coverage: f64,
+    pub completed: bool,
+}
+
+/// A chosen section and why.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ChosenSection {
+    pub depth: f64,
+    pub area: f64,
+    pub coverage: f64,
+    pub diameter: f64,
+    pub completed: bool,
+    pub rule: String,
+}
+
+/// The measurement.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Measurement {
+    pub reading: Reading,
+    pub psa: f64,
+    pub psd: f64,
+    pub myer_cotton: MyerCotton,
+    pub stenosis: ChosenSection,
+    pub reference: ChosenSection,
+    pub stenosis_plane: Plane,
+    pub area_profile: Vec<ProfileEntry>,
+}
+
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MeasureError {
+    #[error("no dark region (lumen) at the keyframe")]
+    NoDarkRegion,
+    #[error("the dark region has no depth around it")]
+    NoDepthAroundDarkRegion,
+    #[error("no complete cross-section before the dark region: the airway ring is not in view")]
+    NoCompleteSection,
+    #[error("no reference section between the camera and the stenosis")]
+    NoReference,
+    #[error("the plane fitted to the dark region's contour does not cut the model into a section")]
+    PaperPlane,
+}
+
+fn percentile(v: &mut [f64], q: f64) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let k = ((v.len() - 1) as f64 * q).round() as usize;
+    let (_, x, _) = v.select_nth_unstable_by(k, f64::total_cmp);
+    Some(*x)
+}
+
+/// Depths of model points next to the dark region's contour (ring of 1–3 px outside it).
+fn contour_points(cloud: &Cloud, dark: &DarkRegion) -> Vec<[f64; 3]> {
+    let (w, h) = (cloud.width, cloud.height);
+    let mut inside = vec![false; w * h];
+    for r in &dark.runs {
+        for x in r.x0..r.x1 {
+            if let Some(v) = inside.get_mut(r.y as usize * w + x as usize) {
+                *v = true;
+            }
+        }
+    }
+    let mut out = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if inside[y * w + x] {
+                continue;
+            }
+            let near = (1..=3i64).any(|d| {
+                [(d, 0), (-d, 0), (0, d), (0, -d)].iter().any(|&(dx, dy)| {
+                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                    nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h && inside[ny as usize * w + nx as usize]
+                })
+            });
+            if near && let Some(p) = cloud.point(x, y) {
+                out.push([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
+            }
+        }
+    }
+    out
+}
+
+/// The dark region's centroid pixel and its ray.
+fn dark_ray(dark: &DarkRegion, camera: &Camera) -> Option<[f64; 3]> {
+    let (mut sx, mut sy, mut n) = (0.0, 0.0, 0.0);
+    for r in &dark.runs {
+        let len = f64::from(r.x1 - r.x0);
+        sx += (f64::from(r.x0) + f64::from(r.x1 - 1)) * 0.5 * len;
+        sy += f64::from(r.y) * len;
+        n += len;
+    }
+    if n == 0.0 {
+        return None;
+    }
+    camera.unproject([sx / n, sy / n])
+}
+
+fn chosen(depth: f64, s: &SectionStats, rule: &str) -> ChosenSection {
+    ChosenSection { depth, area: s.area, coverage: s.coverage, diameter: s.circle_diameter, completed: s.completed, rule: rule.to_string() }
+}
+
+/// The constant-depth area profile from `z0` to `z1`.
+fn profile(cloud: &Cloud, ray: [f64; 3], z0: f64, z1: f64, p: &MeasureParams) -> Vec<(f64, Option<SectionStats>)> {
+    let n = p.planes.max(2);
+    let depths: Vec<f64> = (0..n).map(|k| z0 + (z1 - z0) * k as f64 / (n - 1) as f64).collect();
+    let cuts = section::cut_at_depths(cloud, &depths);
+    depths
+        .iter()
+        .zip(&cuts)
+        .map(|(&z, pts)| {
+            let hint = [ray[0] / ray[2] * z, ray[1] / ray[2] * z];
+            (z, section::measure(pts, hint, p.complete_coverage, p.min_coverage))
+        })
+        .collect()
+}
+
+fn finish(
+    reading: Reading,
+    sten: ChosenSection,
+    reference: ChosenSection,
+    plane: Plane,
+    prof: &[(f64, Option<SectionStats>)],
+    p: &MeasureParams,
+) -> Measurement {
+    let ratio = (sten.area / reference.area).clamp(0.0, f64::INFINITY);
+    let lumen = ratio > p.closed_fraction;
+    let (psa, psd) = if lumen {
+        ((1.0 - ratio) * 100.0, (1.0 - sten.diameter / reference.diameter) * 100.0)
+    } else {
+        (100.0, 100.0)
+    };
+    Measurement {
+        reading,
+        psa,
+        psd,
+        myer_cotton: MyerCotton::from_psa(psa, lumen),
+        stenosis: sten,
+        reference,
+        stenosis_plane: plane,
+        area_profile: prof
+            .iter()
+            .map(|(z, s)| ProfileEntry {
+                depth: *z,
+                area: s.map(|s| s.area),
+                coverage: s.map_or(0.0, |s| s.coverage),
+                completed: s.is_some_and(|s| s.completed),
+            })
+            .collect(),
+    }
+}
+
+/// Measures the stenosis on the 3D model.
+///
+/// # Errors
+/// [`MeasureError`] saying why the keyframe is not measurable.
+pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasureParams) -> Result<Measurement, MeasureError> {
+    let ray = dark_ray(dark, camera).ok_or(MeasureError::NoDarkRegion)?;
+    let contour = contour_points(cloud, dark);
+    let mut cz: Vec<f64> = contour.iter().map(|q| q[2]).collect();
+    let z_dark = percentile(&mut cz, 0.5).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
+    let mut all: Vec<f64> = cloud.points.iter().filter(|q| q[2].is_finite()).map(|q| f64::from(q[2])).collect();
+    let z_near = percentile(&mut all, 0.01).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
+    let z_far = z_dark * 1.05;
+    if z_far <= z_near {
+        return Err(MeasureError::NoCompleteSection);
+    }
+    let prof = profile(cloud, ray, z_near, z_far, p);
+    match p.reading {
+        Reading::Profile => {
+            let (ks, zs, ss) = prof
+                .iter()
+                .enumerate()
+                .filter_map(|(k, (z, s))| s.filter(|s| !s.completed).map(|s| (k, *z, s)))
+                .min_by(|a, b| a.2.area.total_cmp(&b.2.area))
+                .ok_or(MeasureError::NoCompleteSection)?;
+            let sten = chosen(zs, &ss, "narrowest complete section (coverage ≥ threshold) between the camera and the dark region's contour");
+            let reference = prof[..=ks]
+                .iter()
+                .filter_map(|(z, s)| s.map(|s| (*z, s)))
+                .max_by(|a, b| a.1.area.total_cmp(&b.1.area))
+                .map(|(z, s)| {
+                    chosen(z, &s, if s.completed { "widest section in front of the stenosis, completed with an ellipse fitted to its visible arc" } else { "widest complete section between the camera and the stenosis" })
+                })
+                .ok_or(MeasureError::NoReference)?;
+            Ok(finish(Reading::Profile, sten, reference, Plane::at_depth(zs), &prof, p))
+        }
+        Reading::Paper => {
+            let plane = fit_plane(&contour).ok_or(MeasureError::PaperPlane)?;
+            let pts3 = section::cut(cloud, &plane);
+            let pts: Vec<[f64; 2]> = pts3.iter().map(|&q| plane.to_2d(q)).collect();
+            let along = section::dot(ray, plane.normal).abs().max(1e-9);
+            let t = section::dot(plane.point, plane.normal) / (along * section::dot(ray, plane.normal).signum());
+            let hint = plane.to_2d([ray[0] * t, ray[1] * t, ray[2] * t]);
+            let ss = section::measure(&pts, hint, p.complete_coverage, p.min_coverage).ok_or(MeasureError::PaperPlane)?;
+            let zs = plane.point[2];
+            let sten = chosen(zs, &ss, "plane fitted to the 3D contour of the dark region (paper §3.3)");
+            let reference = prof
+                .iter()
+                .filter(|(z, _)| *z < zs)
+                .filter_map(|(z, s)| s.map(|s| (*z, s)))
+                .max_by(|a, b| a.1.area.total_cmp(&b.1.area))
+                .map(|(z, s)| chosen(z, &s, "widest constant-depth section in front of the contour plane (paper §3.3)"))
+                .ok_or(MeasureError::NoReference)?;
+            Ok(finish(Reading::Paper, sten, reference, plane, &prof, p))
+        }
+    }
+}
+
+/// Least-squares plane through points: centroid and the covariance's smallest eigenvector.
+pub fn fit_plane(pts: &[[f64; 3]]) -> Option<Plane> {
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let c = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).sum::<f64>() / n);
+    let mut cov = nalgebra::Matrix3::<f64>::zeros();
+    for p in pts {
+        let d = nalgebra::Vector3::new(p[0] - c[0], p[1] - c[1], p[2] - c[2]);
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let (k, _) = eig.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1))?;
+    let v = eig.eigenvectors.column(k);
+    let mut normal = [v[0], v[1], v[2]];
+    if normal[2] < 0.0 {
+        normal = [-normal[0], -normal[1], -normal[2]];
+    }
+    Some(Plane { normal, point: c })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn plane_fit_recovers_a_tilted_plane() {
+        let pts: Vec<[f64; 3]> = (0..50)
+            .map(|i| {
+                let a = i as f64 * 0.4;
+                let (x, y) = (3.0 * a.cos(), 3.0 * a.sin());
+                [x, y, 20.0 + 0.5 * x]
+            })
+            .collect();
+        let p = fit_plane(&pts).unwrap();
+        let expect = section::normalize([-0.5, 0.0, 1.0]);
+        assert!(section::dot(p.normal, expect) > 0.9999, "{:?}", p.normal);
+        assert!((p.point[2] - 20.0).abs() < 0.1);
+    }
+}

@@ -1,0 +1,148 @@
+//! Step 2 accuracy on phantoms with known ground truth: PSA within 5 points on
+//! every case at the auto keyframe and at a manual one, and the depth's relative
+//! error between 5 and 40 mm.
+
+mod common;
+
+use std::sync::atomic::AtomicBool;
+
+use stenoscope::io::{self, calib, npy};
+use stenoscope::pipeline::depth::{DepthEstimator, DepthMap, Photometric};
+use stenoscope::pipeline::fov::{FovMask, FovSpec};
+use stenoscope::pipeline::segment::SegmentParams;
+use stenoscope::pipeline::stenosis::MeasureParams;
+use stenoscope::workflow::step1::{self, Step1Options, Step1Params};
+use stenoscope::workflow::step2;
+
+struct Case {
+    name: &'static str,
+    psa_gt: f64,
+    auto: Option<f64>,
+    manual: Option<f64>,
+    exact_depth: Option<f64>,
+}
+
+/// A depth "estimator" that returns the phantom's rendered depth (to isolate the geometry).
+struct Exact(DepthMap);
+impl DepthEstimator for Exact {
+    fn name(&self) -> String {
+        "exact".into()
+    }
+    fn estimate(
+        &mut self,
+        _: &stenoscope::pipeline::frame::RgbFrame,
+        _: &stenoscope::pipeline::camera::Camera,
+        _: &FovMask,
+    ) -> Result<DepthMap, stenoscope::pipeline::depth::DepthError> {
+        Ok(self.0.clone())
+    }
+}
+
+fn run_cases() -> Vec<Case> {
+    let mut out = Vec::new();
+    for (name, params) in common::cases() {
+        let dir = common::phantom(name, &params);
+        let gt = common::gt(&dir);
+        let cal = calib::load(&dir.join("calib.json")).unwrap();
+        let fov_spec = cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx, cy, r });
+        let mut src = io::open(&dir.join("video.mp4")).unwrap();
+        let opts = Step1Options { fov: fov_spec, ..Step1Options::default() };
+        let s1 = step1::run(src.as_mut(), &Step1Params::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
+        let (a, _) = common::interval(&gt);
+        let mp = MeasureParams::default();
+        let seg = SegmentParams::default();
+        let mut photo = Photometric::new(cal.light);
+        let mut at = |k: usize, est: &mut dyn DepthEstimator| {
+            step2::analyze_frame(src.as_mut(), k, &cal.camera, &s1.fov, &seg, est, &mp).unwrap().measurement.ok().map(|m| m.psa)
+        };
+        let auto = s1.keyframe.and_then(|k| at(k, &mut photo));
+        let manual = at(a, &mut photo);
+        let (w, h, z) = npy::read_f32(&dir.join(format!("depth/{a:06}.npy"))).unwrap();
+        let z = z.into_iter().map(|v| if v.is_finite() { v } else { f32::NAN }).collect();
+        let exact_depth = at(a, &mut Exact(DepthMap { width: w, height: h, z }));
+        out.push(Case { name, psa_gt: gt["psa"].as_f64().unwrap(), auto, manual, exact_depth });
+    }
+    out
+}
+
+#[test]
+fn psa_within_five_points_on_every_phantom() {
+    let cases = run_cases();
+    let mut report = String::new();
+    let (mut sum_auto, mut sum_manual, mut n) = (0.0, 0.0, 0.0);
+    for c in &cases {
+        report += &format!(
+            "{:<10} GT {:6.2}  auto {:>7}  manual {:>7}  exact-depth {:>7}\n",
+            c.name,
+            c.psa_gt,
+            c.auto.map_or("-".into(), |v| format!("{v:.2}")),
+            c.manual.map_or("-".into(), |v| format!("{v:.2}")),
+            c.exact_depth.map_or("-".into(), |v| format!("{v:.2}")),
+        );
+        if let (Some(a), Some(m)) = (c.auto, c.manual) {
+            sum_auto += (a - c.psa_gt).abs();
+            sum_manual += (m - c.psa_gt).abs();
+            n += 1.0;
+        }
+    }
+    report += &format!("MAE auto {:.2}, manual {:.2}\n", sum_auto / n, sum_manual / n);
+    eprintln!("{report}");
+    for c in &cases {
+        for (what, v) in [("auto", c.auto), ("manual", c.manual)] {
+            let v = v.unwrap_or_else(|| panic!("{}: {what} keyframe not measurable\n{report}", c.name));
+            assert!((v - c.psa_gt).abs() <= 5.0, "{}: {what} PSA {v:.2} vs GT {:.2}\n{report}", c.name, c.psa_gt);
+        }
+    }
+}
+
+/// Median relative error of a depth map against the truth between 5 and 40 mm,
+/// after aligning the scale by the median ratio; also per 5 mm bin.
+fn relative_error(est: &DepthMap, truth: &[f32]) -> (f64, Vec<(f64, f64, usize)>) {
+    let pairs: Vec<(f64, f64)> = est
+        .z
+        .iter()
+        .zip(truth)
+        .filter(|(e, t)| e.is_finite() && t.is_finite() && (5.0..=40.0).contains(&f64::from(**t)))
+        .map(|(e, t)| (f64::from(*e), f64::from(*t)))
+        .collect();
+    let mut ratios: Vec<f64> = pairs.iter().map(|(e, t)| t / e).collect();
+    ratios.sort_by(f64::total_cmp);
+    let s = ratios[ratios.len() / 2];
+    let mut errs: Vec<f64> = pairs.iter().map(|(e, t)| (e * s - t).abs() / t).collect();
+    let mut bins = Vec::new();
+    for b in 0..7 {
+        let (lo, hi) = (5.0 + 5.0 * b as f64, 10.0 + 5.0 * b as f64);
+        let mut v: Vec<f64> = pairs.iter().filter(|(_, t)| *t >= lo && *t < hi).map(|(e, t)| (e * s - t).abs() / t).collect();
+        v.sort_by(f64::total_cmp);
+        if !v.is_empty() {
+            bins.push((lo, v[v.len() / 2], v.len()));
+        }
+    }
+    errs.sort_by(f64::total_cmp);
+    (errs[errs.len() / 2], bins)
+}
+
+#[test]
+fn photometric_depth_relative_error_between_5_and_40_mm() {
+    let mut worst: f64 = 0.0;
+    let mut lines = String::new();
+    for (name, params) in common::cases() {
+        let dir = common::phantom(name, &params);
+        let gt = common::gt(&dir);
+        let cal = calib::load(&dir.join("calib.json")).unwrap();
+        let mut src = io::open(&dir.join("video.mp4")).unwrap();
+        let fov = step1::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
+        for f in gt["depth_frames"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize) {
+            let (_, _, truth) = npy::read_f32(&dir.join(format!("depth/{f:06}.npy"))).unwrap();
+            let frame = src.frame(f).unwrap();
+            let est = Photometric::new(cal.light).estimate(&frame, &cal.camera, &fov).unwrap();
+            let naive = Photometric::closed_form(cal.light).estimate(&frame, &cal.camera, &fov).unwrap();
+            let (e, bins) = relative_error(&est, &truth);
+            let (en, _) = relative_error(&naive, &truth);
+            worst = worst.max(e);
+            lines += &format!("{name} frame {f}: median rel. error {e:.3} (closed form {en:.3}); by depth {bins:.3?}\n");
+        }
+    }
+    eprintln!("{lines}");
+    assert!(worst < 0.15, "worst median relative depth error {worst:.3}\n{lines}");
+}

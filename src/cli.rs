@@ -9,7 +9,12 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use serde_json::json;
 
-use stenoscope::io::Decoder;
+use stenoscope::io::onnx_depth::OnnxDepth;
+use stenoscope::io::{Decoder, SourceInfo};
+use stenoscope::pipeline::depth::{DepthEstimator, Photometric};
+use stenoscope::pipeline::stenosis::{MeasureParams, Reading};
+use stenoscope::workflow::step1::Step1Result;
+use stenoscope::workflow::step2;
 use stenoscope::io::calib::{self, Calibration};
 use stenoscope::pipeline::fov::FovSpec;
 use stenoscope::pipeline::segment::SegmentParams;
@@ -29,6 +34,40 @@ enum Command {
     Keyframe(KeyframeArgs),
     /// Render a phantom procedure with ground truth.
     Synth(SynthArgs),
+    /// Measure the stenosis at the keyframe: PSA, PSD, Myer-Cotton grade (paper step 2).
+    Analyze(AnalyzeArgs),
+}
+
+#[derive(Args)]
+struct AnalyzeArgs {
+    /// An MP4 (H.264), a folder of PNG/JPEG frames, or any video ffmpeg reads.
+    input: PathBuf,
+    #[command(flatten)]
+    step1: Step1Args,
+    /// Measure this frame instead of the automatic keyframe.
+    #[arg(long)]
+    keyframe: Option<usize>,
+    /// Depth: photometric (training-free, default) or an ONNX model file.
+    #[arg(long, default_value = "photometric")]
+    depth: String,
+    /// profile (robust, default) or paper (plane through the dark region's contour).
+    #[arg(long, value_enum, default_value = "profile")]
+    reading: ReadingArg,
+    /// Half-width of the repeatability band around the keyframe, frames (0: none).
+    #[arg(long, default_value_t = 10)]
+    band: usize,
+    /// Also write the JSON to this file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write the keyframe's 3D model as a PLY mesh coloured by the image.
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ReadingArg {
+    Profile,
+    Paper,
 }
 
 #[derive(Args)]
@@ -195,17 +234,9 @@ fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<(
     Ok(())
 }
 
-fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
-    let params = args.step1.params()?;
-    let mut source = stenoscope::io::open_with(&args.input, args.step1.decoder.into())?;
-    let info = source.info().clone();
-    let (_calibration, fov) = args.step1.calibration(info.width, info.height)?;
-    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: !args.per_frame, threads: args.step1.threads, fov };
-    let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
-    let cancel = AtomicBool::new(false);
-    let result = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
-    bar.finish_and_clear();
-    let mut out = json!({
+/// The fields the `keyframe` and `analyze` commands share.
+fn step1_json(params: &Step1Params, info: &SourceInfo, opts: &Step1Options, calib: Option<&PathBuf>, result: &Step1Result) -> serde_json::Value {
+    json!({
         "version": env!("CARGO_PKG_VERSION"),
         "params": {
             "threshold": params.segment.threshold,
@@ -219,12 +250,146 @@ fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
         "width": info.width,
         "height": info.height,
         "decoder": info.backend,
-        "calibration": args.step1.calib,
+        "calibration": calib,
         "tracking_start": opts.start,
         "fov": result.fov.report(),
         "keyframe": result.keyframe,
-        "elapsed_ms": result.elapsed_ms,
+    })
+}
+
+/// The calibration for `analyze`: `--calib`, else `calib.json` beside the input.
+fn analyze_calibration(args: &AnalyzeArgs) -> anyhow::Result<PathBuf> {
+    if let Some(c) = &args.step1.calib {
+        return Ok(c.clone());
+    }
+    let dir = if args.input.is_dir() { args.input.clone() } else { args.input.parent().map(Path::to_path_buf).unwrap_or_default() };
+    let beside = dir.join("calib.json");
+    if beside.is_file() {
+        return Ok(beside);
+    }
+    anyhow::bail!("{}: no calibration: pass --calib FILE (calib.json or vicalib XML)", args.input.display())
+}
+
+fn depth_estimator(spec: &str, cal: &Calibration) -> anyhow::Result<Box<dyn DepthEstimator>> {
+    if spec == "photometric" {
+        return Ok(Box::new(Photometric::new(cal.light)));
+    }
+    let path = Path::new(spec);
+    if path.extension().and_then(|e| e.to_str()) != Some("onnx") {
+        anyhow::bail!("--depth must be 'photometric' or a path to an .onnx model, got '{spec}'");
+    }
+    Ok(Box::new(OnnxDepth::load(path)?))
+}
+
+fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
+    let params = args.step1.params()?;
+    let mut step1_args = args.step1.clone();
+    step1_args.calib = Some(analyze_calibration(args)?);
+    let mut source = stenoscope::io::open_with(&args.input, args.step1.decoder.into())?;
+    let info = source.info().clone();
+    let (cal, fov) = step1_args.calibration(info.width, info.height)?;
+    let cal = cal.context("calibration missing")?;
+    let mut depth = depth_estimator(&args.depth, &cal)?;
+    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: true, threads: args.step1.threads, fov };
+    let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
+    let cancel = AtomicBool::new(false);
+    let t1 = std::time::Instant::now();
+    let s1 = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
+    bar.finish_and_clear();
+    let step1_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let (keyframe, keyframe_source) = match args.keyframe {
+        Some(k) if k >= info.frames => {
+            anyhow::bail!("{}: --keyframe {k} is out of range (the video has {} frames, indexed from 0)", info.path.display(), info.frames)
+        }
+        Some(k) => (Some(k), "manual"),
+        None => (s1.keyframe, "auto"),
+    };
+    let mut out = step1_json(&params, &info, &opts, step1_args.calib.as_ref(), &s1);
+    out["auto_keyframe"] = json!(s1.keyframe);
+    out["keyframe"] = json!(keyframe);
+    out["keyframe_source"] = json!(keyframe_source);
+    out["depth_model"] = json!(depth.name());
+    out["units"] = json!("relative");
+    let mp = MeasureParams {
+        reading: match args.reading {
+            ReadingArg::Profile => Reading::Profile,
+            ReadingArg::Paper => Reading::Paper,
+        },
+        ..MeasureParams::default()
+    };
+    out["reading"] = json!(mp.reading);
+    let Some(k) = keyframe else {
+        out["measurable"] = json!(false);
+        out["reason"] = json!("no keyframe: the track never ended; pass --keyframe N to measure a frame of your choice");
+        out["timings_ms"] = json!({"step1": step1_ms});
+        return write_json(&out, args.json.as_deref());
+    };
+    // Reopen for random access (the step-1 pass may have streamed through ffmpeg).
+    let mut frames = stenoscope::io::open(&args.input)?;
+    let camera = cal.camera;
+    // Camera and frames may have been rescaled: intrinsics follow the video size.
+    let fa = step2::analyze_frame(frames.as_mut(), k, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp)?;
+    if let Some(mesh) = &args.mesh {
+        stenoscope::io::ply::write(mesh, &fa.cloud, &fa.frame)?;
+        out["mesh"] = json!(mesh);
+    }
+    let t2 = std::time::Instant::now();
+    let band = if args.band > 0 && fa.measurement.is_ok() {
+        let bar = progress_bar((2 * args.band + 1) as u64, "band");
+        let b = step2::band(frames.as_mut(), k, args.band, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp, &|d, _| bar.set_position(d as u64))?;
+        bar.finish_and_clear();
+        b
+    } else {
+        None
+    };
+    let band_ms = t2.elapsed().as_secs_f64() * 1e3;
+    out["timings_ms"] = json!({
+        "step1": step1_ms,
+        "step2": fa.timings.total(),
+        "step2_stages": fa.timings,
+        "band": band_ms,
     });
+    match &fa.measurement {
+        Ok(m) => {
+            out["measurable"] = json!(true);
+            out["psa"] = json!(m.psa);
+            out["psd"] = json!(m.psd);
+            out["band"] = json!(band.as_ref().map(|b| json!({"psa": b.psa, "psd": b.psd, "frames": b.frames, "measured": b.measured})));
+            out["myer_cotton"] = json!(m.myer_cotton.label());
+            out["stenosis_area"] = json!(m.stenosis.area);
+            out["reference_area"] = json!(m.reference.area);
+            out["stenosis_depth"] = json!(m.stenosis.depth);
+            out["reference_depth"] = json!(m.reference.depth);
+            out["sections"] = json!({
+                "stenosis": m.stenosis,
+                "reference": m.reference,
+                "complete_coverage": mp.complete_coverage,
+                "incomplete": format!("sections with coverage in [{}, {}) are completed with an ellipse fitted to the visible arc (direct least squares); below {} they are excluded", mp.min_coverage, mp.complete_coverage, mp.min_coverage),
+                "diameter_fit": "geometric least-squares circle (Kåsa fit refined by Gauss-Newton) through the section's sector polygon",
+            });
+            out["stenosis_plane"] = json!(m.stenosis_plane);
+            out["area_profile"] = json!(m.area_profile.iter().map(|e| json!([e.depth, e.area, e.coverage])).collect::<Vec<_>>());
+        }
+        Err(e) => {
+            out["measurable"] = json!(false);
+            out["reason"] = json!(e.to_string());
+        }
+    }
+    write_json(&out, args.json.as_deref())
+}
+
+fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
+    let params = args.step1.params()?;
+    let mut source = stenoscope::io::open_with(&args.input, args.step1.decoder.into())?;
+    let info = source.info().clone();
+    let (_calibration, fov) = args.step1.calibration(info.width, info.height)?;
+    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: !args.per_frame, threads: args.step1.threads, fov };
+    let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
+    let cancel = AtomicBool::new(false);
+    let result = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
+    bar.finish_and_clear();
+    let mut out = step1_json(&params, &info, &opts, args.step1.calib.as_ref(), &result);
+    out["elapsed_ms"] = json!(result.elapsed_ms);
     if args.per_frame {
         out["per_frame"] = serde_json::to_value(&result.per_frame)?;
     }
@@ -281,6 +446,7 @@ pub fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Keyframe(a) => keyframe(a),
         Command::Synth(a) => synth(a),
+        Command::Analyze(a) => analyze(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -3,7 +3,8 @@
 //!
 //! A plane cuts every mesh edge whose ends lie on opposite sides; the cut points
 //! (interpolated linearly) trace the airway wall in the plane. Around a centre,
-//! the cut points fall into 5° sectors: the share of occupied sectors is the
+//! the cut points fall into sectors (5°, or wider for small rings with few
+//! points): the share of occupied sectors is the
 //! section's angular coverage, and the mean radius per sector gives a polygon
 //! whose area is the section's area.
 
@@ -11,8 +12,14 @@ use serde::Serialize;
 
 use super::cloud::Cloud;
 
-/// Sectors around a section's centre.
+/// Sectors around a section's centre: 5° each for well-sampled rings, fewer (down
+/// to 12) for small rings with few cut points, about three points per sector.
 pub const SECTORS: usize = 72;
+const MIN_SECTORS: usize = 12;
+
+fn sectors_for(points: usize) -> usize {
+    (points / 3).clamp(MIN_SECTORS, SECTORS)
+}
 
 /// A plane n·x = n·p.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -104,7 +111,7 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
 pub struct SectionStats {
     /// Area in the plane (relative units²).
     pub area: f64,
-    /// Share of the 72 sectors holding wall points, in [0, 1].
+    /// Share of the sectors holding wall points, in [0, 1].
     pub coverage: f64,
     /// Centre in plane coordinates.
     pub centre: [f64; 2],
@@ -116,39 +123,39 @@ pub struct SectionStats {
 }
 
 /// Mean radius per sector around `c`; `None` for empty sectors.
-fn sector_radii(pts: &[[f64; 2]], c: [f64; 2]) -> Vec<Option<f64>> {
-    let mut sum = vec![0.0; SECTORS];
-    let mut n = vec![0usize; SECTORS];
+fn sector_radii(pts: &[[f64; 2]], c: [f64; 2], sectors: usize) -> Vec<Option<f64>> {
+    let mut sum = vec![0.0; sectors];
+    let mut n = vec![0usize; sectors];
     for p in pts {
         let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
         let a = dy.atan2(dx);
-        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1);
+        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * sectors as f64) as usize).min(sectors - 1);
         sum[k] += dx.hypot(dy);
         n[k] += 1;
     }
     sum.iter().zip(&n).map(|(s, &k)| (k > 0).then(|| s / k as f64)).collect()
 }
 
-fn sector_angle(k: usize) -> f64 {
-    -std::f64::consts::PI + (k as f64 + 0.5) * std::f64::consts::TAU / SECTORS as f64
+fn sector_angle(k: usize, sectors: usize) -> f64 {
+    -std::f64::consts::PI + (k as f64 + 0.5) * std::f64::consts::TAU / sectors as f64
 }
 
 /// Fills empty sectors by linear interpolation between the nearest occupied ones (circularly).
 fn fill_sectors(r: &[Option<f64>]) -> Option<Vec<f64>> {
-    let occupied: Vec<usize> = (0..SECTORS).filter(|&k| r[k].is_some()).collect();
-    if occupied.is_empty() {
+    let n = r.len();
+    if r.iter().all(Option::is_none) {
         return None;
     }
-    let mut out = vec![0.0; SECTORS];
-    for k in 0..SECTORS {
+    let mut out = vec![0.0; n];
+    for k in 0..n {
         if let Some(v) = r[k] {
             out[k] = v;
             continue;
         }
-        let prev = (1..SECTORS).map(|d| (k + SECTORS - d) % SECTORS).find(|&j| r[j].is_some())?;
-        let next = (1..SECTORS).map(|d| (k + d) % SECTORS).find(|&j| r[j].is_some())?;
-        let dp = (k + SECTORS - prev) % SECTORS;
-        let dn = (next + SECTORS - k) % SECTORS;
+        let prev = (1..n).map(|d| (k + n - d) % n).find(|&j| r[j].is_some())?;
+        let next = (1..n).map(|d| (k + d) % n).find(|&j| r[j].is_some())?;
+        let dp = (k + n - prev) % n;
+        let dn = (next + n - k) % n;
         let t = dp as f64 / (dp + dn) as f64;
         out[k] = r[prev]? * (1.0 - t) + r[next]? * t;
     }
@@ -156,7 +163,8 @@ fn fill_sectors(r: &[Option<f64>]) -> Option<Vec<f64>> {
 }
 
 fn polygon(c: [f64; 2], r: &[f64]) -> Vec<[f64; 2]> {
-    r.iter().enumerate().map(|(k, &rk)| [c[0] + rk * sector_angle(k).cos(), c[1] + rk * sector_angle(k).sin()]).collect()
+    let n = r.len();
+    r.iter().enumerate().map(|(k, &rk)| [c[0] + rk * sector_angle(k, n).cos(), c[1] + rk * sector_angle(k, n).sin()]).collect()
 }
 
 /// Shoelace area and centroid of a closed polygon.
@@ -186,8 +194,9 @@ pub fn measure(pts: &[[f64; 2]], centre_hint: [f64; 2], complete: f64, min_cover
     if pts.len() < 8 {
         return None;
     }
+    let sectors = sectors_for(pts.len());
     let mut c = centre_hint;
-    let mut radii = sector_radii(pts, c);
+    let mut radii = sector_radii(pts, c, sectors);
     // Recentre twice on the polygon's centroid.
     for _ in 0..2 {
         let filled = fill_sectors(&radii)?;
@@ -196,11 +205,11 @@ pub fn measure(pts: &[[f64; 2]], centre_hint: [f64; 2], complete: f64, min_cover
             break;
         }
         c = centroid;
-        radii = sector_radii(pts, c);
+        radii = sector_radii(pts, c, sectors);
     }
-    let coverage = radii.iter().filter(|r| r.is_some()).count() as f64 / SECTORS as f64;
-    let visible: Vec<[f64; 2]> = (0..SECTORS)
-        .filter_map(|k| radii[k].map(|r| [c[0] + r * sector_angle(k).cos(), c[1] + r * sector_angle(k).sin()]))
+    let coverage = radii.iter().filter(|r| r.is_some()).count() as f64 / sectors as f64;
+    let visible: Vec<[f64; 2]> = (0..sectors)
+        .filter_map(|k| radii[k].map(|r| [c[0] + r * sector_angle(k, sectors).cos(), c[1] + r * sector_angle(k, sectors).sin()]))
         .collect();
     let circle = fit_circle_geometric(&visible)?;
     if coverage >= complete {

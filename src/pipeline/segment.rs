@@ -36,6 +36,9 @@ pub struct Segmentation {
     pub detections: Vec<BoxXywh>,
     /// Runs of the qualifying components, for drawing the lumen mask.
     pub lumen_runs: Vec<Run>,
+    /// Runs of the component that holds the darkest pixel, qualifying or not
+    /// (step 2 looks there when a narrow lumen is below the area rule).
+    pub darkest_runs: Vec<Run>,
     /// Gray minimum and maximum inside the FOV, before the stretch.
     pub gray_range: (u8, u8),
 }
@@ -143,14 +146,22 @@ pub fn lumen_gray(gray: &GrayPlane, fov: &FovMask, params: &SegmentParams) -> Re
     let min_area = qualifying_area(fov.area_px(), params.min_area_fraction);
     let mut detections = Vec::new();
     let mut lumen_runs = Vec::new();
+    let mut darkest_runs = Vec::new();
     for c in &components {
+        let holds = c.runs.iter().filter_map(|&i| runs.get(i)).any(|r| {
+            i64::from(r.y) == darkest_px.1 && i64::from(r.x0) <= darkest_px.0 && darkest_px.0 < i64::from(r.x1)
+        });
+        if holds {
+            darkest_runs.extend(c.runs.iter().filter_map(|&i| runs.get(i).copied()));
+        }
         if c.area as f64 > min_area && c.bbox.holds_point(darkest_px.0, darkest_px.1) {
             detections.push(c.bbox);
             lumen_runs.extend(c.runs.iter().filter_map(|&i| runs.get(i).copied()));
         }
     }
     lumen_runs.sort_unstable_by_key(|r| (r.y, r.x0));
-    Ok(Segmentation { darkest, detections, lumen_runs, gray_range: (lo, hi) })
+    darkest_runs.sort_unstable_by_key(|r| (r.y, r.x0));
+    Ok(Segmentation { darkest, detections, lumen_runs, darkest_runs, gray_range: (lo, hi) })
 }
 
 /// Segments the lumen of an RGB frame; see [`lumen_gray`].

@@ -107,6 +107,10 @@ pub enum MeasureError {
     PaperPlane,
 }
 
+/// Beyond the dark region's contour, a section must be this much narrower than the
+/// narrowest one before it to be taken as the stenosis.
+const FAR_DIP: f64 = 0.75;
+
 fn percentile(v: &mut [f64], q: f64) -> Option<f64> {
     if v.is_empty() {
         return None;
@@ -227,28 +231,58 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
     let z_dark = percentile(&mut cz, 0.5).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
     let mut all: Vec<f64> = cloud.points.iter().filter(|q| q[2].is_finite()).map(|q| f64::from(q[2])).collect();
     let z_near = percentile(&mut all, 0.01).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
-    let z_far = z_dark * 1.05;
+    // The throat of a long or severe stenosis is itself dark: search up to the
+    // depths inside the dark region too, not only to its contour.
+    let mut inner: Vec<f64> = dark
+        .runs
+        .iter()
+        .flat_map(|r| (r.x0..r.x1).map(move |x| (x as usize, r.y as usize)))
+        .filter_map(|(x, y)| cloud.point(x, y).map(|q| f64::from(q[2])))
+        .collect();
+    let z_far = percentile(&mut inner, 0.95).map_or(z_dark, |z| z.max(z_dark)) * 1.05;
     if z_far <= z_near {
         return Err(MeasureError::NoCompleteSection);
     }
     let prof = profile(cloud, ray, z_near, z_far, p);
     match p.reading {
         Reading::Profile => {
-            let (ks, zs, ss) = prof
-                .iter()
-                .enumerate()
-                .filter_map(|(k, (z, s))| s.filter(|s| !s.completed).map(|s| (k, *z, s)))
-                .min_by(|a, b| a.2.area.total_cmp(&b.2.area))
-                .ok_or(MeasureError::NoCompleteSection)?;
-            let sten = chosen(zs, &ss, "narrowest complete section (coverage ≥ threshold) between the camera and the dark region's contour");
-            let reference = prof[..=ks]
-                .iter()
-                .filter_map(|(z, s)| s.map(|s| (*z, s)))
-                .max_by(|a, b| a.1.area.total_cmp(&b.1.area))
-                .map(|(z, s)| {
-                    chosen(z, &s, if s.completed { "widest section in front of the stenosis, completed with an ellipse fitted to its visible arc" } else { "widest complete section between the camera and the stenosis" })
-                })
-                .ok_or(MeasureError::NoReference)?;
+            // Each complete section is a candidate stenosis, paired with the widest
+            // section in front of it; the candidate with the largest narrowing wins.
+            // Up to the dark region's contour any candidate counts; beyond it (a long
+            // or severe stenosis whose throat is itself dark) only one clearly narrower
+            // than the narrowest before the contour, so that the noisy far tail of a
+            // healthy airway does not.
+            let split = prof.partition_point(|(z, _)| *z <= z_dark * 1.05);
+            let near_min = prof[..split].iter().filter_map(|(_, s)| s.filter(|s| !s.completed)).map(|s| s.area).fold(f64::INFINITY, f64::min);
+            let mut best: Option<(f64, usize, usize)> = None; // (ratio A_s/A_r, sten, ref)
+            let mut widest: Option<usize> = None;
+            for k in 0..prof.len() {
+                if let Some(s) = prof[k].1 {
+                    let eligible = !s.completed && (k < split || s.area < FAR_DIP * near_min);
+                    if eligible {
+                        let r = widest.filter(|&r| prof[r].1.is_some_and(|w| w.area > s.area)).unwrap_or(k);
+                        let ratio = prof[r].1.map_or(1.0, |w| s.area / w.area);
+                        if best.is_none_or(|b| ratio < b.0) {
+                            best = Some((ratio, k, r));
+                        }
+                    }
+                    if widest.and_then(|w| prof[w].1).is_none_or(|w| s.area > w.area) {
+                        widest = Some(k);
+                    }
+                }
+            }
+            let (_, ks, kr) = best.ok_or(MeasureError::NoCompleteSection)?;
+            let (zs, ss) = (prof[ks].0, prof[ks].1.ok_or(MeasureError::NoCompleteSection)?);
+            let (zr, sr) = (prof[kr].0, prof[kr].1.ok_or(MeasureError::NoReference)?);
+            let sten = chosen(zs, &ss, "complete section (coverage ≥ threshold) before the dark region with the largest narrowing relative to the widest section in front of it");
+            let rule = if kr == ks {
+                "no wider section in front of the stenosis: the airway does not narrow"
+            } else if sr.completed {
+                "widest section between the camera and the stenosis, completed with an ellipse fitted to its visible arc"
+            } else {
+                "widest complete section between the camera and the stenosis"
+            };
+            let reference = chosen(zr, &sr, rule);
             Ok(finish(Reading::Profile, sten, reference, Plane::at_depth(zs), &prof, p))
         }
         Reading::Paper => {

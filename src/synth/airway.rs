@@ -75,9 +75,9 @@ fn lerp(a: f64, b: f64, t: f64) -> f64 {
 pub const DEFAULT_LENGTH_MM: f64 = 5.5;
 
 impl Airway {
-    /// An airway with an optional stenosis beginning 14 mm below the cords.
+    /// An airway with an optional stenosis beginning 18 mm below the cords.
     pub fn new(stenosis: Option<Stenosis>, seed: u64) -> Self {
-        let narrowing_begin_z = 14.0;
+        let narrowing_begin_z = 18.0;
         let sigma = stenosis.map_or(DEFAULT_LENGTH_MM, |s| s.length_mm) / 2.3548;
         Self {
             supraglottis_r: 9.5,

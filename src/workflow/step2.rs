@@ -50,6 +50,9 @@ pub struct FrameAnalysis {
     pub timings: Step2Timings,
 }
 
+/// The darkest pixel's component serves as the lumen when it covers at least this share of the FOV.
+pub const MIN_DARK_FRACTION: f64 = 0.001;
+
 fn ms(t: Instant) -> f64 {
     t.elapsed().as_secs_f64() * 1e3
 }
@@ -84,10 +87,20 @@ pub fn analyze_frame(
     let cloud = Cloud::from_depth(&d, camera);
     t.cloud = ms(t0);
     let t0 = Instant::now();
-    let measurement = if s.lumen_runs.is_empty() {
-        Err(MeasureError::NoDarkRegion)
+    // The lumen: step 1's qualifying components, else the darkest pixel's own
+    // component when a narrow lumen falls below the area rule.
+    let min_px = (fov.area_px() as f64 * MIN_DARK_FRACTION) as u64;
+    let darkest_px: u64 = s.darkest_runs.iter().map(|r| u64::from(r.x1 - r.x0)).sum();
+    let runs = if !s.lumen_runs.is_empty() {
+        Some(s.lumen_runs)
+    } else if darkest_px >= min_px.max(1) {
+        Some(s.darkest_runs)
     } else {
-        stenosis::measure(&cloud, &DarkRegion { runs: s.lumen_runs }, camera, mp)
+        None
+    };
+    let measurement = match runs {
+        Some(runs) => stenosis::measure(&cloud, &DarkRegion { runs }, camera, mp),
+        None => Err(MeasureError::NoDarkRegion),
     };
     t.measure = ms(t0);
     Ok(FrameAnalysis { frame, depth: d, cloud, measurement, timings: t })

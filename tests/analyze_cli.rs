@@ -1,0 +1,132 @@
+//! The `analyze` command on the demo procedure, and its bad inputs: each gives a
+//! clear error or `measurable: false` with a reason, never a panic or a silent number.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn demo() -> PathBuf {
+    root().join("assets/demo/video.mp4")
+}
+
+fn analyze(args: &[&str]) -> (bool, serde_json::Value, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_stenoscope")).arg("analyze").args(args).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+    (out.status.success(), json, stderr)
+}
+
+#[test]
+fn demo_analysis_reports_every_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("model.ply");
+    let d = demo();
+    let (ok, j, err) = analyze(&[d.to_str().unwrap(), "--band", "2", "--mesh", mesh.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    for key in [
+        "version", "params", "input", "frames", "fps", "width", "height", "tracking_start", "fov", "auto_keyframe", "keyframe",
+        "keyframe_source", "psa", "psd", "band", "myer_cotton", "units", "stenosis_area", "reference_area", "stenosis_depth",
+        "reference_depth", "area_profile", "sections", "stenosis_plane", "depth_model", "measurable", "timings_ms",
+    ] {
+        assert!(!j[key].is_null(), "missing {key}: {j}");
+    }
+    assert_eq!(j["keyframe_source"], "auto");
+    assert_eq!(j["units"], "relative");
+    assert_eq!(j["measurable"], true);
+    let gt: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("assets/demo/gt.json")).unwrap()).unwrap();
+    let (psa, psa_gt) = (j["psa"].as_f64().unwrap(), gt["psa"].as_f64().unwrap());
+    assert!((psa - psa_gt).abs() < 10.0, "demo PSA {psa} vs GT {psa_gt}");
+    let band = &j["band"];
+    let (lo, med, hi) = (band["psa"][0].as_f64().unwrap(), band["psa"][1].as_f64().unwrap(), band["psa"][2].as_f64().unwrap());
+    assert!(lo <= med && med <= hi);
+    assert!(j["timings_ms"]["step2_stages"]["depth"].as_f64().unwrap() >= 0.0);
+    let ply = std::fs::read(&mesh).unwrap();
+    assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
+    // A manual keyframe is measured and reported as such.
+    let (ok, j, _) = analyze(&[d.to_str().unwrap(), "--band", "0", "--keyframe", "40"]);
+    assert!(ok);
+    assert_eq!(j["keyframe_source"], "manual");
+    assert_eq!(j["keyframe"], 40);
+}
+
+#[test]
+fn paper_reading_is_available() {
+    let d = demo();
+    let (ok, j, err) = analyze(&[d.to_str().unwrap(), "--band", "0", "--reading", "paper"]);
+    assert!(ok, "{err}");
+    assert_eq!(j["reading"], "paper");
+    assert!(j["measurable"].is_boolean());
+}
+
+#[test]
+fn mismatched_calibration_is_an_error_naming_both_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let cal = dir.path().join("calib.json");
+    std::fs::write(&cal, r#"{"model": "pinhole", "width": 640, "height": 480, "fx": 300, "fy": 300, "cx": 320, "cy": 240}"#).unwrap();
+    let d = demo();
+    let (ok, _, err) = analyze(&[d.to_str().unwrap(), "--calib", cal.to_str().unwrap()]);
+    assert!(!ok && err.contains("320x256") && err.contains("640x480"), "{err}");
+}
+
+#[test]
+fn nan_depth_from_a_model_is_an_error() {
+    let d = demo();
+    let m = root().join("assets/models/nan_depth.onnx");
+    let (ok, _, err) = analyze(&[d.to_str().unwrap(), "--band", "0", "--depth", m.to_str().unwrap()]);
+    assert!(!ok && err.contains("NaN") && err.contains("nan_depth.onnx"), "{err}");
+}
+
+#[test]
+fn wrong_output_shape_is_an_error() {
+    let d = demo();
+    let m = root().join("assets/models/bad_shape.onnx");
+    let (ok, _, err) = analyze(&[d.to_str().unwrap(), "--depth", m.to_str().unwrap()]);
+    assert!(!ok && err.contains("bad_shape.onnx") && err.contains("shape"), "{err}");
+}
+
+#[test]
+fn onnx_test_model_runs_through_the_pipeline() {
+    let d = demo();
+    let m = root().join("assets/models/shorthand_depth.onnx");
+    let (ok, j, err) = analyze(&[d.to_str().unwrap(), "--band", "0", "--depth", m.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(j["depth_model"].as_str().unwrap().contains("shorthand_depth.onnx"));
+}
+
+#[test]
+fn keyframe_out_of_range_is_an_error() {
+    let d = demo();
+    let (ok, _, err) = analyze(&[d.to_str().unwrap(), "--keyframe", "5000"]);
+    assert!(!ok && err.contains("5000") && err.contains("video.mp4"), "{err}");
+}
+
+#[test]
+fn no_dark_region_gives_measurable_false_with_a_reason() {
+    // A uniformly lit wall: no lumen anywhere.
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("wall");
+    std::fs::create_dir(&frames).unwrap();
+    for i in 0..3 {
+        image::RgbImage::from_fn(64, 48, |x, y| image::Rgb([180 + ((x + y + i) % 3) as u8, 90, 80])).save(frames.join(format!("{i:06}.png"))).unwrap();
+    }
+    std::fs::write(frames.join("calib.json"), r#"{"model": "pinhole", "width": 64, "height": 48, "fx": 30, "fy": 30, "cx": 31.5, "cy": 23.5}"#).unwrap();
+    let (ok, j, err) = analyze(&[frames.to_str().unwrap(), "--keyframe", "1", "--band", "0"]);
+    assert!(ok, "{err}");
+    assert_eq!(j["measurable"], false, "{j}");
+    assert!(j["reason"].as_str().unwrap().contains("dark region") || j["reason"].as_str().unwrap().contains("section"), "{j}");
+    assert!(j["psa"].is_null(), "no silent number: {j}");
+}
+
+#[test]
+fn missing_calibration_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let v = dir.path().join("clip.mp4");
+    std::fs::copy(demo(), &v).unwrap();
+    let (ok, _, err) = analyze(&[v.to_str().unwrap()]);
+    assert!(!ok && err.contains("--calib") && err.contains("clip.mp4"), "{err}");
+    let _ = Path::new("");
+}

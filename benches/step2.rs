@@ -1,0 +1,45 @@
+//! Keyframe → PSA/PSD at 640×512: depth (photometric, or the test ONNX model
+//! through tract), 3D model, area profile and sections, on a rendered phantom
+//! frame. The phantom is rendered once, outside the measurement.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+
+use stenoscope::io::onnx_depth::OnnxDepth;
+use stenoscope::pipeline::cloud::Cloud;
+use stenoscope::pipeline::depth::{DepthEstimator, Photometric};
+use stenoscope::pipeline::fov::FovMask;
+use stenoscope::pipeline::segment::{self, SegmentParams};
+use stenoscope::pipeline::stenosis::{self, DarkRegion, MeasureParams};
+use stenoscope::synth::{Phantom, SynthParams, render};
+
+fn bench(c: &mut Criterion) {
+    let params = SynthParams { width: 640, height: 512, frames: 120, ..SynthParams::default() };
+    let ph = Phantom::plan(&params).unwrap_or_else(|e| panic!("{e}"));
+    let rays = render::rays(&ph.camera);
+    let frame = ph.render(40, &rays).frame;
+    let fov = FovMask::full(640, 512);
+    let seg = SegmentParams::default();
+    let mp = MeasureParams::default();
+    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx");
+    let mut estimators: Vec<(&str, Box<dyn DepthEstimator>)> = vec![("photometric", Box::new(Photometric::new(ph.optics.light)))];
+    match OnnxDepth::load(&model) {
+        Ok(m) => estimators.push(("onnx_test_model", Box::new(m))),
+        Err(e) => eprintln!("skipping the ONNX bench: {e}"),
+    }
+    let mut g = c.benchmark_group("step2_keyframe_to_psa");
+    g.sample_size(10);
+    for (name, est) in estimators.iter_mut() {
+        g.bench_function(BenchmarkId::new(*name, "640x512"), |b| {
+            b.iter(|| {
+                let s = segment::lumen(&frame, &fov, &seg).unwrap_or_default();
+                let d = est.estimate(&frame, &ph.camera, &fov).unwrap_or_else(|e| panic!("{e}"));
+                let cloud = Cloud::from_depth(&d, &ph.camera);
+                std::hint::black_box(stenosis::measure(&cloud, &DarkRegion { runs: s.lumen_runs }, &ph.camera, &mp).ok())
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

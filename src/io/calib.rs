@@ -56,18 +56,6 @@ pub fn load(path: &Path) -> Result<Calibration, CalibError> {
     }
 }
 
-fn positive(v: &Value, key: &str, path: &Path) -> Result<f64, CalibError> {
-    let x = v
-        .get(key)
-        .ok_or_else(|| invalid(path, format!("missing field '{key}'")))?
-        .as_f64()
-        .ok_or_else(|| invalid(path, format!("field '{key}' must be a number")))?;
-    if !(x.is_finite() && x > 0.0) {
-        return Err(invalid(path, format!("field '{key}' must be positive, got {x}")));
-    }
-    Ok(x)
-}
-
 fn number(v: &Value, key: &str, path: &Path) -> Result<f64, CalibError> {
     let x = v
         .get(key)
@@ -76,6 +64,14 @@ fn number(v: &Value, key: &str, path: &Path) -> Result<f64, CalibError> {
         .ok_or_else(|| invalid(path, format!("field '{key}' must be a number")))?;
     if !x.is_finite() {
         return Err(invalid(path, format!("field '{key}' must be finite")));
+    }
+    Ok(x)
+}
+
+fn positive(v: &Value, key: &str, path: &Path) -> Result<f64, CalibError> {
+    let x = number(v, key, path)?;
+    if x <= 0.0 {
+        return Err(invalid(path, format!("field '{key}' must be positive, got {x}")));
     }
     Ok(x)
 }

@@ -297,10 +297,10 @@ impl Mp4Source {
             while cur.pending.front().is_some_and(|(p, _)| *p < target) {
                 cur.pending.pop_front();
             }
-            if cur.pending.front().is_some_and(|(p, _)| *p == target) {
-                if let Some((_, f)) = cur.pending.pop_front() {
-                    return Ok(f);
-                }
+            if cur.pending.front().is_some_and(|(p, _)| *p == target)
+                && let Some((_, f)) = cur.pending.pop_front()
+            {
+                return Ok(f);
             }
             if cur.drained {
                 return Err(self.decode_error(target, "the stream ended before this frame was decoded"));

@@ -413,7 +413,7 @@ pub fn validate(depth: &DepthMap, fov: &FovMask) -> Result<(), DepthError> {
     if bad > 0 {
         return Err(DepthError::BadOutput { what: format!("{bad} NaN, infinite or non-positive depth values inside the field of view") });
     }
-    if !(hi > lo) {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return Err(DepthError::BadOutput { what: "a constant depth map".into() });
     }
     Ok(())

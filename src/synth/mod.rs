@@ -112,7 +112,7 @@ fn path_z(i: f64, z0: f64, z1: f64, z_slow: f64) -> f64 {
         return z0 + v * i;
     }
     // Over n frames with speed falling linearly from v to 0 the camera covers v·n/2.
-    let n = (2.0 * (z1 - z_slow) / v).max(1.0).min(SLOW_DOWN_FRAMES * 2.0);
+    let n = (2.0 * (z1 - z_slow) / v).clamp(1.0, SLOW_DOWN_FRAMES * 2.0);
     let u = ((i - i_slow) / n).min(1.0);
     z_slow + (z1 - z_slow) * (1.0 - (1.0 - u) * (1.0 - u))
 }

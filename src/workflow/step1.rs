@@ -17,16 +17,10 @@ use crate::pipeline::segment::{self, SegmentError, SegmentParams};
 use crate::pipeline::track::{KeyframeSelector, TrackParams};
 
 /// Everything step 1 is configured by.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Step1Params {
     pub segment: SegmentParams,
     pub track: TrackParams,
-}
-
-impl Default for Step1Params {
-    fn default() -> Self {
-        Self { segment: SegmentParams::default(), track: TrackParams::default() }
-    }
 }
 
 /// How to run step 1.
@@ -114,6 +108,8 @@ pub fn field_of_view(source: &mut dyn FrameSource, spec: FovSpec, start: usize) 
     crate::pipeline::fov::detect(&grays).map_err(fov_err)
 }
 
+/// One segmented frame: its boxes and darkest pixel.
+type Segmented = (Vec<BoxXywh>, Option<(i64, i64)>);
 type WorkerMsg = Result<(usize, Vec<BoxXywh>, Option<(i64, i64)>), Step1Error>;
 
 /// Runs step 1: segments every frame from `opts.start`, tracks, and finds the keyframe.
@@ -199,7 +195,7 @@ pub fn run(
         if outcome.is_err() {
             stop.store(true, Ordering::SeqCst);
         }
-        let mut waiting: BTreeMap<usize, (Vec<BoxXywh>, Option<(i64, i64)>)> = BTreeMap::new();
+        let mut waiting: BTreeMap<usize, Segmented> = BTreeMap::new();
         let mut next = opts.start;
         while outcome.is_ok() && next < info.frames {
             if cancel.load(Ordering::Relaxed) {

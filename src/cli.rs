@@ -36,6 +36,29 @@ enum Command {
     Synth(SynthArgs),
     /// Measure the stenosis at the keyframe: PSA, PSD, Myer-Cotton grade (paper step 2).
     Analyze(AnalyzeArgs),
+    /// Benchmark keyframe-selection methods on a dataset: the paper's Tables 2 and 3.
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// One folder per sequence, each with frames/ or a video, gt.json and calib.json (or vicalib XML).
+    dataset: PathBuf,
+    /// Comma-separated methods: intensity, slic, sam, manual.
+    #[arg(long, default_value = "intensity,slic,manual")]
+    methods: String,
+    /// Depth: photometric or an ONNX model file.
+    #[arg(long, default_value = "photometric")]
+    depth: String,
+    /// SAM image encoder (ONNX).
+    #[arg(long)]
+    sam_encoder: Option<PathBuf>,
+    /// SAM prompt decoder (ONNX).
+    #[arg(long)]
+    sam_decoder: Option<PathBuf>,
+    /// Where the tables go (Markdown and CSV).
+    #[arg(long, default_value = "bench-out")]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -104,6 +127,12 @@ struct SynthArgs {
     /// Patient label written to gt.json.
     #[arg(long)]
     patient: Option<String>,
+    /// Write a phantom dataset mirroring the paper's (16 sequences, 11 patients) into OUT instead.
+    #[arg(long)]
+    dataset: bool,
+    /// With --dataset: only the first N sequences.
+    #[arg(long, default_value_t = 16)]
+    dataset_sequences: usize,
     /// Largest H.264 quantiser of video.mp4 (0–51; lower is larger and closer to the PNG frames).
     #[arg(long, default_value_t = 34)]
     max_qp: u8,
@@ -290,7 +319,7 @@ fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
     let (cal, fov) = step1_args.calibration(info.width, info.height)?;
     let cal = cal.context("calibration missing")?;
     let mut depth = depth_estimator(&args.depth, &cal)?;
-    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: true, threads: args.step1.threads, fov };
+    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: true, threads: args.step1.threads, fov, ..Step1Options::default() };
     let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
     let cancel = AtomicBool::new(false);
     let t1 = std::time::Instant::now();
@@ -378,12 +407,97 @@ fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
     write_json(&out, args.json.as_deref())
 }
 
+fn bench(args: &BenchArgs) -> anyhow::Result<()> {
+    use stenoscope::eval::bench::{self as b, Method};
+    let mut methods = Vec::new();
+    for m in args.methods.split(',').map(str::trim).filter(|m| !m.is_empty()) {
+        match m {
+            "intensity" => methods.push(Method::Intensity),
+            "slic" => methods.push(Method::Slic),
+            "manual" => methods.push(Method::Manual),
+            "sam" => {
+                if args.sam_encoder.is_none() || args.sam_decoder.is_none() {
+                    eprintln!("sam: skipped: it needs --sam-encoder and --sam-decoder (ONNX exports of SAM or MobileSAM)");
+                } else {
+                    eprintln!("sam: skipped: prompting SAM through ONNX is not implemented in this version");
+                }
+            }
+            other => anyhow::bail!("unknown method '{other}' in --methods: expected intensity, slic, sam or manual"),
+        }
+    }
+    let seqs = stenoscope::eval::dataset::load(&args.dataset)?;
+    let bar = progress_bar((seqs.len() * methods.len()) as u64, "bench");
+    let mut results = Vec::new();
+    for (i, seq) in seqs.iter().enumerate() {
+        let cal = calib::load(&seq.calib)?;
+        for (j, &m) in methods.iter().enumerate() {
+            let mut depth = depth_estimator(&args.depth, &cal)?;
+            bar.set_message(format!("{} {}", seq.name, m.name()));
+            results.push(b::run_one(seq, m, depth.as_mut()));
+            bar.set_position((i * methods.len() + j + 1) as u64);
+        }
+    }
+    bar.finish_and_clear();
+    let t2: Vec<b::Table2Row> = methods.iter().map(|&m| b::table2(m, &results)).collect();
+    let t3: Vec<b::Table3Row> = methods.iter().flat_map(|&m| b::table3(m, &results)).collect();
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let md = b::markdown(&t2, &t3, seqs.len());
+    std::fs::write(args.out.join("tables.md"), &md).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let write_csv = |name: &str, rows: &dyn Fn(&mut csv::Writer<std::fs::File>) -> csv::Result<()>| -> anyhow::Result<()> {
+        let path = args.out.join(name);
+        let mut w = csv::Writer::from_path(&path).with_context(|| format!("cannot write {}", path.display()))?;
+        rows(&mut w).with_context(|| format!("cannot write {}", path.display()))?;
+        w.flush().with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(())
+    };
+    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.4}"));
+    write_csv("table2.csv", &|w| {
+        w.write_record(["method", "correct_kf_pct", "psa_mae_correct", "psa_mae_all", "psd_mae_correct", "psd_mae_all", "psa_p", "psd_p"])?;
+        for r in &t2 {
+            w.write_record([r.method.name().to_string(), format!("{:.2}", r.correct_pct), opt(r.psa_mae_correct), opt(r.psa_mae_all), opt(r.psd_mae_correct), opt(r.psd_mae_all), opt(r.psa_p), opt(r.psd_p)])?;
+        }
+        Ok(())
+    })?;
+    write_csv("table3.csv", &|w| {
+        w.write_record(["method", "patient", "sequences", "psa_min", "psa_max", "psa_diff", "psd_min", "psd_max", "psd_diff"])?;
+        for r in &t3 {
+            let (a, bb) = (r.psa_range.map(|x| x[0]), r.psa_range.map(|x| x[1]));
+            let (c, d) = (r.psd_range.map(|x| x[0]), r.psd_range.map(|x| x[1]));
+            w.write_record([r.method.name().to_string(), r.patient.clone(), r.sequences.join(" "), opt(a), opt(bb), opt(r.psa_diff), opt(c), opt(d), opt(r.psd_diff)])?;
+        }
+        Ok(())
+    })?;
+    write_csv("per_sequence.csv", &|w| {
+        w.write_record(["sequence", "patient", "method", "keyframe", "correct", "psa", "psd", "psa_gt", "psd_gt", "psa_error", "psd_error", "note"])?;
+        for r in &results {
+            w.write_record([
+                r.sequence.clone(),
+                r.patient.clone().unwrap_or_default(),
+                r.method.name().to_string(),
+                r.keyframe.map_or(String::new(), |k| k.to_string()),
+                r.correct.to_string(),
+                opt(r.psa),
+                opt(r.psd),
+                opt(r.psa_gt),
+                opt(r.psd_gt),
+                opt(r.psa_error()),
+                opt(r.psd_error()),
+                r.note.clone().unwrap_or_default(),
+            ])?;
+        }
+        Ok(())
+    })?;
+    println!("{md}");
+    eprintln!("tables written to {}", args.out.display());
+    Ok(())
+}
+
 fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
     let params = args.step1.params()?;
     let mut source = stenoscope::io::open_with(&args.input, args.step1.decoder.into())?;
     let info = source.info().clone();
     let (_calibration, fov) = args.step1.calibration(info.width, info.height)?;
-    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: !args.per_frame, threads: args.step1.threads, fov };
+    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: !args.per_frame, threads: args.step1.threads, fov, ..Step1Options::default() };
     let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
     let cancel = AtomicBool::new(false);
     let result = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
@@ -429,6 +543,20 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
         patient: args.patient.clone(),
         ..SynthParams::default()
     };
+    if args.dataset {
+        let plan = stenoscope::synth::output::dataset_plan(&params);
+        let plan: Vec<_> = plan.into_iter().take(args.dataset_sequences).collect();
+        let bar = progress_bar((plan.len() * args.frames) as u64, "rendering dataset");
+        let mut rows = Vec::new();
+        for (k, (name, p)) in plan.iter().enumerate() {
+            let w = stenoscope::synth::output::write(&args.out.join(name), p, args.max_qp, &|done, _| {
+                bar.set_position((k * args.frames + done) as u64)
+            })?;
+            rows.push(json!({"sequence": name, "patient": p.patient, "psa": w.psa, "keyframe_interval": w.interval.map(|(a, b)| [a, b])}));
+        }
+        bar.finish_and_clear();
+        return write_json(&json!({"out": args.out, "sequences": rows}), None);
+    }
     let bar = progress_bar(args.frames as u64, "rendering");
     let written = stenoscope::synth::output::write(&args.out, &params, args.max_qp, &|done, _| bar.set_position(done as u64))?;
     bar.finish_and_clear();
@@ -447,6 +575,7 @@ pub fn main() -> ExitCode {
         Command::Keyframe(a) => keyframe(a),
         Command::Synth(a) => synth(a),
         Command::Analyze(a) => analyze(a),
+        Command::Bench(a) => bench(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

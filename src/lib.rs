@@ -6,6 +6,7 @@
 //! | [`io`] | frame sources (MP4/H.264, frame folders, ffmpeg) |
 //! | [`workflow`] | runs step 1 over a source in parallel, with progress and cancel |
 
+pub mod eval;
 pub mod io;
 pub mod pipeline;
 pub mod synth;

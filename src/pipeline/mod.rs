@@ -10,5 +10,6 @@ pub mod label;
 pub mod light;
 pub mod section;
 pub mod segment;
+pub mod slic;
 pub mod stenosis;
 pub mod track;

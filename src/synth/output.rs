@@ -112,3 +112,48 @@ pub fn gt_json(ph: &Phantom, depth_frames: &[usize]) -> serde_json::Value {
     }
     gt
 }
+
+/// The phantom dataset mirroring the paper's (Table 1): 16 sequences from 11
+/// patients A–K, with patients B (sequences 2–4), D (6–8) and E (9–10)
+/// repeated on different trajectories and noise, and G, H, I healthy.
+pub fn dataset_plan(base: &SynthParams) -> Vec<(String, SynthParams)> {
+    use super::airway::Stenosis;
+    use super::Lens;
+    let st = |ax, ay, ox, oy, length_mm| Some(Stenosis { ax, ay, ox, oy, length_mm });
+    let patients: [(&str, Option<Stenosis>, Lens); 11] = [
+        ("A", st(0.5, 0.55, 0.0, 0.0, 5.5), Lens::Pinhole),
+        ("B", st(0.6, 0.6, 0.1, 0.0, 6.0), Lens::Fisheye),
+        ("C", st(0.35, 0.4, 0.0, 0.05, 5.0), Lens::Pinhole),
+        ("D", st(0.45, 0.5, 0.0, -0.1, 7.0), Lens::Fisheye),
+        ("E", st(0.7, 0.75, 0.05, 0.0, 5.5), Lens::Pinhole),
+        ("F", st(0.55, 0.5, 0.0, 0.0, 9.0), Lens::Pinhole),
+        ("G", None, Lens::Pinhole),
+        ("H", None, Lens::Pinhole),
+        ("I", None, Lens::Pinhole),
+        ("J", st(0.4, 0.45, -0.1, 0.0, 6.0), Lens::Fisheye),
+        ("K", st(0.65, 0.6, 0.0, 0.1, 5.0), Lens::Pinhole),
+    ];
+    let sequences = ["A", "B", "B", "B", "C", "D", "D", "D", "E", "E", "F", "G", "H", "I", "J", "K"];
+    sequences
+        .iter()
+        .enumerate()
+        .filter_map(|(i, &pid)| {
+            let (_, stenosis, lens) = patients.iter().find(|p| p.0 == pid)?;
+            let n = i as u64 + 1;
+            let params = SynthParams {
+                stenosis: *stenosis,
+                lens: *lens,
+                fov_deg: match (*lens, pid) {
+                    (Lens::Fisheye, _) => 120.0,
+                    (_, "H") => 100.0,
+                    _ => base.fov_deg,
+                },
+                seed: base.seed.wrapping_mul(1000).wrapping_add(n),
+                noise: base.noise + 0.5 * (i % 3) as f64,
+                patient: Some(pid.to_string()),
+                ..base.clone()
+            };
+            Some((format!("seq{n:02}"), params))
+        })
+        .collect()
+}

@@ -14,6 +14,7 @@ use crate::io::{FrameSource, SourceError};
 use crate::pipeline::fov::{FovError, FovMask, FovSpec};
 use crate::pipeline::frame::BoxXywh;
 use crate::pipeline::segment::{self, SegmentError, SegmentParams};
+use crate::pipeline::slic::{self, SlicParams};
 use crate::pipeline::track::{KeyframeSelector, TrackParams};
 
 /// Everything step 1 is configured by.
@@ -21,6 +22,16 @@ use crate::pipeline::track::{KeyframeSelector, TrackParams};
 pub struct Step1Params {
     pub segment: SegmentParams,
     pub track: TrackParams,
+}
+
+/// Which segmentation feeds the tracker (paper §4.2: only the segmentation is swapped).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub enum Segmenter {
+    /// Ours: the intensity threshold.
+    #[default]
+    Intensity,
+    /// SLIC superpixels; the segment holding the darkest pixel is the lumen.
+    Slic(SlicParams),
 }
 
 /// How to run step 1.
@@ -33,11 +44,32 @@ pub struct Step1Options {
     /// Worker threads; 0 picks the number of cores.
     pub threads: usize,
     pub fov: FovSpec,
+    pub segmenter: Segmenter,
 }
 
 impl Default for Step1Options {
     fn default() -> Self {
-        Self { start: 0, stop_at_keyframe: true, threads: 0, fov: FovSpec::Auto }
+        Self { start: 0, stop_at_keyframe: true, threads: 0, fov: FovSpec::Auto, segmenter: Segmenter::Intensity }
+    }
+}
+
+/// One frame's detections and darkest pixel with the chosen segmenter.
+fn detect(
+    frame: &crate::pipeline::frame::RgbFrame,
+    gray: &crate::pipeline::frame::GrayPlane,
+    fov: &FovMask,
+    seg: &SegmentParams,
+    segmenter: Segmenter,
+) -> Result<(Vec<BoxXywh>, Option<(i64, i64)>), SegmentError> {
+    let s = segment::lumen_gray(gray, fov, seg)?;
+    match segmenter {
+        Segmenter::Intensity => Ok((s.detections, s.darkest)),
+        // The superpixel is the detection as it is: the area rule belongs to the
+        // intensity segmentation, and ~100 superpixels are each about 1 % of the frame.
+        Segmenter::Slic(p) => {
+            let dets = s.darkest.and_then(|d| slic::darkest_segment(frame, fov, d, &p)).map(|(b, _)| vec![b]).unwrap_or_default();
+            Ok((dets, s.darkest))
+        }
     }
 }
 
@@ -165,6 +197,7 @@ pub fn run(
                 }
             };
             let (chunks, next_chunk, stop, fov, seg) = (&chunks, &next_chunk, &stop, &fov, &params.segment);
+            let segmenter = opts.segmenter;
             let path = info.path.clone();
             handles.push(scope.spawn(move || {
                 let mut src = handle;
@@ -179,8 +212,8 @@ pub fn run(
                         }
                         let msg = src.frame_into(f, &mut frame).map_err(Step1Error::from).and_then(|()| {
                             segment::gray_into(&frame, &mut gray);
-                            segment::lumen_gray(&gray, fov, seg)
-                                .map(|s| (f, s.detections, s.darkest))
+                            detect(&frame, &gray, fov, seg, segmenter)
+                                .map(|(d, k)| (f, d, k))
                                 .map_err(|source| Step1Error::Segment { path: path.clone(), source })
                         });
                         let failed = msg.is_err();

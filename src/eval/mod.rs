@@ -1,0 +1,5 @@
+//! Dataset evaluation: the paper's Tables 2 and 3, baselines and statistics.
+
+pub mod bench;
+pub mod dataset;
+pub mod metrics;

@@ -38,6 +38,26 @@ enum Command {
     Analyze(AnalyzeArgs),
     /// Benchmark keyframe-selection methods on a dataset: the paper's Tables 2 and 3.
     Bench(BenchArgs),
+    /// Measure and write a one-page PDF report a clinician can file.
+    Report(ReportArgs),
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    #[command(flatten)]
+    analysis: AnalyzeArgs,
+    /// Procedure label printed on the report (no patient identifier unless you type one).
+    #[arg(long, default_value = "unlabelled")]
+    label: String,
+    /// Operator printed on the report.
+    #[arg(long, default_value = "unlabelled")]
+    operator: String,
+    /// The PDF to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write the numbers as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -310,7 +330,24 @@ fn depth_estimator(spec: &str, cal: &Calibration) -> anyhow::Result<Box<dyn Dept
     Ok(Box::new(OnnxDepth::load(path)?))
 }
 
+/// What `analyze` computed: the JSON, and what the report draws.
+struct Analysis {
+    json: serde_json::Value,
+    calibration: Calibration,
+    keyframe: Option<usize>,
+    keyframe_source: &'static str,
+    depth_model: String,
+    fov: stenoscope::pipeline::fov::FovMask,
+    frame: Option<step2::FrameAnalysis>,
+    band: Option<step2::Band>,
+}
+
 fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
+    let a = run_analysis(args)?;
+    write_json(&a.json, args.json.as_deref())
+}
+
+fn run_analysis(args: &AnalyzeArgs) -> anyhow::Result<Analysis> {
     let params = args.step1.params()?;
     let mut step1_args = args.step1.clone();
     step1_args.calib = Some(analyze_calibration(args)?);
@@ -351,7 +388,8 @@ fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
         out["measurable"] = json!(false);
         out["reason"] = json!("no keyframe: the track never ended; pass --keyframe N to measure a frame of your choice");
         out["timings_ms"] = json!({"step1": step1_ms});
-        return write_json(&out, args.json.as_deref());
+        let depth_model = depth.name();
+        return Ok(Analysis { json: out, calibration: cal, keyframe: None, keyframe_source, depth_model, fov: s1.fov, frame: None, band: None });
     };
     // Reopen for random access (the step-1 pass may have streamed through ffmpeg).
     let mut frames = stenoscope::io::open(&args.input)?;
@@ -404,7 +442,100 @@ fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
             out["reason"] = json!(e.to_string());
         }
     }
-    write_json(&out, args.json.as_deref())
+    let depth_model = depth.name();
+    Ok(Analysis { json: out, calibration: cal, keyframe: Some(k), keyframe_source, depth_model, fov: s1.fov, frame: Some(fa), band })
+}
+
+/// A one-line description of the calibration (no file name: it may name the patient).
+fn calibration_summary(c: &Calibration) -> String {
+    let cam = &c.camera;
+    let model = match cam.model {
+        stenoscope::pipeline::camera::LensModel::Pinhole => "pinhole".to_string(),
+        stenoscope::pipeline::camera::LensModel::KannalaBrandt { k } => {
+            format!("Kannala-Brandt k = [{:.4}, {:.4}, {:.4}, {:.4}]", k[0], k[1], k[2], k[3])
+        }
+    };
+    format!("{model}, {}x{}, fx {:.1}, fy {:.1}, cx {:.1}, cy {:.1}", cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+}
+
+fn png_rgb(width: usize, height: usize, data: Vec<u8>) -> anyhow::Result<Vec<u8>> {
+    let img = image::RgbImage::from_raw(width as u32, height as u32, data).context("bad image buffer")?;
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png)?;
+    Ok(out.into_inner())
+}
+
+fn png_rgba(width: u32, height: u32, data: Vec<u8>) -> anyhow::Result<Vec<u8>> {
+    let img = image::RgbaImage::from_raw(width, height, data).context("bad image buffer")?;
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png)?;
+    Ok(out.into_inner())
+}
+
+fn report(args: &ReportArgs) -> anyhow::Result<()> {
+    use stenoscope::report::{overlay, pdf, scene};
+    let a = run_analysis(&args.analysis)?;
+    let fa = a.frame.as_ref().context("no keyframe to report: the track never ended; pass --keyframe N")?;
+    let seg = stenoscope::pipeline::segment::lumen(&fa.frame, &a.fov, &args.analysis.step1.params()?.segment)?;
+    let drawn = overlay::draw(
+        &fa.frame,
+        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), darkest: seg.darkest, fov: Some(&a.fov) },
+    );
+    let keyframe_png = png_rgb(drawn.width, drawn.height, drawn.data)?;
+    let m = fa.measurement.as_ref().ok();
+    let sc = scene::build(&fa.cloud, &fa.frame, m, false);
+    let model_png = match stenoscope::render::offscreen::render(&sc, 640, 480) {
+        Ok(rgba) => Ok(png_rgba(640, 480, rgba)?),
+        Err(e) => Err(e.to_string()),
+    };
+    let date = pdf::today();
+    let content = pdf::ReportContent {
+        label: args.label.clone(),
+        operator: args.operator.clone(),
+        date: date.clone(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        calibration: calibration_summary(&a.calibration),
+        keyframe: a.keyframe,
+        keyframe_source: a.keyframe_source.to_string(),
+        depth_model: a.depth_model.clone(),
+        result: fa.measurement.as_ref().map(|m| (m.psa, m.psd, m.myer_cotton.label().to_string())).map_err(|e| e.to_string()),
+        band: a.band.as_ref().map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
+        profile: m.map(|m| m.area_profile.clone()).unwrap_or_default(),
+        stenosis_depth: m.map(|m| m.stenosis.depth),
+        reference_depth: m.map(|m| m.reference.depth),
+        keyframe_png,
+        model_png,
+    };
+    let bytes = pdf::render(&content)?;
+    std::fs::write(&args.out, bytes).with_context(|| format!("cannot write {}", args.out.display()))?;
+    let mut json = a.json.clone();
+    json["report"] = json!({"pdf": args.out, "label": args.label, "operator": args.operator, "date": date});
+    write_json(&json, args.analysis.json.as_deref())?;
+    if let Some(csv_path) = &args.csv {
+        let mut w = csv::Writer::from_path(csv_path).with_context(|| format!("cannot write {}", csv_path.display()))?;
+        let num = |k: &str| json[k].as_f64().map_or(String::new(), |v| format!("{v:.4}"));
+        let band = |k: &str, i: usize| json["band"][k][i].as_f64().map_or(String::new(), |v| format!("{v:.4}"));
+        w.write_record(["label", "operator", "date", "input", "keyframe", "keyframe_source", "psa", "psd", "psa_band_min", "psa_band_median", "psa_band_max", "myer_cotton", "depth_model", "measurable"])?;
+        w.write_record([
+            args.label.clone(),
+            args.operator.clone(),
+            date,
+            args.analysis.input.display().to_string(),
+            a.keyframe.map_or(String::new(), |k| k.to_string()),
+            a.keyframe_source.to_string(),
+            num("psa"),
+            num("psd"),
+            band("psa", 0),
+            band("psa", 1),
+            band("psa", 2),
+            json["myer_cotton"].as_str().unwrap_or_default().to_string(),
+            a.depth_model.clone(),
+            json["measurable"].to_string(),
+        ])?;
+        w.flush().with_context(|| format!("cannot write {}", csv_path.display()))?;
+    }
+    eprintln!("report written to {}", args.out.display());
+    Ok(())
 }
 
 fn bench(args: &BenchArgs) -> anyhow::Result<()> {
@@ -576,6 +707,7 @@ pub fn main() -> ExitCode {
         Command::Synth(a) => synth(a),
         Command::Analyze(a) => analyze(a),
         Command::Bench(a) => bench(a),
+        Command::Report(a) => report(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

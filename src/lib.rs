@@ -9,5 +9,7 @@
 pub mod eval;
 pub mod io;
 pub mod pipeline;
+pub mod render;
+pub mod report;
 pub mod synth;
 pub mod workflow;

@@ -5,6 +5,8 @@ struct Uniforms {
     view_proj: mat4x4<f32>,
     // xyz: viewpoint of the rendered image, w unused.
     eye: vec4<f32>,
+    // x, y: nearest and farthest distance of the scene from the eye (depth cueing).
+    distance_range: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> u: Uniforms;
@@ -48,8 +50,10 @@ fn fs_mesh(in: VertexOut) -> @location(0) vec4<f32> {
     if (facing < 0.0) {
         discard;
     }
-    // Headlight: light comes from the viewpoint.
-    let shade = 0.3 + 0.7 * facing;
+    // Headlight: light comes from the viewpoint; farther wall is dimmer (depth cue).
+    let span = max(u.distance_range.y - u.distance_range.x, 1e-6);
+    let t = clamp((length(u.eye.xyz - in.world) - u.distance_range.x) / span, 0.0, 1.0);
+    let shade = (0.15 + 0.85 * pow(facing, 1.5)) * mix(1.0, 0.5, t);
     return vec4<f32>(in.color * shade, 1.0);
 }
 

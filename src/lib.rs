@@ -10,6 +10,7 @@
 //! | [`render`] | wgpu offscreen renderer |
 //! | [`report`] | the clinical PDF report |
 
+pub mod app;
 pub mod eval;
 pub mod io;
 pub mod pipeline;

@@ -61,7 +61,9 @@ fn tube_with_rings_renders() {
     let mut scene = tube();
     scene.rings.push(ring(5.0, 0.5, [40, 230, 60]));
     scene.rings.push(ring(2.0, 1.0, [50, 110, 255]));
-    let Some(pixels) = render_or_skip(&scene) else { return };
+    let Some(pixels) = render_or_skip(&scene) else {
+        return;
+    };
     assert_eq!(pixels.len(), (W * H * 4) as usize);
 
     let img = image::RgbaImage::from_raw(W, H, pixels.clone()).unwrap();
@@ -73,15 +75,25 @@ fn tube_with_rings_renders() {
     let px = |x: u32, y: u32| img.get_pixel(x, y).0;
     for (x, y) in [(0, 0), (W - 1, 0), (0, H - 1), (W - 1, H - 1)] {
         let [r, g, b, a] = px(x, y);
-        assert!(r < 40 && g < 40 && b < 40 && a == 255, "corner ({x},{y}) not dark: {:?}", px(x, y));
+        assert!(
+            r < 40 && g < 40 && b < 40 && a == 255,
+            "corner ({x},{y}) not dark: {:?}",
+            px(x, y)
+        );
     }
     let total = (W * H) as usize;
     let count = |f: &dyn Fn([u8; 4]) -> bool| img.pixels().filter(|p| f(p.0)).count();
-    let reddish = count(&|[r, g, b, _]| r > 60 && r as i32 > g as i32 + 25 && r as i32 > b as i32 + 15);
-    let green = count(&|[r, g, b, _]| g > 150 && g as i32 > r as i32 + 80 && g as i32 > b as i32 + 80);
-    let blue = count(&|[r, g, b, _]| b > 150 && b as i32 > r as i32 + 80 && b as i32 > g as i32 + 60);
+    let reddish =
+        count(&|[r, g, b, _]| r > 60 && r as i32 > g as i32 + 25 && r as i32 > b as i32 + 15);
+    let green =
+        count(&|[r, g, b, _]| g > 150 && g as i32 > r as i32 + 80 && g as i32 > b as i32 + 80);
+    let blue =
+        count(&|[r, g, b, _]| b > 150 && b as i32 > r as i32 + 80 && b as i32 > g as i32 + 60);
     eprintln!("reddish {reddish}, green {green}, blue {blue} of {total}");
-    assert!(reddish * 10 > total, "too few mesh-coloured pixels: {reddish} of {total}");
+    assert!(
+        reddish * 10 > total,
+        "too few mesh-coloured pixels: {reddish} of {total}"
+    );
     assert!(green > 100, "green ring not visible: {green} pixels");
     assert!(blue > 150, "blue ring not visible: {blue} pixels");
 }
@@ -98,5 +110,8 @@ fn empty_scene_is_an_error() {
 fn mismatched_colours_are_an_error() {
     let mut scene = tube();
     scene.colors.pop();
-    assert!(matches!(render(&scene, W, H), Err(RenderError::InvalidScene(_))));
+    assert!(matches!(
+        render(&scene, W, H),
+        Err(RenderError::InvalidScene(_))
+    ));
 }

@@ -67,6 +67,8 @@ pub struct ProfileEntry {
     pub area: Option<f64>,
     pub coverage: f64,
     pub completed: bool,
+    /// Circle-fit diameter of the section.
+    pub diameter: Option<f64>,
 }
 
 /// A chosen section and why.
@@ -215,6 +217,7 @@ fn finish(
                 area: s.map(|s| s.area),
                 coverage: s.map_or(0.0, |s| s.coverage),
                 completed: s.is_some_and(|s| s.completed),
+                diameter: s.map(|s| s.circle_diameter),
             })
             .collect(),
     }
@@ -305,6 +308,43 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
             Ok(finish(Reading::Paper, sten, reference, plane, &prof, p))
         }
     }
+}
+
+/// Re-measures with the clinician's choice of sections: each override picks the
+/// profile section nearest that depth (the other section stays as measured).
+///
+/// # Errors
+/// [`MeasureError::NoCompleteSection`] when no measured section lies near an override.
+pub fn with_overrides(m: &Measurement, stenosis_depth: Option<f64>, reference_depth: Option<f64>, p: &MeasureParams) -> Result<Measurement, MeasureError> {
+    let pick = |d: f64, rule: &str| -> Result<ChosenSection, MeasureError> {
+        let e = m
+            .area_profile
+            .iter()
+            .filter(|e| e.area.is_some())
+            .min_by(|a, b| (a.depth - d).abs().total_cmp(&(b.depth - d).abs()))
+            .ok_or(MeasureError::NoCompleteSection)?;
+        Ok(ChosenSection {
+            depth: e.depth,
+            area: e.area.unwrap_or(0.0),
+            coverage: e.coverage,
+            diameter: e.diameter.unwrap_or(0.0),
+            completed: e.completed,
+            rule: rule.to_string(),
+        })
+    };
+    let sten = match stenosis_depth {
+        Some(d) => pick(d, "chosen by the clinician on the area profile")?,
+        None => m.stenosis.clone(),
+    };
+    let reference = match reference_depth {
+        Some(d) => pick(d, "chosen by the clinician on the area profile")?,
+        None => m.reference.clone(),
+    };
+    let plane = if stenosis_depth.is_some() { Plane::at_depth(sten.depth) } else { m.stenosis_plane };
+    let prof: Vec<(f64, Option<SectionStats>)> = Vec::new();
+    let mut out = finish(m.reading, sten, reference, plane, &prof, p);
+    out.area_profile = m.area_profile.clone();
+    Ok(out)
 }
 
 /// Least-squares plane through points: centroid and the covariance's smallest eigenvector.

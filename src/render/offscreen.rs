@@ -40,7 +40,11 @@ pub enum RenderError {
     #[error("invalid scene: {0}")]
     InvalidScene(String),
     #[error("invalid image size {width}x{height}: {reason}")]
-    InvalidSize { width: u32, height: u32, reason: String },
+    InvalidSize {
+        width: u32,
+        height: u32,
+        reason: String,
+    },
     #[error("reading the rendered image back from the GPU failed: {0}")]
     Readback(String),
 }
@@ -51,6 +55,8 @@ pub enum RenderError {
 struct Uniforms {
     view_proj: [[f32; 4]; 4],
     eye: [f32; 4],
+    /// x, y: nearest and farthest distance of the scene from the eye (depth cueing).
+    distance_range: [f32; 4],
 }
 
 /// Mirrors `VertexIn` in `shaders/mesh.wgsl` (colour as unorm8x4).
@@ -63,7 +69,12 @@ struct Vertex {
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8Unorm;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-const BACKGROUND: wgpu::Color = wgpu::Color { r: 0.04, g: 0.04, b: 0.06, a: 1.0 };
+const BACKGROUND: wgpu::Color = wgpu::Color {
+    r: 0.04,
+    g: 0.04,
+    b: 0.06,
+    a: 1.0,
+};
 const FOVY_DEG: f32 = 40.0;
 /// Tilt of the viewpoint about the x axis (from above) and about the y axis.
 const TILT_X_DEG: f32 = 35.0;
@@ -80,6 +91,8 @@ struct Camera {
     /// World size of one pixel at unit distance along `forward`.
     px_per_depth: f32,
     diagonal: f32,
+    /// Nearest and farthest distance of a scene point from the eye.
+    distance_range: [f32; 2],
 }
 
 /// Renders the scene to an RGBA8 image (row-major, width*height*4 bytes), from an oblique
@@ -89,13 +102,21 @@ struct Camera {
 pub fn render(scene: &Scene, width: u32, height: u32) -> Result<Vec<u8>, RenderError> {
     let points = validate(scene)?;
     if width == 0 || height == 0 {
-        return Err(size_error(width, height, "width and height must be at least 1"));
+        return Err(size_error(
+            width,
+            height,
+            "width and height must be at least 1",
+        ));
     }
     let camera = frame_camera(&points, width, height)?;
     let (adapter, device, queue) = pollster::block_on(open_device())?;
     let max = adapter.limits().max_texture_dimension_2d;
     if width > max || height > max {
-        return Err(size_error(width, height, &format!("the adapter allows at most {max} pixels a side")));
+        return Err(size_error(
+            width,
+            height,
+            &format!("the adapter allows at most {max} pixels a side"),
+        ));
     }
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
     let pixels = draw(&device, &queue, scene, &camera, width, height);
@@ -109,11 +130,18 @@ pub fn render(scene: &Scene, width: u32, height: u32) -> Result<Vec<u8>, RenderE
 pub fn adapter_summary() -> Result<String, RenderError> {
     let (adapter, _, _) = pollster::block_on(open_device())?;
     let info = adapter.get_info();
-    Ok(format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type))
+    Ok(format!(
+        "{} ({:?}, {:?})",
+        info.name, info.backend, info.device_type
+    ))
 }
 
 fn size_error(width: u32, height: u32, reason: &str) -> RenderError {
-    RenderError::InvalidSize { width, height, reason: reason.to_owned() }
+    RenderError::InvalidSize {
+        width,
+        height,
+        reason: reason.to_owned(),
+    }
 }
 
 /// Checks the scene and returns every point that has to be framed.
@@ -130,13 +158,25 @@ fn validate(scene: &Scene) -> Result<Vec<[f32; 3]>, RenderError> {
         )));
     }
     let n = scene.positions.len();
-    if let Some(t) = scene.triangles.iter().find(|t| t.iter().any(|&i| i as usize >= n)) {
-        return Err(RenderError::InvalidScene(format!("triangle {t:?} indexes past {n} positions")));
+    if let Some(t) = scene
+        .triangles
+        .iter()
+        .find(|t| t.iter().any(|&i| i as usize >= n))
+    {
+        return Err(RenderError::InvalidScene(format!(
+            "triangle {t:?} indexes past {n} positions"
+        )));
     }
-    let mut points: Vec<[f32; 3]> = if scene.triangles.is_empty() { Vec::new() } else { scene.positions.clone() };
+    let mut points: Vec<[f32; 3]> = if scene.triangles.is_empty() {
+        Vec::new()
+    } else {
+        scene.positions.clone()
+    };
     points.extend(rings_drawn.flat_map(|r| r.points.iter().copied()));
     if points.iter().flatten().any(|c| !c.is_finite()) {
-        return Err(RenderError::InvalidScene("a coordinate is not finite".into()));
+        return Err(RenderError::InvalidScene(
+            "a coordinate is not finite".into(),
+        ));
     }
     Ok(points)
 }
@@ -173,19 +213,32 @@ fn frame_camera(points: &[[f32; 3]], width: u32, height: u32) -> Result<Camera, 
     }
     let eye = centre - forward * dist;
     let (mut near, mut far) = (f32::INFINITY, 0.0_f32);
+    let (mut closest, mut farthest) = (f32::INFINITY, 0.0_f32);
     for p in points {
-        let depth = (Point3::from(*p) - eye).dot(&forward);
+        let rel = Point3::from(*p) - eye;
+        let depth = rel.dot(&forward);
         near = near.min(depth);
         far = far.max(depth);
+        closest = closest.min(rel.norm());
+        farthest = farthest.max(rel.norm());
     }
     let near = (near * 0.9).max(diagonal * 1e-3);
     let far = (far * 1.1).max(near * 2.0);
     let view = Isometry3::look_at_rh(&eye, &centre, &up).to_homogeneous();
     let view_proj = perspective_zo(tan_y, aspect, near, far) * view;
     if view_proj.iter().any(|v| !v.is_finite()) {
-        return Err(RenderError::InvalidScene("the scene cannot be framed".into()));
+        return Err(RenderError::InvalidScene(
+            "the scene cannot be framed".into(),
+        ));
     }
-    Ok(Camera { eye, forward, view_proj, px_per_depth: 2.0 * tan_y / height as f32, diagonal })
+    Ok(Camera {
+        eye,
+        forward,
+        view_proj,
+        px_per_depth: 2.0 * tan_y / height as f32,
+        diagonal,
+        distance_range: [closest, farthest],
+    })
 }
 
 /// Right-handed perspective projection with depth mapped to [0, 1] (wgpu clip space).
@@ -218,7 +271,9 @@ fn ring_vertices(rings: &[Ring], camera: &Camera) -> Vec<Vertex> {
             }
             let mid = a + seg * 0.5;
             let depth = (mid - camera.eye).dot(&camera.forward).max(0.0);
-            let half = (RING_WIDTH_SHARE * camera.diagonal).max(RING_MIN_PX * camera.px_per_depth * depth) * 0.5;
+            let half = (RING_WIDTH_SHARE * camera.diagonal)
+                .max(RING_MIN_PX * camera.px_per_depth * depth)
+                * 0.5;
             let dir = seg / len;
             let side = dir.cross(&(camera.eye - mid));
             let side_len = side.norm();
@@ -228,7 +283,10 @@ fn ring_vertices(rings: &[Ring], camera: &Camera) -> Vec<Vertex> {
             let off = side * (half / side_len);
             let (a, b) = (a - dir * half, b + dir * half);
             let quad = [a - off, a + off, b + off, a - off, b + off, b - off];
-            out.extend(quad.iter().map(|p| Vertex { position: [p.x, p.y, p.z], color }));
+            out.extend(quad.iter().map(|p| Vertex {
+                position: [p.x, p.y, p.z],
+                color,
+            }));
         }
     }
     out
@@ -280,6 +338,7 @@ fn draw(
     let uniforms = Uniforms {
         view_proj: camera.view_proj.into(),
         eye: [camera.eye.x, camera.eye.y, camera.eye.z, 1.0],
+        distance_range: [camera.distance_range[0], camera.distance_range[1], 0.0, 0.0],
     };
     let uniform_buf = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
         label: Some("offscreen uniforms"),
@@ -302,17 +361,38 @@ fn draw(
     let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("offscreen uniforms bind group"),
         layout: &bgl,
-        entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform_buf.as_entire_binding() }],
+        entries: &[wgpu::BindGroupEntry {
+            binding: 0,
+            resource: uniform_buf.as_entire_binding(),
+        }],
     });
     let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
         label: Some("offscreen pipeline layout"),
         bind_group_layouts: &[Some(&bgl)],
         immediate_size: 0,
     });
-    let mesh_pipeline = pipeline(device, &layout, &shader, "offscreen mesh pipeline", "fs_mesh", true);
-    let ring_pipeline = pipeline(device, &layout, &shader, "offscreen ring pipeline", "fs_ring", false);
+    let mesh_pipeline = pipeline(
+        device,
+        &layout,
+        &shader,
+        "offscreen mesh pipeline",
+        "fs_mesh",
+        true,
+    );
+    let ring_pipeline = pipeline(
+        device,
+        &layout,
+        &shader,
+        "offscreen ring pipeline",
+        "fs_ring",
+        false,
+    );
 
-    let extent = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
+    let extent = wgpu::Extent3d {
+        width,
+        height,
+        depth_or_array_layers: 1,
+    };
     let target = device.create_texture(&wgpu::TextureDescriptor {
         label: Some("offscreen colour target"),
         size: extent,
@@ -347,7 +427,10 @@ fn draw(
             .positions
             .iter()
             .zip(&scene.colors)
-            .map(|(p, c)| Vertex { position: *p, color: [c[0], c[1], c[2], 255] })
+            .map(|(p, c)| Vertex {
+                position: *p,
+                color: [c[0], c[1], c[2], 255],
+            })
             .collect();
         let vb = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("offscreen mesh vertices"),
@@ -370,7 +453,8 @@ fn draw(
         })
     });
 
-    let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT) * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+    let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+        * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
     let readback = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("offscreen readback buffer"),
         size: u64::from(padded_row) * u64::from(height),
@@ -378,8 +462,9 @@ fn draw(
         mapped_at_creation: false,
     });
 
-    let mut encoder =
-        device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("offscreen encoder") });
+    let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+        label: Some("offscreen encoder"),
+    });
     {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("offscreen render pass"),
@@ -387,11 +472,17 @@ fn draw(
                 view: &target_view,
                 depth_slice: None,
                 resolve_target: None,
-                ops: wgpu::Operations { load: wgpu::LoadOp::Clear(BACKGROUND), store: wgpu::StoreOp::Store },
+                ops: wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(BACKGROUND),
+                    store: wgpu::StoreOp::Store,
+                },
             })],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &depth_view,
-                depth_ops: Some(wgpu::Operations { load: wgpu::LoadOp::Clear(1.0), store: wgpu::StoreOp::Discard }),
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Discard,
+                }),
                 stencil_ops: None,
             }),
             ..Default::default()
@@ -434,7 +525,9 @@ fn draw(
     rx.recv()
         .map_err(|_| RenderError::Readback("the map callback never ran".into()))?
         .map_err(|e| RenderError::Readback(e.to_string()))?;
-    let mapped = readback.get_mapped_range(..).map_err(|e| RenderError::Readback(e.to_string()))?;
+    let mapped = readback
+        .get_mapped_range(..)
+        .map_err(|e| RenderError::Readback(e.to_string()))?;
     let row = (width * 4) as usize;
     let mut pixels = Vec::with_capacity(row * height as usize);
     for chunk in mapped.chunks(padded_row as usize).take(height as usize) {
@@ -468,11 +561,18 @@ fn pipeline(
                 attributes: &attributes,
             })],
         },
-        primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+        primitive: wgpu::PrimitiveState {
+            cull_mode: None,
+            ..Default::default()
+        },
         depth_stencil: Some(wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
             depth_write_enabled: Some(depth_test),
-            depth_compare: Some(if depth_test { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always }),
+            depth_compare: Some(if depth_test {
+                wgpu::CompareFunction::Less
+            } else {
+                wgpu::CompareFunction::Always
+            }),
             stencil: Default::default(),
             bias: Default::default(),
         }),

@@ -1,0 +1,89 @@
+//! The review app's egui-free state, driven headless on the demo procedure:
+//! background analysis, keyframe override changing the results, section
+//! override, the annotation sidecar, and cancelling a job.
+
+use std::path::PathBuf;
+
+use stenoscope::app::jobs::Job;
+use stenoscope::app::state::{KeyframeSource, Review};
+
+fn demo_copy() -> (tempfile::TempDir, PathBuf) {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["video.mp4", "calib.json", "gt.json"] {
+        std::fs::copy(root.join(f), dir.path().join(f)).unwrap();
+    }
+    let v = dir.path().join("video.mp4");
+    (dir, v)
+}
+
+#[test]
+fn keyframe_override_changes_the_results_and_survives_reopening() {
+    let (dir, video) = demo_copy();
+    let gt: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("gt.json")).unwrap()).unwrap();
+    let (a, b) = (gt["keyframe_interval"][0].as_u64().unwrap() as usize, gt["keyframe_interval"][1].as_u64().unwrap() as usize);
+    let mut review = Review::open(&video, 120, 25.0).unwrap();
+    let first = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
+    let auto = first.auto_keyframe.unwrap();
+    assert!(a <= auto && auto <= b, "auto keyframe {auto} outside [{a}, {b}]");
+    assert_eq!(first.per_frame.len(), 120, "per-frame records for the timeline plot");
+    let psa_auto = first.measurement.as_ref().unwrap().psa;
+    review.analysis = Some(first);
+    assert_eq!(review.keyframe(), Some((auto, KeyframeSource::Auto)));
+    // The clinician moves to another frame of the interval and overrides the keyframe.
+    review.seek(a);
+    review.override_keyframe_here().unwrap();
+    let second = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
+    assert_eq!(second.keyframe, Some(a));
+    let psa_manual = second.measurement.as_ref().unwrap().psa;
+    assert!((psa_manual - psa_auto).abs() > 1e-6, "the results must change with the keyframe");
+    review.analysis = Some(second);
+    assert_eq!(review.keyframe(), Some((a, KeyframeSource::Manual)));
+    // Interval annotation, saved and restored.
+    review.seek(a + 2);
+    review.interval_start_here().unwrap();
+    review.seek(b - 5);
+    review.interval_end_here().unwrap();
+    let reopened = Review::open(&video, 120, 25.0).unwrap();
+    assert_eq!(reopened.annotations.optimal_interval, Some([a + 2, b - 5]));
+    assert_eq!(reopened.annotations.keyframe_override, Some(a));
+    assert!(dir.path().join("video.mp4.stenoscope.json").is_file());
+    let exported = review.export_gt(None);
+    assert_eq!(exported["keyframe_interval"][0], a + 2);
+    assert!(exported["psa"].is_number());
+}
+
+#[test]
+fn section_override_re_measures_with_the_chosen_depths() {
+    let (_dir, video) = demo_copy();
+    let mut review = Review::open(&video, 120, 25.0).unwrap();
+    let first = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
+    let m = first.measurement.unwrap();
+    // Pick the reference at the first measured section of the profile instead.
+    let first_depth = m.area_profile.iter().find(|e| e.area.is_some()).unwrap().depth;
+    review.override_section(None, Some(first_depth)).unwrap();
+    let again = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
+    let m2 = again.measurement.unwrap();
+    assert!((m2.reference.depth - first_depth).abs() < 1e-9);
+    assert!(m2.reference.rule.contains("clinician"));
+    assert_eq!(m2.stenosis.depth, m.stenosis.depth);
+}
+
+#[test]
+fn a_job_reports_progress_and_can_be_cancelled() {
+    let (_dir, video) = demo_copy();
+    let mut job = Job::spawn(video.clone(), Default::default());
+    job.cancel();
+    let r = loop {
+        if let Some(r) = job.poll() {
+            break r.clone();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    // Cancelled early it reports "cancelled"; a job fast enough to finish first is fine too.
+    if let Err(e) = &r {
+        assert!(e.contains("cancelled"), "{e}");
+    }
+    let bad = Job::spawn(_dir.path().join("missing.mp4"), Default::default()).wait();
+    assert!(bad.unwrap_err().contains("missing.mp4"));
+}

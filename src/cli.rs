@@ -22,14 +22,21 @@ use stenoscope::pipeline::track::TrackParams;
 use stenoscope::workflow::step1::{self, Step1Options, Step1Params};
 
 #[derive(Parser)]
-#[command(name = "stenoscope", version, about = "Measure subglottic stenosis from bronchoscopy video")]
+#[command(name = "stenoscope", version, about = "Measure subglottic stenosis from bronchoscopy video", args_conflicts_with_subcommands = true)]
 struct Cli {
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// A procedure to open in the review app (the embedded demo when none is given).
+    file: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Open a procedure in the review app.
+    Review {
+        /// An MP4, a folder of frames, or any video ffmpeg reads.
+        file: Option<PathBuf>,
+    },
     /// Segment and track the lumen, and pick the keyframe (paper step 1).
     Keyframe(KeyframeArgs),
     /// Render a phantom procedure with ground truth.
@@ -700,9 +707,29 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
     write_json(&out, None)
 }
 
+fn review(file: Option<PathBuf>) -> anyhow::Result<()> {
+    let options = eframe::NativeOptions {
+        viewport: eframe::egui::ViewportBuilder::default().with_inner_size([1280.0, 800.0]).with_title("Stenoscope"),
+        renderer: eframe::Renderer::Wgpu,
+        ..Default::default()
+    };
+    eframe::run_native("Stenoscope", options, Box::new(move |cc| Ok(Box::new(stenoscope::app::ui::ReviewApp::new(cc, file)))))
+        .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+}
+
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match &cli.command {
+    let Some(command) = &cli.command else {
+        return match review(cli.file.clone()) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("error: {e:#}");
+                ExitCode::FAILURE
+            }
+        };
+    };
+    let result = match command {
+        Command::Review { file } => review(file.clone()),
         Command::Keyframe(a) => keyframe(a),
         Command::Synth(a) => synth(a),
         Command::Analyze(a) => analyze(a),

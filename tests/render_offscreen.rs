@@ -41,14 +41,12 @@ fn ring(z: f32, radius: f32, color: [u8; 3]) -> Ring {
     Ring { points, color }
 }
 
-/// Renders, or returns None (with a loud message) where the machine has no adapter at all.
-fn render_or_skip(scene: &Scene) -> Option<Vec<u8>> {
+/// Renders; the report needs this to work headless, so no adapter is a failure
+/// (.ci/run installs lavapipe, mesa-vulkan-drivers).
+fn render_or_fail(scene: &Scene) -> Vec<u8> {
     match render(scene, W, H) {
-        Ok(pixels) => Some(pixels),
-        Err(RenderError::NoAdapter(msg)) => {
-            eprintln!("SKIPPED: no graphics adapter on this machine: {msg}");
-            None
-        }
+        Ok(pixels) => pixels,
+        Err(RenderError::NoAdapter(msg)) => panic!("no graphics adapter (install mesa-vulkan-drivers for lavapipe): {msg}"),
         Err(e) => panic!("render failed: {e}"),
     }
 }
@@ -61,9 +59,7 @@ fn tube_with_rings_renders() {
     let mut scene = tube();
     scene.rings.push(ring(5.0, 0.5, [40, 230, 60]));
     scene.rings.push(ring(2.0, 1.0, [50, 110, 255]));
-    let Some(pixels) = render_or_skip(&scene) else {
-        return;
-    };
+    let pixels = render_or_fail(&scene);
     assert_eq!(pixels.len(), (W * H * 4) as usize);
 
     let img = image::RgbaImage::from_raw(W, H, pixels.clone()).unwrap();

@@ -4,3 +4,4 @@
 pub mod jobs;
 pub mod sidecar;
 pub mod state;
+pub mod ui;

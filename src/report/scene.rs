@@ -47,15 +47,20 @@ fn depth_color(z: f32, lo: f32, hi: f32) -> [u8; 3] {
 }
 
 /// The scene: valid points (coloured by the image, or by depth), the grid
-/// triangles between them, and the two sections as rings.
+/// triangles between them, and the two sections as rings. With a measurement,
+/// only the airway up to a little beyond the stenosis is kept (the far lumen
+/// would otherwise shrink the part that matters to a speck).
 pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth: bool) -> Scene {
     let mut index = vec![u32::MAX; cloud.points.len()];
     let mut positions = Vec::new();
     let mut colors = Vec::new();
-    let zs: Vec<f32> = cloud.points.iter().filter(|p| p[2].is_finite()).map(|p| p[2]).collect();
-    let (lo, hi) = (zs.iter().copied().fold(f32::INFINITY, f32::min), zs.iter().copied().fold(f32::NEG_INFINITY, f32::max));
+    let mut zs: Vec<f32> = cloud.points.iter().filter(|p| p[2].is_finite()).map(|p| p[2]).collect();
+    zs.sort_by(f32::total_cmp);
+    let p90 = zs.get(zs.len() * 9 / 10).copied().unwrap_or(f32::INFINITY);
+    let z_max = m.map_or(p90, |m| (m.stenosis.depth.max(m.reference.depth) * 1.4) as f32);
+    let (lo, hi) = (zs.first().copied().unwrap_or(0.0), z_max);
     for (i, p) in cloud.points.iter().enumerate() {
-        if p[2].is_finite() {
+        if p[2].is_finite() && p[2] <= z_max {
             index[i] = positions.len() as u32;
             positions.push(*p);
             let c = frame.data.get(i * 3..i * 3 + 3).map_or([128, 128, 128], |c| [c[0], c[1], c[2]]);

@@ -1,0 +1,501 @@
+//! The review window (eframe/egui): a thin layer over [`Review`] and [`Job`].
+//!
+//! Panels: the menu and notice on top; the results, keyframe work and
+//! annotations on the right; the timeline with the IoU plot at the bottom; the
+//! frame with the lumen overlay, the 3D model and the area profile in the middle.
+
+use std::path::{Path, PathBuf};
+
+use eframe::egui;
+
+use super::jobs::Job;
+use super::state::{KeyframeSource, OverlayToggles, Review};
+use crate::io::{self, FrameSource};
+use crate::pipeline::fov::FovMask;
+use crate::pipeline::frame::RgbFrame;
+use crate::pipeline::segment::{self, SegmentParams};
+use crate::report::{overlay, pdf, scene};
+
+/// Settings that persist through eframe storage.
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct Settings {
+    pub overlay: OverlayToggles,
+    pub recent: Vec<PathBuf>,
+    pub depth_model: Option<PathBuf>,
+}
+
+const SETTINGS_KEY: &str = "stenoscope-settings";
+
+/// The demo procedure, embedded in the binary.
+const DEMO_VIDEO: &[u8] = include_bytes!("../../assets/demo/video.mp4");
+const DEMO_CALIB: &[u8] = include_bytes!("../../assets/demo/calib.json");
+const DEMO_GT: &[u8] = include_bytes!("../../assets/demo/gt.json");
+
+/// Writes the embedded demo procedure to a temporary folder and returns its video.
+///
+/// # Errors
+/// An I/O error naming the folder.
+pub fn demo_procedure() -> Result<PathBuf, String> {
+    let dir = std::env::temp_dir().join(format!("stenoscope-demo-{}", env!("CARGO_PKG_VERSION")));
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    for (name, bytes) in [("video.mp4", DEMO_VIDEO), ("calib.json", DEMO_CALIB), ("gt.json", DEMO_GT)] {
+        let p = dir.join(name);
+        if std::fs::read(&p).ok().as_deref() != Some(bytes) {
+            std::fs::write(&p, bytes).map_err(|e| format!("{}: {e}", p.display()))?;
+        }
+    }
+    Ok(dir.join("video.mp4"))
+}
+
+/// The open procedure: its frames and the review state.
+struct Open {
+    source: Box<dyn FrameSource>,
+    review: Review,
+    job: Option<Job>,
+    fov: Option<FovMask>,
+    texture: Option<(usize, bool, egui::TextureHandle)>,
+    model: Option<egui::TextureHandle>,
+}
+
+/// The application.
+pub struct ReviewApp {
+    open: Option<Open>,
+    settings: Settings,
+    playing: bool,
+    error: Option<String>,
+}
+
+impl ReviewApp {
+    /// Builds the app, restoring settings, and opens `path` (or the demo).
+    pub fn new(cc: &eframe::CreationContext<'_>, path: Option<PathBuf>) -> Self {
+        let settings = cc.storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default();
+        let mut app = Self { open: None, settings, playing: false, error: None };
+        match path.map_or_else(demo_procedure, Ok) {
+            Ok(p) => app.open_file(&p),
+            Err(e) => app.error = Some(e),
+        }
+        app
+    }
+
+    /// Opens a procedure; on failure the previous one stays open and the error is shown.
+    pub fn open_file(&mut self, path: &Path) {
+        let opened = io::open(path).map_err(|e| e.to_string()).and_then(|source| {
+            let info = source.info().clone();
+            let review = Review::open(path, info.frames, info.fps).map_err(|e| e.to_string())?;
+            Ok((source, review))
+        });
+        match opened {
+            Ok((source, mut review)) => {
+                review.overlay = self.settings.overlay;
+                let job = Some(Job::spawn(path.to_path_buf(), review.annotations.clone()));
+                // Dropping the previous job cancels it.
+                self.open = Some(Open { source, review, job, fov: None, texture: None, model: None });
+                self.error = None;
+                self.settings.recent.retain(|p| p != path);
+                self.settings.recent.insert(0, path.to_path_buf());
+                self.settings.recent.truncate(8);
+            }
+            Err(e) => self.error = Some(e),
+        }
+    }
+
+    /// The review state, for tests.
+    pub fn review(&self) -> Option<&Review> {
+        self.open.as_ref().map(|o| &o.review)
+    }
+
+    /// The review state, mutable, for tests.
+    pub fn review_mut(&mut self) -> Option<&mut Review> {
+        self.open.as_mut().map(|o| &mut o.review)
+    }
+
+    /// The last error shown in the window.
+    pub fn error(&self) -> Option<&str> {
+        self.error.as_deref()
+    }
+
+    /// True while an analysis runs.
+    pub fn busy(&self) -> bool {
+        self.open.as_ref().is_some_and(|o| o.job.is_some())
+    }
+
+    fn reanalyse(o: &mut Open) {
+        if let Some(v) = o.review.video.clone() {
+            o.job = Some(Job::spawn(v, o.review.annotations.clone()));
+            o.model = None;
+        }
+    }
+
+    fn poll_job(o: &mut Open, ctx: &egui::Context) {
+        let Some(job) = o.job.as_mut() else { return };
+        match job.poll() {
+            None => ctx.request_repaint_after(std::time::Duration::from_millis(50)),
+            Some(r) => {
+                match r.clone() {
+                    Ok(a) => {
+                        o.review.analysis = Some(a);
+                        o.review.error = None;
+                    }
+                    Err(e) => o.review.error = Some(e),
+                }
+                o.job = None;
+                o.model = None;
+            }
+        }
+    }
+
+    fn frame_texture(o: &mut Open, ctx: &egui::Context, show_overlay: bool) -> Option<egui::TextureHandle> {
+        let k = o.review.current;
+        if let Some((f, ov, t)) = &o.texture
+            && *f == k
+            && *ov == show_overlay
+        {
+            return Some(t.clone());
+        }
+        let frame = o.source.frame(k).ok()?;
+        if o.fov.is_none() {
+            o.fov = crate::workflow::step1::field_of_view(o.source.as_mut(), crate::pipeline::fov::FovSpec::Auto, 0).ok();
+        }
+        let shown = match (&o.fov, show_overlay) {
+            (Some(fov), true) => {
+                let s = segment::lumen(&frame, fov, &SegmentParams::default()).ok();
+                let t = o.review.overlay;
+                let rec = o.review.analysis.as_ref().and_then(|a| a.per_frame.iter().find(|r| r.frame == k).copied());
+                let lumen = s.as_ref().map(|s| s.lumen_runs.clone()).unwrap_or_default();
+                let mut f = overlay::draw(
+                    &frame,
+                    &overlay::Overlay {
+                        lumen: if t.lumen { &lumen } else { &[] },
+                        detection: if t.detection { s.as_ref().and_then(|s| s.detections.first().copied()) } else { None },
+                        darkest: if t.darkest { s.as_ref().and_then(|s| s.darkest) } else { None },
+                        fov: if t.fov { Some(fov) } else { None },
+                    },
+                );
+                if t.track && let Some(b) = rec.and_then(|r| r.track) {
+                    draw_box(&mut f, b, [255, 0, 255]);
+                }
+                f
+            }
+            _ => frame,
+        };
+        let img = egui::ColorImage::from_rgb([shown.width, shown.height], &shown.data);
+        let tex = ctx.load_texture("frame", img, egui::TextureOptions::LINEAR);
+        o.texture = Some((k, show_overlay, tex.clone()));
+        Some(tex)
+    }
+
+    fn model_texture(o: &mut Open, ctx: &egui::Context) -> Option<egui::TextureHandle> {
+        if let Some(t) = &o.model {
+            return Some(t.clone());
+        }
+        let a = o.review.analysis.as_ref()?;
+        let k = a.keyframe?;
+        let m = a.measurement.as_ref().ok()?;
+        let frame = o.source.frame(k).ok()?;
+        let video = o.review.video.clone()?;
+        let cal = crate::io::calib::load(&super::jobs::calibration_for(&video, o.review.annotations.calibration.as_deref())?).ok()?;
+        let camera = cal.camera.for_size(frame.width, frame.height).ok()?;
+        let fov = o.fov.clone().unwrap_or_else(|| FovMask::full(frame.width, frame.height));
+        let mut est = crate::pipeline::depth::Photometric::new(cal.light);
+        let d = crate::pipeline::depth::DepthEstimator::estimate(&mut est, &frame, &camera, &fov).ok()?;
+        let cloud = crate::pipeline::cloud::Cloud::from_depth(&d, &camera);
+        let sc = scene::build(&cloud, &frame, Some(m), false);
+        let rgba = crate::render::offscreen::render(&sc, 480, 360).ok()?;
+        let img = egui::ColorImage::from_rgba_unmultiplied([480, 360], &rgba);
+        let tex = ctx.load_texture("model", img, egui::TextureOptions::LINEAR);
+        o.model = Some(tex.clone());
+        Some(tex)
+    }
+}
+
+fn draw_box(f: &mut RgbFrame, b: crate::pipeline::frame::BoxXywh, c: [u8; 3]) {
+    let (x0, y0) = (b.x.max(0) as usize, b.y.max(0) as usize);
+    let (x1, y1) = ((b.x + b.w - 1).max(0) as usize, (b.y + b.h - 1).max(0) as usize);
+    for x in x0..=x1 {
+        f.set(x, y0, c);
+        f.set(x, y1, c);
+    }
+    for y in y0..=y1 {
+        f.set(x0, y, c);
+        f.set(x1, y, c);
+    }
+}
+
+impl eframe::App for ReviewApp {
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        if let Some(o) = &self.open {
+            self.settings.overlay = o.review.overlay;
+        }
+        eframe::set_value(storage, SETTINGS_KEY, &self.settings);
+    }
+
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        // Files dropped on the window open like File → Open.
+        let dropped: Option<PathBuf> = ctx.input(|i| i.raw.dropped_files.first().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()));
+        if let Some(p) = dropped {
+            self.open_file(&p);
+        }
+        if let Some(o) = self.open.as_mut() {
+            Self::poll_job(o, &ctx);
+            // Keyboard: ←/→ one frame, ↑/↓ ten frames, space plays.
+            let (l, r, u, d, space) = ctx.input(|i| {
+                (i.key_pressed(egui::Key::ArrowLeft), i.key_pressed(egui::Key::ArrowRight), i.key_pressed(egui::Key::ArrowUp), i.key_pressed(egui::Key::ArrowDown), i.key_pressed(egui::Key::Space))
+            });
+            for (pressed, delta) in [(l, -1), (r, 1), (u, 10), (d, -10)] {
+                if pressed {
+                    o.review.step(delta);
+                }
+            }
+            if space {
+                self.playing = !self.playing;
+            }
+            if self.playing {
+                o.review.step(1);
+                ctx.request_repaint_after(std::time::Duration::from_secs_f64(1.0 / o.review.fps.max(1.0)));
+            }
+        }
+        egui::Panel::top("menu").show(ui, |ui| self.menu_ui(ui));
+        egui::Panel::right("results").min_size(300.0).show(ui, |ui| self.results_ui(ui));
+        egui::Panel::bottom("timeline").show(ui, |ui| self.timeline_ui(ui));
+        egui::CentralPanel::default().show(ui, |ui| self.views_ui(ui, &ctx));
+    }
+}
+
+impl ReviewApp {
+    fn menu_ui(&mut self, ui: &mut egui::Ui) {
+        ui.horizontal(|ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("Open…").clicked() {
+                    if let Some(p) = rfd::FileDialog::new().pick_file() {
+                        self.open_file(&p);
+                    }
+                    ui.close();
+                }
+                if ui.button("Open folder of frames…").clicked() {
+                    if let Some(p) = rfd::FileDialog::new().pick_folder() {
+                        self.open_file(&p);
+                    }
+                    ui.close();
+                }
+                ui.separator();
+                let recent = self.settings.recent.clone();
+                for p in recent {
+                    if ui.button(p.display().to_string()).clicked() {
+                        self.open_file(&p);
+                        ui.close();
+                    }
+                }
+            });
+            ui.separator();
+            ui.colored_label(egui::Color32::from_rgb(220, 60, 60), pdf::NOTICE);
+            if let Some(o) = &self.open
+                && let Some(v) = &o.review.video
+            {
+                ui.label(v.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default());
+            }
+        });
+        if let Some(e) = &self.error {
+            ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Could not open: {e}"));
+        }
+    }
+
+    fn results_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(o) = self.open.as_mut() else {
+            ui.label("Open a procedure (File → Open, or drop a file here).");
+            return;
+        };
+        ui.heading("Results");
+        if let Some(job) = &o.job {
+            let (d, t) = job.progress();
+            ui.add(egui::ProgressBar::new(if t > 0 { d as f32 / t as f32 } else { 0.0 }).text(format!("analysing {d}/{t} frames")));
+        }
+        if let Some(e) = &o.review.error {
+            ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Not measurable: {e}"));
+        }
+        if let Some(a) = &o.review.analysis {
+            match &a.measurement {
+                Ok(m) => {
+                    ui.label(egui::RichText::new(format!("PSA {:.1} %", m.psa)).size(22.0));
+                    ui.label(egui::RichText::new(format!("PSD {:.1} %", m.psd)).size(18.0));
+                    ui.label(format!("Myer-Cotton grade {}", m.myer_cotton.label()));
+                }
+                Err(e) => {
+                    ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Not measurable: {e}"));
+                }
+            }
+            ui.label(format!("Depth model: {}", a.depth_model));
+            ui.label("Areas are in relative units (depth up to scale).");
+        }
+        match o.review.keyframe() {
+            Some((k, KeyframeSource::Auto)) => ui.label(format!("Keyframe {k} (auto)")),
+            Some((k, KeyframeSource::Manual)) => ui.label(format!("Keyframe {k} (manual)")),
+            None => ui.label("No keyframe yet"),
+        };
+        ui.separator();
+        ui.heading("Keyframe");
+        let mut changed = false;
+        let mut err = None;
+        if let Some(auto) = o.review.analysis.as_ref().and_then(|a| a.auto_keyframe)
+            && ui.button(format!("Jump to auto keyframe ({auto})")).clicked()
+        {
+            o.review.seek(auto);
+        }
+        let mut act = |r: Result<(), super::sidecar::SidecarError>, changed: &mut bool| match r {
+            Ok(()) => *changed = true,
+            Err(e) => err = Some(e.to_string()),
+        };
+        if ui.button("Set keyframe here").clicked() {
+            act(o.review.override_keyframe_here(), &mut changed);
+        }
+        if ui.button("Use auto keyframe").clicked() {
+            act(o.review.clear_keyframe_override(), &mut changed);
+        }
+        if ui.button("Set tracking start here").clicked() {
+            act(o.review.set_tracking_start_here(), &mut changed);
+        }
+        ui.horizontal(|ui| {
+            if ui.button("Interval start here").clicked() {
+                act(o.review.interval_start_here(), &mut changed);
+            }
+            if ui.button("Interval end here").clicked() {
+                act(o.review.interval_end_here(), &mut changed);
+            }
+        });
+        if ui.button("Undo").clicked() {
+            match o.review.undo() {
+                Ok(true) => changed = true,
+                Ok(false) => {}
+                Err(e) => err = Some(e.to_string()),
+            }
+        }
+        if ui.button("Export annotations as gt.json…").clicked()
+            && let Some(p) = rfd::FileDialog::new().set_file_name("gt.json").save_file()
+        {
+            let text = serde_json::to_string_pretty(&o.review.export_gt(None)).unwrap_or_default();
+            if let Err(e) = std::fs::write(&p, text) {
+                err = Some(format!("{}: {e}", p.display()));
+            }
+        }
+        if let Some(e) = err {
+            o.review.error = Some(e);
+        }
+        if changed {
+            Self::reanalyse(o);
+        }
+        let a = &o.review.annotations;
+        ui.label(format!(
+            "Tracking start: {}   Interval: {}",
+            a.tracking_start.map_or("0".into(), |v| v.to_string()),
+            a.optimal_interval.map_or("—".into(), |[x, y]| format!("{x}–{y}"))
+        ));
+        ui.separator();
+        ui.label(egui::RichText::new(pdf::CAVEAT).small());
+    }
+
+    fn timeline_ui(&mut self, ui: &mut egui::Ui) {
+        let Some(o) = self.open.as_mut() else { return };
+        let last = o.review.frames.saturating_sub(1);
+        ui.horizontal(|ui| {
+            if ui.button("−10").clicked() {
+                o.review.step(-10);
+            }
+            if ui.button("−1").clicked() {
+                o.review.step(-1);
+            }
+            if ui.button(if self.playing { "Pause" } else { "Play" }).clicked() {
+                self.playing = !self.playing;
+            }
+            if ui.button("+1").clicked() {
+                o.review.step(1);
+            }
+            if ui.button("+10").clicked() {
+                o.review.step(10);
+            }
+            let mut k = o.review.current;
+            ui.add(egui::Slider::new(&mut k, 0..=last).text("frame"));
+            o.review.seek(k);
+            ui.label(format!("{:.2} s", o.review.time_s()));
+        });
+        ui.horizontal(|ui| {
+            let t = &mut o.review.overlay;
+            ui.checkbox(&mut t.lumen, "Lumen mask");
+            ui.checkbox(&mut t.detection, "Detection box");
+            ui.checkbox(&mut t.darkest, "Darkest pixel");
+            ui.checkbox(&mut t.fov, "FOV border");
+            ui.checkbox(&mut t.track, "Tracked box");
+        });
+        if let Some(a) = &o.review.analysis {
+            let iou: Vec<[f64; 2]> = a.per_frame.iter().map(|r| [r.frame as f64, r.iou]).collect();
+            let tracked: Vec<[f64; 2]> = a.per_frame.iter().map(|r| [r.frame as f64, if r.track.is_some() { 1.05 } else { 0.0 }]).collect();
+            let ann = &o.review.annotations;
+            let mut marks = vec![(o.review.current as f64, egui::Color32::WHITE, "current"), (ann.tracking_start.unwrap_or(0) as f64, egui::Color32::GRAY, "tracking start")];
+            if let Some(k) = a.auto_keyframe {
+                marks.push((k as f64, egui::Color32::from_rgb(255, 200, 0), "auto keyframe"));
+            }
+            if let Some(k) = ann.keyframe_override {
+                marks.push((k as f64, egui::Color32::from_rgb(255, 90, 200), "manual keyframe"));
+            }
+            if let Some([x, y]) = ann.optimal_interval {
+                marks.push((x as f64, egui::Color32::from_rgb(80, 220, 120), "interval start"));
+                marks.push((y as f64, egui::Color32::from_rgb(80, 220, 120), "interval end"));
+            }
+            ui.label("IoU per frame (blue) and track alive (grey)");
+            plot_ui(ui, 100.0, (0.0, last.max(1) as f64), (0.0, 1.1), &[(&iou, egui::Color32::from_rgb(90, 160, 255)), (&tracked, egui::Color32::GRAY)], &marks);
+        }
+    }
+
+    fn views_ui(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
+        let Some(o) = self.open.as_mut() else { return };
+        let show_overlay = true;
+        ui.horizontal_top(|ui| {
+            if let Some(tex) = Self::frame_texture(o, ctx, show_overlay) {
+                let size = tex.size_vec2();
+                let scale = (ui.available_width() * 0.5 / size.x).min(ui.available_height() / size.y).max(0.1);
+                ui.image((tex.id(), size * scale));
+            }
+            ui.vertical(|ui| {
+                if let Some(tex) = Self::model_texture(o, ctx) {
+                    let size = tex.size_vec2();
+                    let scale = (ui.available_width() / size.x).min(1.0).max(0.1);
+                    ui.image((tex.id(), size * scale));
+                    ui.label("3D model: stenosis section (green), reference (blue)");
+                }
+                if let Some(m) = o.review.analysis.as_ref().and_then(|a| a.measurement.as_ref().ok()) {
+                    let z0 = m.area_profile.first().map_or(0.0, |e| e.depth);
+                    let z1 = (z0 + 1.6 * (m.stenosis.depth - z0)).min(m.area_profile.last().map_or(1.0, |e| e.depth));
+                    let shown = || m.area_profile.iter().filter(|e| e.depth <= z1);
+                    let pts: Vec<[f64; 2]> = shown().filter_map(|e| e.area.map(|a| [e.depth, a])).collect();
+                    let amax = pts.iter().map(|p| p[1]).fold(0.0, f64::max).max(1e-9);
+                    let cov: Vec<[f64; 2]> = shown().map(|e| [e.depth, e.coverage * amax * 0.2]).collect();
+                    let marks = [(m.stenosis.depth, egui::Color32::from_rgb(40, 200, 90), "stenosis"), (m.reference.depth, egui::Color32::from_rgb(60, 130, 255), "reference")];
+                    ui.label("Area profile A(z) (white), coverage (grey), sections: stenosis green, reference blue");
+                    plot_ui(ui, 150.0, (z0, z1), (0.0, amax * 1.05), &[(&pts, egui::Color32::WHITE), (&cov, egui::Color32::GRAY)], &marks);
+                }
+            });
+        });
+    }
+}
+
+/// A small line plot: series as polylines, marks as labelled vertical lines.
+fn plot_ui(ui: &mut egui::Ui, height: f32, x: (f64, f64), y: (f64, f64), series: &[(&[[f64; 2]], egui::Color32)], marks: &[(f64, egui::Color32, &str)]) {
+    let width = ui.available_width().max(50.0);
+    let (rect, _) = ui.allocate_exact_size(egui::vec2(width, height), egui::Sense::hover());
+    let p = ui.painter_at(rect);
+    p.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
+    let to = |v: [f64; 2]| {
+        let tx = ((v[0] - x.0) / (x.1 - x.0).max(1e-12)) as f32;
+        let ty = ((v[1] - y.0) / (y.1 - y.0).max(1e-12)) as f32;
+        egui::pos2(rect.left() + tx * rect.width(), rect.bottom() - ty * rect.height())
+    };
+    for (pts, color) in series {
+        let line: Vec<egui::Pos2> = pts.iter().map(|&v| to(v)).collect();
+        p.add(egui::Shape::line(line, egui::Stroke::new(1.5, *color)));
+    }
+    for (i, (mx, color, label)) in marks.iter().enumerate() {
+        let top = to([*mx, y.1]);
+        p.line_segment([top, to([*mx, y.0])], egui::Stroke::new(1.0, *color));
+        p.text(top + egui::vec2(3.0, 2.0 + 11.0 * (i % 4) as f32), egui::Align2::LEFT_TOP, *label, egui::FontId::proportional(10.0), *color);
+    }
+}

@@ -1,0 +1,140 @@
+//! Snapshot tests of the review window on lavapipe (egui_kittest with wgpu),
+//! driven through real widgets found by their labels. `UPDATE_SNAPSHOTS=1`
+//! rewrites the images in tests/snapshots/.
+
+use std::path::PathBuf;
+
+use egui_kittest::kittest::Queryable;
+use egui_kittest::{Harness, SnapshotOptions};
+use stenoscope::app::state::KeyframeSource;
+use stenoscope::app::ui::ReviewApp;
+
+fn demo_copy() -> (tempfile::TempDir, PathBuf) {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["video.mp4", "calib.json", "gt.json"] {
+        std::fs::copy(root.join(f), dir.path().join(f)).unwrap();
+    }
+    let v = dir.path().join("video.mp4");
+    (dir, v)
+}
+
+fn harness(video: PathBuf) -> Harness<'static, ReviewApp> {
+    Harness::builder()
+        .with_size([1280.0, 800.0])
+        .with_pixels_per_point(1.0)
+        .with_render_cursor(false)
+        .wgpu()
+        .build_eframe(move |cc| ReviewApp::new(cc, Some(video)))
+}
+
+/// Steps the window until the background analysis is done.
+fn settle(h: &mut Harness<'static, ReviewApp>) {
+    for _ in 0..2000 {
+        h.step();
+        if !h.state().busy() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(!h.state().busy(), "the analysis did not finish");
+    h.run_steps(4);
+}
+
+/// Lavapipe and Mesa versions differ between machines: allow small differences.
+fn tolerance() -> SnapshotOptions {
+    SnapshotOptions::new().threshold(2.0).max_failed_pixels(4000)
+}
+
+#[test]
+fn main_window_with_the_demo_at_a_fixed_frame() {
+    let (_dir, video) = demo_copy();
+    let mut h = harness(video);
+    settle(&mut h);
+    h.state_mut().review_mut().unwrap().seek(40);
+    h.run_steps(3);
+    let r = h.state().review().unwrap();
+    assert!(r.analysis.as_ref().unwrap().measurement.is_ok());
+    assert!(r.overlay.lumen && r.overlay.detection);
+    h.snapshot_options("main_window", &tolerance());
+}
+
+#[test]
+#[should_panic]
+fn a_changed_window_fails_the_snapshot() {
+    // The same window at another frame with the overlay off must not match the
+    // committed main-window snapshot (compared from a copy, so that this test never
+    // rewrites the real one).
+    if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
+        panic!("update mode: nothing to compare against");
+    }
+    let reference = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots/main_window.png");
+    let probe = tempfile::tempdir().unwrap();
+    std::fs::copy(&reference, probe.path().join("main_window.png")).unwrap();
+    let (_dir, video) = demo_copy();
+    let mut h = harness(video);
+    settle(&mut h);
+    let r = h.state_mut().review_mut().unwrap();
+    r.seek(90);
+    r.overlay.lumen = false;
+    r.overlay.detection = false;
+    h.run_steps(3);
+    h.snapshot_options("main_window", &tolerance().output_path(probe.path()));
+}
+
+#[test]
+fn keyframe_override_through_the_widgets_changes_the_results() {
+    let (_dir, video) = demo_copy();
+    let mut h = harness(video);
+    settle(&mut h);
+    let before = h.state().review().unwrap().analysis.as_ref().unwrap().measurement.as_ref().unwrap().psa;
+    let auto = h.state().review().unwrap().keyframe().unwrap().0;
+    h.state_mut().review_mut().unwrap().seek(auto - 12);
+    h.run_steps(2);
+    h.get_by_label("Set keyframe here").click();
+    h.run_steps(2);
+    settle(&mut h);
+    let r = h.state().review().unwrap();
+    assert_eq!(r.keyframe(), Some((auto - 12, KeyframeSource::Manual)));
+    let after = r.analysis.as_ref().unwrap().measurement.as_ref().unwrap().psa;
+    assert!((after - before).abs() > 1e-6, "PSA {before} → {after}");
+    h.snapshot_options("keyframe_override_3d_view", &tolerance());
+    // Undo goes back to the automatic keyframe.
+    h.get_by_label("Undo").click();
+    h.run_steps(2);
+    settle(&mut h);
+    assert_eq!(h.state().review().unwrap().keyframe().map(|k| k.1), Some(KeyframeSource::Auto));
+}
+
+#[test]
+fn interval_annotation_is_saved_and_restored() {
+    let (_dir, video) = demo_copy();
+    let mut h = harness(video.clone());
+    settle(&mut h);
+    h.state_mut().review_mut().unwrap().seek(35);
+    h.run_steps(2);
+    h.get_by_label("Interval start here").click();
+    h.run_steps(2);
+    h.state_mut().review_mut().unwrap().seek(80);
+    h.run_steps(2);
+    h.get_by_label("Interval end here").click();
+    h.run_steps(2);
+    settle(&mut h);
+    drop(h);
+    let mut again = harness(video);
+    settle(&mut again);
+    assert_eq!(again.state().review().unwrap().annotations.optimal_interval, Some([35, 80]));
+}
+
+#[test]
+fn unreadable_file_shows_an_error_and_keeps_the_procedure() {
+    let (dir, video) = demo_copy();
+    let mut h = harness(video.clone());
+    settle(&mut h);
+    let bad = dir.path().join("notes.mp4");
+    std::fs::write(&bad, "not a video").unwrap();
+    h.state_mut().open_file(&bad);
+    h.run_steps(2);
+    assert!(h.state().error().unwrap().contains("notes.mp4"));
+    assert_eq!(h.state().review().unwrap().video.as_deref(), Some(video.as_path()));
+}

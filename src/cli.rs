@@ -453,67 +453,20 @@ fn run_analysis(args: &AnalyzeArgs) -> anyhow::Result<Analysis> {
     Ok(Analysis { json: out, calibration: cal, keyframe: Some(k), keyframe_source, depth_model, fov: s1.fov, frame: Some(fa), band })
 }
 
-/// A one-line description of the calibration (no file name: it may name the patient).
-fn calibration_summary(c: &Calibration) -> String {
-    let cam = &c.camera;
-    let model = match cam.model {
-        stenoscope::pipeline::camera::LensModel::Pinhole => "pinhole".to_string(),
-        stenoscope::pipeline::camera::LensModel::KannalaBrandt { k } => {
-            format!("Kannala-Brandt k = [{:.4}, {:.4}, {:.4}, {:.4}]", k[0], k[1], k[2], k[3])
-        }
-    };
-    format!("{model}, {}x{}, fx {:.1}, fy {:.1}, cx {:.1}, cy {:.1}", cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
-}
-
-fn png_rgb(width: usize, height: usize, data: Vec<u8>) -> anyhow::Result<Vec<u8>> {
-    let img = image::RgbImage::from_raw(width as u32, height as u32, data).context("bad image buffer")?;
-    let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png)?;
-    Ok(out.into_inner())
-}
-
-fn png_rgba(width: u32, height: u32, data: Vec<u8>) -> anyhow::Result<Vec<u8>> {
-    let img = image::RgbaImage::from_raw(width, height, data).context("bad image buffer")?;
-    let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png)?;
-    Ok(out.into_inner())
-}
-
 fn report(args: &ReportArgs) -> anyhow::Result<()> {
-    use stenoscope::report::{overlay, pdf, scene};
     let a = run_analysis(&args.analysis)?;
     let fa = a.frame.as_ref().context("no keyframe to report: the track never ended; pass --keyframe N")?;
-    let seg = stenoscope::pipeline::segment::lumen(&fa.frame, &a.fov, &args.analysis.step1.params()?.segment)?;
-    let drawn = overlay::draw(
-        &fa.frame,
-        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), darkest: seg.darkest, fov: Some(&a.fov) },
-    );
-    let keyframe_png = png_rgb(drawn.width, drawn.height, drawn.data)?;
-    let m = fa.measurement.as_ref().ok();
-    let sc = scene::build(&fa.cloud, &fa.frame, m, false);
-    let model_png = match stenoscope::render::offscreen::render(&sc, 640, 480) {
-        Ok(rgba) => Ok(png_rgba(640, 480, rgba)?),
-        Err(e) => Err(e.to_string()),
+    let request = stenoscope::report::ReportRequest {
+        label: &args.label,
+        operator: &args.operator,
+        calibration: &a.calibration,
+        fov: &a.fov,
+        keyframe: a.keyframe.unwrap_or(0),
+        keyframe_source: a.keyframe_source,
+        depth_model: &a.depth_model,
+        band: a.band.as_ref(),
     };
-    let date = pdf::today();
-    let content = pdf::ReportContent {
-        label: args.label.clone(),
-        operator: args.operator.clone(),
-        date: date.clone(),
-        version: env!("CARGO_PKG_VERSION").to_string(),
-        calibration: calibration_summary(&a.calibration),
-        keyframe: a.keyframe,
-        keyframe_source: a.keyframe_source.to_string(),
-        depth_model: a.depth_model.clone(),
-        result: fa.measurement.as_ref().map(|m| (m.psa, m.psd, m.myer_cotton.label().to_string())).map_err(|e| e.to_string()),
-        band: a.band.as_ref().map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
-        profile: m.map(|m| m.area_profile.clone()).unwrap_or_default(),
-        stenosis_depth: m.map(|m| m.stenosis.depth),
-        reference_depth: m.map(|m| m.reference.depth),
-        keyframe_png,
-        model_png,
-    };
-    let bytes = pdf::render(&content)?;
+    let (bytes, date) = stenoscope::report::build(fa, &request)?;
     std::fs::write(&args.out, bytes).with_context(|| format!("cannot write {}", args.out.display()))?;
     let mut json = a.json.clone();
     json["report"] = json!({"pdf": args.out, "label": args.label, "operator": args.operator, "date": date});

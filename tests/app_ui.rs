@@ -138,3 +138,15 @@ fn unreadable_file_shows_an_error_and_keeps_the_procedure() {
     assert!(h.state().error().unwrap().contains("notes.mp4"));
     assert_eq!(h.state().review().unwrap().video.as_deref(), Some(video.as_path()));
 }
+
+#[test]
+fn report_export_from_the_app_writes_a_pdf() {
+    let (dir, video) = demo_copy();
+    let mut h = harness(video);
+    settle(&mut h);
+    let band = h.state().review().unwrap().analysis.as_ref().unwrap().band.clone();
+    assert!(band.is_some(), "the repeatability band is computed in the background");
+    let pdf = dir.path().join("from_app.pdf");
+    h.state().export_report_to(&pdf).unwrap();
+    assert!(std::fs::read(&pdf).unwrap().starts_with(b"%PDF-"));
+}

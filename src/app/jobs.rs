@@ -16,6 +16,9 @@ use crate::pipeline::stenosis::{self, MeasureParams};
 use crate::workflow::step1::{self, Step1Options, Step1Params};
 use crate::workflow::step2;
 
+/// Half-width of the repeatability band, frames.
+pub const BAND_HALF: usize = 10;
+
 /// A running analysis.
 pub struct Job {
     done: Arc<AtomicUsize>,
@@ -50,21 +53,36 @@ fn analyze(video: &Path, a: &Annotations, done: &AtomicUsize, total: &AtomicUsiz
     let keyframe = a.keyframe_override.or(s1.keyframe);
     let mut depth = Photometric::new(cal.light);
     let mp = MeasureParams::default();
-    let measurement = match keyframe {
-        None => Err("no keyframe: the track never ended; set one by hand".to_string()),
+    let (measurement, frame, band) = match keyframe {
+        None => (Err("no keyframe: the track never ended; set one by hand".to_string()), None, None),
         Some(k) => {
-            let fa = step2::analyze_frame(src.as_mut(), k, &camera, &s1.fov, &params.segment, &mut depth, &mp).map_err(|e| e.to_string())?;
-            fa.measurement.map_err(|e| e.to_string()).and_then(|m| {
-                let o = a.section_override;
-                if o.stenosis_depth.is_some() || o.reference_depth.is_some() {
-                    stenosis::with_overrides(&m, o.stenosis_depth, o.reference_depth, &mp).map_err(|e| e.to_string())
-                } else {
-                    Ok(m)
-                }
-            })
+            let mut fa = step2::analyze_frame(src.as_mut(), k, &camera, &s1.fov, &params.segment, &mut depth, &mp).map_err(|e| e.to_string())?;
+            let o = a.section_override;
+            if let Ok(m) = &fa.measurement
+                && (o.stenosis_depth.is_some() || o.reference_depth.is_some())
+            {
+                fa.measurement = stenosis::with_overrides(m, o.stenosis_depth, o.reference_depth, &mp);
+            }
+            let measurement = fa.measurement.clone().map_err(|e| e.to_string());
+            let band = if measurement.is_ok() && !cancel.load(Ordering::Relaxed) {
+                step2::band(src.as_mut(), k, BAND_HALF, &camera, &s1.fov, &params.segment, &mut depth, &mp, &|_, _| {}).ok().flatten()
+            } else {
+                None
+            };
+            (measurement, Some(fa), band)
         }
     };
-    Ok(Analysis { per_frame: s1.per_frame, auto_keyframe: s1.keyframe, keyframe, measurement, depth_model: depth.name() })
+    Ok(Analysis {
+        per_frame: s1.per_frame,
+        auto_keyframe: s1.keyframe,
+        keyframe,
+        measurement,
+        depth_model: depth.name(),
+        frame,
+        band,
+        fov: Some(s1.fov),
+        calibration: Some(cal_path),
+    })
 }
 
 impl Job {

@@ -42,6 +42,13 @@ pub struct Analysis {
     pub keyframe: Option<usize>,
     pub measurement: Result<Measurement, String>,
     pub depth_model: String,
+    /// The keyframe's frame, depth, 3D model and measurement (for the 3D view and the report).
+    pub frame: Option<crate::workflow::step2::FrameAnalysis>,
+    /// PSA and PSD over keyframe ± 10 frames.
+    pub band: Option<crate::workflow::step2::Band>,
+    /// The FOV used, and the calibration file.
+    pub fov: Option<crate::pipeline::fov::FovMask>,
+    pub calibration: Option<std::path::PathBuf>,
 }
 
 /// The review session.

@@ -23,6 +23,7 @@ pub struct Settings {
     pub overlay: OverlayToggles,
     pub recent: Vec<PathBuf>,
     pub depth_model: Option<PathBuf>,
+    pub color_by_depth: bool,
 }
 
 const SETTINGS_KEY: &str = "stenoscope-settings";
@@ -64,13 +65,26 @@ pub struct ReviewApp {
     settings: Settings,
     playing: bool,
     error: Option<String>,
+    /// Report fields, as the clinician types them.
+    label: String,
+    operator: String,
+    /// Which section a click on the area profile sets.
+    pick_reference: bool,
 }
 
 impl ReviewApp {
     /// Builds the app, restoring settings, and opens `path` (or the demo).
     pub fn new(cc: &eframe::CreationContext<'_>, path: Option<PathBuf>) -> Self {
         let settings = cc.storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default();
-        let mut app = Self { open: None, settings, playing: false, error: None };
+        let mut app = Self {
+            open: None,
+            settings,
+            playing: false,
+            error: None,
+            label: "unlabelled".into(),
+            operator: "unlabelled".into(),
+            pick_reference: false,
+        };
         match path.map_or_else(demo_procedure, Ok) {
             Ok(p) => app.open_file(&p),
             Err(e) => app.error = Some(e),
@@ -108,6 +122,15 @@ impl ReviewApp {
     /// The review state, mutable, for tests.
     pub fn review_mut(&mut self) -> Option<&mut Review> {
         self.open.as_mut().map(|o| &mut o.review)
+    }
+
+    /// Writes the PDF report of the current analysis (the button's action, without the dialog).
+    ///
+    /// # Errors
+    /// A message saying why no report could be written.
+    pub fn export_report_to(&self, path: &Path) -> Result<(), String> {
+        let o = self.open.as_ref().ok_or("no procedure open")?;
+        Self::export_report(o, path, &self.label, &self.operator)
     }
 
     /// The last error shown in the window.
@@ -185,27 +208,43 @@ impl ReviewApp {
         Some(tex)
     }
 
-    fn model_texture(o: &mut Open, ctx: &egui::Context) -> Option<egui::TextureHandle> {
+    fn model_texture(o: &mut Open, ctx: &egui::Context, by_depth: bool) -> Option<egui::TextureHandle> {
         if let Some(t) = &o.model {
             return Some(t.clone());
         }
         let a = o.review.analysis.as_ref()?;
-        let k = a.keyframe?;
-        let m = a.measurement.as_ref().ok()?;
-        let frame = o.source.frame(k).ok()?;
-        let video = o.review.video.clone()?;
-        let cal = crate::io::calib::load(&super::jobs::calibration_for(&video, o.review.annotations.calibration.as_deref())?).ok()?;
-        let camera = cal.camera.for_size(frame.width, frame.height).ok()?;
-        let fov = o.fov.clone().unwrap_or_else(|| FovMask::full(frame.width, frame.height));
-        let mut est = crate::pipeline::depth::Photometric::new(cal.light);
-        let d = crate::pipeline::depth::DepthEstimator::estimate(&mut est, &frame, &camera, &fov).ok()?;
-        let cloud = crate::pipeline::cloud::Cloud::from_depth(&d, &camera);
-        let sc = scene::build(&cloud, &frame, Some(m), false);
+        let fa = a.frame.as_ref()?;
+        let sc = scene::build(&fa.cloud, &fa.frame, fa.measurement.as_ref().ok(), by_depth);
         let rgba = crate::render::offscreen::render(&sc, 480, 360).ok()?;
         let img = egui::ColorImage::from_rgba_unmultiplied([480, 360], &rgba);
         let tex = ctx.load_texture("model", img, egui::TextureOptions::LINEAR);
         o.model = Some(tex.clone());
         Some(tex)
+    }
+
+    /// Writes the PDF report of the current analysis to `path`.
+    fn export_report(o: &Open, path: &Path, label: &str, operator: &str) -> Result<(), String> {
+        let a = o.review.analysis.as_ref().ok_or("no analysis yet")?;
+        let fa = a.frame.as_ref().ok_or("no keyframe to report")?;
+        let cal_path = a.calibration.as_ref().ok_or("no calibration")?;
+        let cal = crate::io::calib::load(cal_path).map_err(|e| e.to_string())?;
+        let fov = a.fov.clone().unwrap_or_else(|| FovMask::full(fa.frame.width, fa.frame.height));
+        let (k, source) = o.review.keyframe().ok_or("no keyframe")?;
+        let request = crate::report::ReportRequest {
+            label,
+            operator,
+            calibration: &cal,
+            fov: &fov,
+            keyframe: k,
+            keyframe_source: match source {
+                KeyframeSource::Auto => "auto",
+                KeyframeSource::Manual => "manual",
+            },
+            depth_model: &a.depth_model,
+            band: a.band.as_ref(),
+        };
+        let (bytes, _) = crate::report::build(fa, &request).map_err(|e| e.to_string())?;
+        std::fs::write(path, bytes).map_err(|e| format!("{}: {e}", path.display()))
     }
 }
 
@@ -320,6 +359,10 @@ impl ReviewApp {
                     ui.label(egui::RichText::new(format!("PSA {:.1} %", m.psa)).size(22.0));
                     ui.label(egui::RichText::new(format!("PSD {:.1} %", m.psd)).size(18.0));
                     ui.label(format!("Myer-Cotton grade {}", m.myer_cotton.label()));
+                    if let Some(b) = &a.band {
+                        ui.label(format!("Repeatability (frames {}–{}): PSA {:.1}–{:.1} %, median {:.1}", b.frames[0], b.frames[1], b.psa[0], b.psa[2], b.psa[1]));
+                        ui.label(format!("PSD {:.1}–{:.1} %, median {:.1}", b.psd[0], b.psd[2], b.psd[1]));
+                    }
                 }
                 Err(e) => {
                     ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Not measurable: {e}"));
@@ -391,6 +434,22 @@ impl ReviewApp {
             a.optimal_interval.map_or("—".into(), |[x, y]| format!("{x}–{y}"))
         ));
         ui.separator();
+        ui.heading("Report");
+        ui.horizontal(|ui| {
+            let l = ui.label("Procedure label");
+            ui.text_edit_singleline(&mut self.label).labelled_by(l.id);
+        });
+        ui.horizontal(|ui| {
+            let l = ui.label("Operator");
+            ui.text_edit_singleline(&mut self.operator).labelled_by(l.id);
+        });
+        if ui.button("Export report (PDF)…").clicked()
+            && let Some(p) = rfd::FileDialog::new().set_file_name("report.pdf").save_file()
+            && let Err(e) = Self::export_report(o, &p, &self.label, &self.operator)
+        {
+            o.review.error = Some(e);
+        }
+        ui.separator();
         ui.label(egui::RichText::new(pdf::CAVEAT).small());
     }
 
@@ -442,7 +501,9 @@ impl ReviewApp {
                 marks.push((y as f64, egui::Color32::from_rgb(80, 220, 120), "interval end"));
             }
             ui.label("IoU per frame (blue) and track alive (grey)");
-            plot_ui(ui, 100.0, (0.0, last.max(1) as f64), (0.0, 1.1), &[(&iou, egui::Color32::from_rgb(90, 160, 255)), (&tracked, egui::Color32::GRAY)], &marks);
+            if let Some(f) = plot_ui(ui, 100.0, (0.0, last.max(1) as f64), (0.0, 1.1), &[(&iou, egui::Color32::from_rgb(90, 160, 255)), (&tracked, egui::Color32::GRAY)], &marks) {
+                o.review.seek(f.round().max(0.0) as usize);
+            }
         }
     }
 
@@ -456,7 +517,10 @@ impl ReviewApp {
                 ui.image((tex.id(), size * scale));
             }
             ui.vertical(|ui| {
-                if let Some(tex) = Self::model_texture(o, ctx) {
+                if ui.checkbox(&mut self.settings.color_by_depth, "Colour the 3D model by depth").changed() {
+                    o.model = None;
+                }
+                if let Some(tex) = Self::model_texture(o, ctx, self.settings.color_by_depth) {
                     let size = tex.size_vec2();
                     let scale = (ui.available_width() / size.x).min(1.0).max(0.1);
                     ui.image((tex.id(), size * scale));
@@ -471,7 +535,19 @@ impl ReviewApp {
                     let cov: Vec<[f64; 2]> = shown().map(|e| [e.depth, e.coverage * amax * 0.2]).collect();
                     let marks = [(m.stenosis.depth, egui::Color32::from_rgb(40, 200, 90), "stenosis"), (m.reference.depth, egui::Color32::from_rgb(60, 130, 255), "reference")];
                     ui.label("Area profile A(z) (white), coverage (grey), sections: stenosis green, reference blue");
-                    plot_ui(ui, 150.0, (z0, z1), (0.0, amax * 1.05), &[(&pts, egui::Color32::WHITE), (&cov, egui::Color32::GRAY)], &marks);
+                    ui.horizontal(|ui| {
+                        ui.label("A click on the profile sets the");
+                        ui.radio_value(&mut self.pick_reference, false, "stenosis");
+                        ui.radio_value(&mut self.pick_reference, true, "reference");
+                    });
+                    let clicked = plot_ui(ui, 150.0, (z0, z1), (0.0, amax * 1.05), &[(&pts, egui::Color32::WHITE), (&cov, egui::Color32::GRAY)], &marks);
+                    if let Some(z) = clicked {
+                        let r = if self.pick_reference { o.review.override_section(None, Some(z)) } else { o.review.override_section(Some(z), None) };
+                        match r {
+                            Ok(()) => Self::reanalyse(o),
+                            Err(e) => o.review.error = Some(e.to_string()),
+                        }
+                    }
                 }
             });
         });
@@ -479,9 +555,10 @@ impl ReviewApp {
 }
 
 /// A small line plot: series as polylines, marks as labelled vertical lines.
-fn plot_ui(ui: &mut egui::Ui, height: f32, x: (f64, f64), y: (f64, f64), series: &[(&[[f64; 2]], egui::Color32)], marks: &[(f64, egui::Color32, &str)]) {
+/// Returns the x of a click, if any.
+fn plot_ui(ui: &mut egui::Ui, height: f32, x: (f64, f64), y: (f64, f64), series: &[(&[[f64; 2]], egui::Color32)], marks: &[(f64, egui::Color32, &str)]) -> Option<f64> {
     let width = ui.available_width().max(50.0);
-    let (rect, _) = ui.allocate_exact_size(egui::vec2(width, height), egui::Sense::hover());
+    let (rect, response) = ui.allocate_exact_size(egui::vec2(width, height), egui::Sense::click());
     let p = ui.painter_at(rect);
     p.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
     let to = |v: [f64; 2]| {
@@ -498,4 +575,6 @@ fn plot_ui(ui: &mut egui::Ui, height: f32, x: (f64, f64), y: (f64, f64), series:
         p.line_segment([top, to([*mx, y.0])], egui::Stroke::new(1.0, *color));
         p.text(top + egui::vec2(3.0, 2.0 + 11.0 * (i % 4) as f32), egui::Align2::LEFT_TOP, *label, egui::FontId::proportional(10.0), *color);
     }
+    let click = response.clicked().then(|| response.interact_pointer_pos()).flatten()?;
+    Some(x.0 + f64::from((click.x - rect.left()) / rect.width()) * (x.1 - x.0))
 }

@@ -95,7 +95,7 @@ pub struct Measurement {
     pub area_profile: Vec<ProfileEntry>,
 }
 
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Clone, Debug, thiserror::Error, PartialEq)]
 pub enum MeasureError {
     #[error("no dark region (lumen) at the keyframe")]
     NoDarkRegion,

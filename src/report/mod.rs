@@ -8,3 +8,91 @@
 pub mod overlay;
 pub mod pdf;
 pub mod scene;
+
+use crate::io::calib::Calibration;
+use crate::pipeline::camera::LensModel;
+use crate::pipeline::fov::FovMask;
+use crate::pipeline::segment::{self, SegmentParams};
+use crate::workflow::step2::{Band, FrameAnalysis};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error(transparent)]
+    Pdf(#[from] pdf::PdfError),
+    #[error("cannot encode an image for the report: {0}")]
+    Image(String),
+    #[error("cannot segment the keyframe: {0}")]
+    Segment(String),
+}
+
+/// What a report needs besides the measured frame.
+pub struct ReportRequest<'a> {
+    pub label: &'a str,
+    pub operator: &'a str,
+    pub calibration: &'a Calibration,
+    pub fov: &'a FovMask,
+    pub keyframe: usize,
+    pub keyframe_source: &'a str,
+    pub depth_model: &'a str,
+    pub band: Option<&'a Band>,
+}
+
+/// A one-line description of the calibration (no file name: it may name the patient).
+pub fn calibration_summary(c: &Calibration) -> String {
+    let cam = &c.camera;
+    let model = match cam.model {
+        LensModel::Pinhole => "pinhole".to_string(),
+        LensModel::KannalaBrandt { k } => format!("Kannala-Brandt k = [{:.4}, {:.4}, {:.4}, {:.4}]", k[0], k[1], k[2], k[3]),
+    };
+    format!("{model}, {}x{}, fx {:.1}, fy {:.1}, cx {:.1}, cy {:.1}", cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+}
+
+fn png(img: image::DynamicImage) -> Result<Vec<u8>, ReportError> {
+    let mut out = std::io::Cursor::new(Vec::new());
+    img.write_to(&mut out, image::ImageFormat::Png).map_err(|e| ReportError::Image(e.to_string()))?;
+    Ok(out.into_inner())
+}
+
+/// Builds the PDF report of a measured frame: overlay, 3D view (offscreen wgpu),
+/// profile, results and notices. Returns the PDF bytes and the date printed.
+///
+/// # Errors
+/// [`ReportError`] when an image or the PDF cannot be produced; a 3D view that
+/// cannot be rendered is reported on the page instead.
+pub fn build(fa: &FrameAnalysis, r: &ReportRequest<'_>) -> Result<(Vec<u8>, String), ReportError> {
+    let seg = segment::lumen(&fa.frame, r.fov, &SegmentParams::default()).map_err(|e| ReportError::Segment(e.to_string()))?;
+    let drawn = overlay::draw(
+        &fa.frame,
+        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), darkest: seg.darkest, fov: Some(r.fov) },
+    );
+    let rgb = image::RgbImage::from_raw(drawn.width as u32, drawn.height as u32, drawn.data).ok_or_else(|| ReportError::Image("bad frame buffer".into()))?;
+    let keyframe_png = png(image::DynamicImage::ImageRgb8(rgb))?;
+    let m = fa.measurement.as_ref().ok();
+    let sc = scene::build(&fa.cloud, &fa.frame, m, false);
+    let model_png = match crate::render::offscreen::render(&sc, 640, 480) {
+        Ok(rgba) => {
+            let img = image::RgbaImage::from_raw(640, 480, rgba).ok_or_else(|| ReportError::Image("bad render buffer".into()))?;
+            Ok(png(image::DynamicImage::ImageRgba8(img))?)
+        }
+        Err(e) => Err(e.to_string()),
+    };
+    let date = pdf::today();
+    let content = pdf::ReportContent {
+        label: r.label.to_string(),
+        operator: r.operator.to_string(),
+        date: date.clone(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        calibration: calibration_summary(r.calibration),
+        keyframe: Some(r.keyframe),
+        keyframe_source: r.keyframe_source.to_string(),
+        depth_model: r.depth_model.to_string(),
+        result: fa.measurement.as_ref().map(|m| (m.psa, m.psd, m.myer_cotton.label().to_string())).map_err(|e| e.to_string()),
+        band: r.band.map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
+        profile: m.map(|m| m.area_profile.clone()).unwrap_or_default(),
+        stenosis_depth: m.map(|m| m.stenosis.depth),
+        reference_depth: m.map(|m| m.reference.depth),
+        keyframe_png,
+        model_png,
+    };
+    Ok((pdf::render(&content)?, date))
+}

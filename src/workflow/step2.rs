@@ -41,6 +41,7 @@ impl Step2Timings {
 }
 
 /// Everything measured at one frame.
+#[derive(Clone, Debug)]
 pub struct FrameAnalysis {
     pub frame: RgbFrame,
     pub depth: DepthMap,

@@ -62,6 +62,8 @@ struct Open {
 /// The application.
 pub struct ReviewApp {
     open: Option<Open>,
+    /// The 3D view's orbit, zoom and pan.
+    view: crate::render::offscreen::View,
     settings: Settings,
     playing: bool,
     error: Option<String>,
@@ -78,6 +80,7 @@ impl ReviewApp {
         let settings = cc.storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default();
         let mut app = Self {
             open: None,
+            view: Default::default(),
             settings,
             playing: false,
             error: None,
@@ -208,14 +211,19 @@ impl ReviewApp {
         Some(tex)
     }
 
-    fn model_texture(o: &mut Open, ctx: &egui::Context, by_depth: bool) -> Option<egui::TextureHandle> {
+    fn model_texture(o: &mut Open, ctx: &egui::Context, by_depth: bool, view: &crate::render::offscreen::View) -> Option<egui::TextureHandle> {
         if let Some(t) = &o.model {
             return Some(t.clone());
         }
         let a = o.review.analysis.as_ref()?;
         let fa = a.frame.as_ref()?;
-        let sc = scene::build(&fa.cloud, &fa.frame, fa.measurement.as_ref().ok(), by_depth);
-        let rgba = crate::render::offscreen::render(&sc, 480, 360).ok()?;
+        let camera = a
+            .calibration
+            .as_ref()
+            .and_then(|p| crate::io::calib::load(p).ok())
+            .and_then(|c| c.camera.for_size(fa.frame.width, fa.frame.height).ok());
+        let sc = scene::build(&fa.cloud, &fa.frame, fa.measurement.as_ref().ok(), by_depth, camera.as_ref());
+        let rgba = crate::render::offscreen::render_view(&sc, 480, 360, view).ok()?;
         let img = egui::ColorImage::from_rgba_unmultiplied([480, 360], &rgba);
         let tex = ctx.load_texture("model", img, egui::TextureOptions::LINEAR);
         o.model = Some(tex.clone());
@@ -517,14 +525,43 @@ impl ReviewApp {
                 ui.image((tex.id(), size * scale));
             }
             ui.vertical(|ui| {
-                if ui.checkbox(&mut self.settings.color_by_depth, "Colour the 3D model by depth").changed() {
-                    o.model = None;
-                }
-                if let Some(tex) = Self::model_texture(o, ctx, self.settings.color_by_depth) {
+                ui.horizontal(|ui| {
+                    if ui.checkbox(&mut self.settings.color_by_depth, "Colour the 3D model by depth").changed() {
+                        o.model = None;
+                    }
+                    if ui.button("Reset view").clicked() {
+                        self.view = Default::default();
+                        o.model = None;
+                    }
+                });
+                if let Some(tex) = Self::model_texture(o, ctx, self.settings.color_by_depth, &self.view) {
                     let size = tex.size_vec2();
                     let scale = (ui.available_width() / size.x).min(1.0).max(0.1);
-                    ui.image((tex.id(), size * scale));
-                    ui.label("3D model: stenosis section (green), reference (blue)");
+                    let r = ui.add(egui::Image::new((tex.id(), size * scale)).sense(egui::Sense::click_and_drag()));
+                    // Drag to orbit, right-drag to pan, scroll to zoom.
+                    let d = r.drag_delta();
+                    let mut moved = false;
+                    if r.dragged_by(egui::PointerButton::Primary) && d != egui::Vec2::ZERO {
+                        self.view.yaw_deg += d.x * 0.4;
+                        self.view.pitch_deg = (self.view.pitch_deg + d.y * 0.4).clamp(-85.0, 85.0);
+                        moved = true;
+                    }
+                    if r.dragged_by(egui::PointerButton::Secondary) && d != egui::Vec2::ZERO {
+                        self.view.pan[0] -= d.x / (size.x * scale);
+                        self.view.pan[1] += d.y / (size.y * scale);
+                        moved = true;
+                    }
+                    if r.hovered() {
+                        let scroll = ui.input(|i| i.smooth_scroll_delta.y);
+                        if scroll != 0.0 {
+                            self.view.zoom = (self.view.zoom * (1.0 + scroll * 0.002)).clamp(0.2, 10.0);
+                            moved = true;
+                        }
+                    }
+                    if moved {
+                        o.model = None;
+                    }
+                    ui.label("3D model: stenosis (green), reference (blue), camera field of view (grey); drag to orbit, right-drag to pan, scroll to zoom");
                 }
                 if let Some(m) = o.review.analysis.as_ref().and_then(|a| a.measurement.as_ref().ok()) {
                     let z0 = m.area_profile.first().map_or(0.0, |e| e.depth);

@@ -83,6 +83,23 @@ const TILT_Y_DEG: f32 = 25.0;
 const RING_WIDTH_SHARE: f32 = 0.006;
 const RING_MIN_PX: f32 = 2.5;
 
+/// Where the 3D view looks from: tilts about the y (yaw) and x (pitch) axes,
+/// a zoom factor and a pan in units of the scene's size. The default is the
+/// oblique view from behind and above the bronchoscope.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    pub yaw_deg: f32,
+    pub pitch_deg: f32,
+    pub zoom: f32,
+    pub pan: [f32; 2],
+}
+
+impl Default for View {
+    fn default() -> Self {
+        Self { yaw_deg: TILT_Y_DEG, pitch_deg: TILT_X_DEG, zoom: 1.0, pan: [0.0, 0.0] }
+    }
+}
+
 /// The oblique camera that frames the scene.
 struct Camera {
     eye: Point3<f32>,
@@ -100,6 +117,11 @@ struct Camera {
 /// point behind and above the bronchoscope camera, rotated ~35° about the x axis and ~25° about
 /// the y axis, perspective with the whole scene framed; dark background.
 pub fn render(scene: &Scene, width: u32, height: u32) -> Result<Vec<u8>, RenderError> {
+    render_view(scene, width, height, &View::default())
+}
+
+/// As [`render`], from the given [`View`] (orbit, zoom and pan in the app).
+pub fn render_view(scene: &Scene, width: u32, height: u32, view: &View) -> Result<Vec<u8>, RenderError> {
     let points = validate(scene)?;
     if width == 0 || height == 0 {
         return Err(size_error(
@@ -108,7 +130,7 @@ pub fn render(scene: &Scene, width: u32, height: u32) -> Result<Vec<u8>, RenderE
             "width and height must be at least 1",
         ));
     }
-    let camera = frame_camera(&points, width, height)?;
+    let camera = frame_camera(&points, width, height, view)?;
     let (adapter, device, queue) = pollster::block_on(open_device())?;
     let max = adapter.limits().max_texture_dimension_2d;
     if width > max || height > max {
@@ -182,7 +204,7 @@ fn validate(scene: &Scene) -> Result<Vec<[f32; 3]>, RenderError> {
 }
 
 /// Places the oblique camera so every point fits inside the image with a small margin.
-fn frame_camera(points: &[[f32; 3]], width: u32, height: u32) -> Result<Camera, RenderError> {
+fn frame_camera(points: &[[f32; 3]], width: u32, height: u32, v: &View) -> Result<Camera, RenderError> {
     let mut lo = Vector3::repeat(f32::INFINITY);
     let mut hi = Vector3::repeat(f32::NEG_INFINITY);
     for p in points {
@@ -190,10 +212,10 @@ fn frame_camera(points: &[[f32; 3]], width: u32, height: u32) -> Result<Camera, 
         lo = lo.inf(&v);
         hi = hi.sup(&v);
     }
-    let centre = Point3::from((lo + hi) * 0.5);
+    let mut centre = Point3::from((lo + hi) * 0.5);
     let diagonal = (hi - lo).norm().max(1e-6);
-    let rot = Rotation3::from_axis_angle(&Vector3::y_axis(), TILT_Y_DEG.to_radians())
-        * Rotation3::from_axis_angle(&Vector3::x_axis(), -TILT_X_DEG.to_radians());
+    let rot = Rotation3::from_axis_angle(&Vector3::y_axis(), v.yaw_deg.to_radians())
+        * Rotation3::from_axis_angle(&Vector3::x_axis(), -v.pitch_deg.to_radians());
     // Forward +z tilted down (+y is down) and sideways; the eye sits behind and above.
     let forward = rot * Vector3::z();
     let up = rot * -Vector3::y();
@@ -211,7 +233,8 @@ fn frame_camera(points: &[[f32; 3]], width: u32, height: u32) -> Result<Camera, 
             .max(rel.dot(&right).abs() / (tan_x * margin) - f)
             .max(rel.dot(&up).abs() / (tan_y * margin) - f);
     }
-    let eye = centre - forward * dist;
+    centre += right * (v.pan[0] * diagonal) + up * (v.pan[1] * diagonal);
+    let eye = centre - forward * (dist / v.zoom.clamp(0.1, 20.0));
     let (mut near, mut far) = (f32::INFINITY, 0.0_f32);
     let (mut closest, mut farthest) = (f32::INFINITY, 0.0_f32);
     for p in points {

@@ -68,7 +68,8 @@ pub fn build(fa: &FrameAnalysis, r: &ReportRequest<'_>) -> Result<(Vec<u8>, Stri
     let rgb = image::RgbImage::from_raw(drawn.width as u32, drawn.height as u32, drawn.data).ok_or_else(|| ReportError::Image("bad frame buffer".into()))?;
     let keyframe_png = png(image::DynamicImage::ImageRgb8(rgb))?;
     let m = fa.measurement.as_ref().ok();
-    let sc = scene::build(&fa.cloud, &fa.frame, m, false);
+    let camera = r.calibration.camera.for_size(fa.frame.width, fa.frame.height).ok();
+    let sc = scene::build(&fa.cloud, &fa.frame, m, false, camera.as_ref());
     let model_png = match crate::render::offscreen::render(&sc, 640, 480) {
         Ok(rgba) => {
             let img = image::RgbaImage::from_raw(640, 480, rgba).ok_or_else(|| ReportError::Image("bad render buffer".into()))?;

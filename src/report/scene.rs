@@ -1,6 +1,7 @@
 //! The 3D scene of a measurement: the mesh coloured by the image (or by depth),
 //! and the stenosis (green) and reference (blue) sections as rings.
 
+use crate::pipeline::camera::Camera;
 use crate::pipeline::cloud::Cloud;
 use crate::pipeline::frame::RgbFrame;
 use crate::pipeline::section::{self, Plane};
@@ -46,11 +47,33 @@ fn depth_color(z: f32, lo: f32, hi: f32) -> [u8; 3] {
     [(255.0 * (1.0 - t)) as u8, (80.0 + 100.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8, (255.0 * t) as u8]
 }
 
+/// The camera's field of view as five outlines (four sides and the far end) at
+/// depth `depth`, drawn in grey.
+pub fn frustum(camera: &Camera, depth: f64) -> Vec<Ring> {
+    let (w, h) = ((camera.width as f64 - 1.0).max(1.0), (camera.height as f64 - 1.0).max(1.0));
+    let corners: Vec<[f32; 3]> = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]
+        .iter()
+        .filter_map(|&uv| camera.unproject(uv))
+        .filter(|r| r[2] > 1e-6)
+        .map(|r| {
+            let s = depth / r[2];
+            [(r[0] * s) as f32, (r[1] * s) as f32, depth as f32]
+        })
+        .collect();
+    if corners.len() < 4 {
+        return Vec::new();
+    }
+    let grey = [150, 150, 150];
+    let mut rings: Vec<Ring> = (0..4).map(|i| Ring { points: vec![[0.0; 3], corners[i], corners[(i + 1) % 4]], color: grey }).collect();
+    rings.push(Ring { points: corners, color: grey });
+    rings
+}
+
 /// The scene: valid points (coloured by the image, or by depth), the grid
 /// triangles between them, and the two sections as rings. With a measurement,
 /// only the airway up to a little beyond the stenosis is kept (the far lumen
 /// would otherwise shrink the part that matters to a speck).
-pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth: bool) -> Scene {
+pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth: bool, camera: Option<&Camera>) -> Scene {
     let mut index = vec![u32::MAX; cloud.points.len()];
     let mut positions = Vec::new();
     let mut colors = Vec::new();
@@ -82,6 +105,9 @@ pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth:
         }
         if let Some(r) = ring(cloud, &Plane::at_depth(m.reference.depth), REFERENCE_BLUE) {
             rings.push(r);
+        }
+        if let Some(c) = camera {
+            rings.extend(frustum(c, m.reference.depth * 0.25));
         }
     }
     Scene { positions, colors, triangles, rings }

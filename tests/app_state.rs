@@ -2,20 +2,14 @@
 //! background analysis, keyframe override changing the results, section
 //! override, the annotation sidecar, and cancelling a job.
 
-use std::path::PathBuf;
+mod common;
+
+
+use common::demo_copy;
 
 use stenoscope::app::jobs::Job;
 use stenoscope::app::state::{KeyframeSource, Review};
 
-fn demo_copy() -> (tempfile::TempDir, PathBuf) {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
-    let dir = tempfile::tempdir().unwrap();
-    for f in ["video.mp4", "calib.json", "gt.json"] {
-        std::fs::copy(root.join(f), dir.path().join(f)).unwrap();
-    }
-    let v = dir.path().join("video.mp4");
-    (dir, v)
-}
 
 #[test]
 fn keyframe_override_changes_the_results_and_survives_reopening() {

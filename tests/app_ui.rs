@@ -2,22 +2,17 @@
 //! driven through real widgets found by their labels. `UPDATE_SNAPSHOTS=1`
 //! rewrites the images in tests/snapshots/.
 
+mod common;
+
 use std::path::PathBuf;
+
+use common::demo_copy;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
 use stenoscope::app::state::KeyframeSource;
 use stenoscope::app::ui::ReviewApp;
 
-fn demo_copy() -> (tempfile::TempDir, PathBuf) {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
-    let dir = tempfile::tempdir().unwrap();
-    for f in ["video.mp4", "calib.json", "gt.json"] {
-        std::fs::copy(root.join(f), dir.path().join(f)).unwrap();
-    }
-    let v = dir.path().join("video.mp4");
-    (dir, v)
-}
 
 fn harness(video: PathBuf) -> Harness<'static, ReviewApp> {
     Harness::builder()

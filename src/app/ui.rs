@@ -12,7 +12,6 @@ use super::jobs::Job;
 use super::state::{KeyframeSource, OverlayToggles, Review};
 use crate::io::{self, FrameSource};
 use crate::pipeline::fov::FovMask;
-use crate::pipeline::frame::RgbFrame;
 use crate::pipeline::segment::{self, SegmentParams};
 use crate::report::{overlay, pdf, scene};
 
@@ -189,19 +188,16 @@ impl ReviewApp {
                 let t = o.review.overlay;
                 let rec = o.review.analysis.as_ref().and_then(|a| a.per_frame.iter().find(|r| r.frame == k).copied());
                 let lumen = s.as_ref().map(|s| s.lumen_runs.clone()).unwrap_or_default();
-                let mut f = overlay::draw(
+                overlay::draw(
                     &frame,
                     &overlay::Overlay {
                         lumen: if t.lumen { &lumen } else { &[] },
                         detection: if t.detection { s.as_ref().and_then(|s| s.detections.first().copied()) } else { None },
+                        track: if t.track { rec.and_then(|r| r.track) } else { None },
                         darkest: if t.darkest { s.as_ref().and_then(|s| s.darkest) } else { None },
                         fov: if t.fov { Some(fov) } else { None },
                     },
-                );
-                if t.track && let Some(b) = rec.and_then(|r| r.track) {
-                    draw_box(&mut f, b, [255, 0, 255]);
-                }
-                f
+                )
             }
             _ => frame,
         };
@@ -253,19 +249,6 @@ impl ReviewApp {
         };
         let (bytes, _) = crate::report::build(fa, &request).map_err(|e| e.to_string())?;
         std::fs::write(path, bytes).map_err(|e| format!("{}: {e}", path.display()))
-    }
-}
-
-fn draw_box(f: &mut RgbFrame, b: crate::pipeline::frame::BoxXywh, c: [u8; 3]) {
-    let (x0, y0) = (b.x.max(0) as usize, b.y.max(0) as usize);
-    let (x1, y1) = ((b.x + b.w - 1).max(0) as usize, (b.y + b.h - 1).max(0) as usize);
-    for x in x0..=x1 {
-        f.set(x, y0, c);
-        f.set(x, y1, c);
-    }
-    for y in y0..=y1 {
-        f.set(x0, y, c);
-        f.set(x1, y, c);
     }
 }
 

@@ -63,7 +63,7 @@ pub fn build(fa: &FrameAnalysis, r: &ReportRequest<'_>) -> Result<(Vec<u8>, Stri
     let seg = segment::lumen(&fa.frame, r.fov, &SegmentParams::default()).map_err(|e| ReportError::Segment(e.to_string()))?;
     let drawn = overlay::draw(
         &fa.frame,
-        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), darkest: seg.darkest, fov: Some(r.fov) },
+        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), track: None, darkest: seg.darkest, fov: Some(r.fov) },
     );
     let rgb = image::RgbImage::from_raw(drawn.width as u32, drawn.height as u32, drawn.data).ok_or_else(|| ReportError::Image("bad frame buffer".into()))?;
     let keyframe_png = png(image::DynamicImage::ImageRgb8(rgb))?;

@@ -9,12 +9,28 @@ use crate::pipeline::label::Run;
 pub struct Overlay<'a> {
     pub lumen: &'a [Run],
     pub detection: Option<BoxXywh>,
+    /// The tracker's box (magenta).
+    pub track: Option<BoxXywh>,
     pub darkest: Option<(i64, i64)>,
     pub fov: Option<&'a FovMask>,
 }
 
 fn blend(p: [u8; 3], c: [u8; 3], a: f32) -> [u8; 3] {
     [0, 1, 2].map(|k| (f32::from(p[k]) * (1.0 - a) + f32::from(c[k]) * a).round() as u8)
+}
+
+/// Draws a box outline.
+fn outline(f: &mut RgbFrame, b: BoxXywh, c: [u8; 3]) {
+    let (x0, y0) = (b.x.max(0) as usize, b.y.max(0) as usize);
+    let (x1, y1) = ((b.x + b.w - 1).max(0) as usize, (b.y + b.h - 1).max(0) as usize);
+    for x in x0..=x1 {
+        f.set(x, y0, c);
+        f.set(x, y1, c);
+    }
+    for y in y0..=y1 {
+        f.set(x0, y, c);
+        f.set(x1, y, c);
+    }
 }
 
 /// Draws the overlay on a copy of `frame`.
@@ -37,15 +53,9 @@ pub fn draw(frame: &RgbFrame, o: &Overlay<'_>) -> RgbFrame {
             }
         }
     }
-    if let Some(b) = o.detection {
-        let (x0, y0, x1, y1) = (b.x.max(0) as usize, b.y.max(0) as usize, (b.x + b.w - 1).max(0) as usize, (b.y + b.h - 1).max(0) as usize);
-        for x in x0..=x1 {
-            f.set(x, y0, [255, 220, 0]);
-            f.set(x, y1, [255, 220, 0]);
-        }
-        for y in y0..=y1 {
-            f.set(x0, y, [255, 220, 0]);
-            f.set(x1, y, [255, 220, 0]);
+    for (b, c) in [(o.track, [255, 0, 255]), (o.detection, [255, 220, 0])] {
+        if let Some(b) = b {
+            outline(&mut f, b, c);
         }
     }
     if let Some((dx, dy)) = o.darkest {
@@ -68,7 +78,7 @@ mod tests {
     fn draws_each_layer() {
         let f = RgbFrame::filled(40, 30, [100, 100, 100]);
         let runs = [Run { y: 10, x0: 5, x1: 15 }];
-        let out = draw(&f, &Overlay { lumen: &runs, detection: Some(BoxXywh::new(20, 5, 10, 10)), darkest: Some((30, 20)), fov: None });
+        let out = draw(&f, &Overlay { lumen: &runs, detection: Some(BoxXywh::new(20, 5, 10, 10)), track: None, darkest: Some((30, 20)), fov: None });
         assert_ne!(out.get(7, 10), f.get(7, 10), "lumen tinted");
         assert_eq!(out.get(20, 5), Some([255, 220, 0]), "box corner");
         assert_eq!(out.get(30, 20), Some([255, 40, 40]), "darkest marker");

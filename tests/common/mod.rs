@@ -77,3 +77,14 @@ pub fn interval(gt: &serde_json::Value) -> (usize, usize) {
     let a = gt["keyframe_interval"].as_array().unwrap();
     (a[0].as_u64().unwrap() as usize, a[1].as_u64().unwrap() as usize)
 }
+
+/// A copy of the committed demo procedure in a temporary folder (sidecars are written beside the video).
+pub fn demo_copy() -> (tempfile::TempDir, PathBuf) {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
+    let dir = tempfile::tempdir().unwrap();
+    for f in ["video.mp4", "calib.json", "gt.json"] {
+        std::fs::copy(root.join(f), dir.path().join(f)).unwrap();
+    }
+    let v = dir.path().join("video.mp4");
+    (dir, v)
+}

@@ -5,6 +5,8 @@
 mod common;
 
 
+use std::path::PathBuf;
+
 use common::demo_copy;
 
 use stenoscope::app::jobs::Job;
@@ -80,4 +82,20 @@ fn a_job_reports_progress_and_can_be_cancelled() {
     }
     let bad = Job::spawn(_dir.path().join("missing.mp4"), Default::default()).wait();
     assert!(bad.unwrap_err().contains("missing.mp4"));
+}
+
+#[test]
+fn settings_reach_the_analysis() {
+    use stenoscope::app::jobs::JobOptions;
+    let (_dir, video) = demo_copy();
+    let default = Job::spawn(video.clone(), Default::default()).wait().unwrap();
+    let mut options = JobOptions::default();
+    options.params.track.max_lost = 5;
+    let quick = Job::spawn_with(video.clone(), Default::default(), options).wait().unwrap();
+    // A track dies after 6 misses instead of 26: the keyframe comes earlier.
+    assert!(quick.auto_keyframe.unwrap() < default.auto_keyframe.unwrap(), "{:?} vs {:?}", quick.auto_keyframe, default.auto_keyframe);
+    let mut onnx = JobOptions::default();
+    onnx.depth_model = Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx"));
+    let a = Job::spawn_with(video, Default::default(), onnx).wait().unwrap();
+    assert!(a.depth_model.contains("shorthand_depth.onnx"));
 }

@@ -38,7 +38,14 @@ pub fn calibration_for(video: &Path, annotated: Option<&Path>) -> Option<PathBuf
     beside.is_file().then_some(beside)
 }
 
-fn analyze(video: &Path, a: &Annotations, done: &AtomicUsize, total: &AtomicUsize, cancel: &AtomicBool) -> Result<Analysis, String> {
+/// How the app analyses: step-1 parameters and the depth model (photometric when `None`).
+#[derive(Clone, Debug, Default)]
+pub struct JobOptions {
+    pub params: Step1Params,
+    pub depth_model: Option<PathBuf>,
+}
+
+fn analyze(video: &Path, a: &Annotations, o: &JobOptions, done: &AtomicUsize, total: &AtomicUsize, cancel: &AtomicBool) -> Result<Analysis, String> {
     let cal_path = calibration_for(video, a.calibration.as_deref()).ok_or_else(|| format!("{}: no calibration (calib.json beside the video, or set one)", video.display()))?;
     let cal = calib::load(&cal_path).map_err(|e| e.to_string())?;
     let mut src = io::open(video).map_err(|e| e.to_string())?;
@@ -47,16 +54,19 @@ fn analyze(video: &Path, a: &Annotations, done: &AtomicUsize, total: &AtomicUsiz
     let s = w as f64 / cal.camera.width as f64;
     let fov = cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx: (cx + 0.5) * s - 0.5, cy: (cy + 0.5) * s - 0.5, r: r * s });
     let opts = Step1Options { start: a.tracking_start.unwrap_or(0), stop_at_keyframe: false, fov, ..Step1Options::default() };
-    let params = Step1Params::default();
+    let params = o.params;
     total.store(src.info().frames, Ordering::Relaxed);
     let s1 = step1::run(src.as_mut(), &params, &opts, &|d, _| done.store(d, Ordering::Relaxed), cancel).map_err(|e| e.to_string())?;
     let keyframe = a.keyframe_override.or(s1.keyframe);
-    let mut depth = Photometric::new(cal.light);
+    let mut depth: Box<dyn DepthEstimator> = match &o.depth_model {
+        Some(p) => Box::new(io::onnx_depth::OnnxDepth::load(p).map_err(|e| e.to_string())?),
+        None => Box::new(Photometric::new(cal.light)),
+    };
     let mp = MeasureParams::default();
     let (measurement, frame, band) = match keyframe {
         None => (Err("no keyframe: the track never ended; set one by hand".to_string()), None, None),
         Some(k) => {
-            let mut fa = step2::analyze_frame(src.as_mut(), k, &camera, &s1.fov, &params.segment, &mut depth, &mp).map_err(|e| e.to_string())?;
+            let mut fa = step2::analyze_frame(src.as_mut(), k, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp).map_err(|e| e.to_string())?;
             let o = a.section_override;
             if let Ok(m) = &fa.measurement
                 && (o.stenosis_depth.is_some() || o.reference_depth.is_some())
@@ -65,7 +75,7 @@ fn analyze(video: &Path, a: &Annotations, done: &AtomicUsize, total: &AtomicUsiz
             }
             let measurement = fa.measurement.clone().map_err(|e| e.to_string());
             let band = if measurement.is_ok() && !cancel.load(Ordering::Relaxed) {
-                step2::band(src.as_mut(), k, BAND_HALF, &camera, &s1.fov, &params.segment, &mut depth, &mp, &|_, _| {}).ok().flatten()
+                step2::band(src.as_mut(), k, BAND_HALF, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp, &|_, _| {}).ok().flatten()
             } else {
                 None
             };
@@ -86,13 +96,18 @@ fn analyze(video: &Path, a: &Annotations, done: &AtomicUsize, total: &AtomicUsiz
 }
 
 impl Job {
-    /// Starts analysing `video` with the clinician's annotations.
+    /// Starts analysing `video` with the clinician's annotations and the default options.
     pub fn spawn(video: PathBuf, annotations: Annotations) -> Self {
+        Self::spawn_with(video, annotations, JobOptions::default())
+    }
+
+    /// Starts analysing `video` with the clinician's annotations and `options`.
+    pub fn spawn_with(video: PathBuf, annotations: Annotations, options: JobOptions) -> Self {
         let (tx, rx) = mpsc::channel();
         let (done, total, cancel) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)), Arc::new(AtomicBool::new(false)));
         let (d, t, c) = (done.clone(), total.clone(), cancel.clone());
         std::thread::spawn(move || {
-            let _ = tx.send(analyze(&video, &annotations, &d, &t, &c));
+            let _ = tx.send(analyze(&video, &annotations, &options, &d, &t, &c));
         });
         Self { done, total, cancel, rx, result: None }
     }

@@ -23,6 +23,7 @@ pub struct Settings {
     pub recent: Vec<PathBuf>,
     pub depth_model: Option<PathBuf>,
     pub color_by_depth: bool,
+    pub params: crate::workflow::step1::Step1Params,
 }
 
 const SETTINGS_KEY: &str = "stenoscope-settings";
@@ -104,7 +105,7 @@ impl ReviewApp {
         match opened {
             Ok((source, mut review)) => {
                 review.overlay = self.settings.overlay;
-                let job = Some(Job::spawn(path.to_path_buf(), review.annotations.clone()));
+                let job = Some(Job::spawn_with(path.to_path_buf(), review.annotations.clone(), self.job_options()));
                 // Dropping the previous job cancels it.
                 self.open = Some(Open { source, review, job, fov: None, texture: None, model: None });
                 self.error = None;
@@ -145,9 +146,13 @@ impl ReviewApp {
         self.open.as_ref().is_some_and(|o| o.job.is_some())
     }
 
-    fn reanalyse(o: &mut Open) {
+    fn job_options(&self) -> super::jobs::JobOptions {
+        super::jobs::JobOptions { params: self.settings.params, depth_model: self.settings.depth_model.clone() }
+    }
+
+    fn reanalyse(o: &mut Open, options: super::jobs::JobOptions) {
         if let Some(v) = o.review.video.clone() {
-            o.job = Some(Job::spawn(v, o.review.annotations.clone()));
+            o.job = Some(Job::spawn_with(v, o.review.annotations.clone(), options));
             o.model = None;
         }
     }
@@ -332,6 +337,7 @@ impl ReviewApp {
     }
 
     fn results_ui(&mut self, ui: &mut egui::Ui) {
+        let options = self.job_options();
         let Some(o) = self.open.as_mut() else {
             ui.label("Open a procedure (File → Open, or drop a file here).");
             return;
@@ -416,7 +422,7 @@ impl ReviewApp {
             o.review.error = Some(e);
         }
         if changed {
-            Self::reanalyse(o);
+            Self::reanalyse(o, options.clone());
         }
         let a = &o.review.annotations;
         ui.label(format!(
@@ -441,6 +447,30 @@ impl ReviewApp {
             o.review.error = Some(e);
         }
         ui.separator();
+        let mut apply = false;
+        egui::CollapsingHeader::new("Settings").show(ui, |ui| {
+            let p = &mut self.settings.params;
+            ui.add(egui::Slider::new(&mut p.segment.threshold, 1..=254).text("dark threshold (≤)"));
+            ui.add(egui::Slider::new(&mut p.track.iou_threshold, 0.05..=0.95).text("IoU threshold (>)"));
+            ui.add(egui::Slider::new(&mut p.track.max_lost, 1..=100).text("frames lost allowed"));
+            ui.add(egui::Slider::new(&mut p.segment.min_area_fraction, 0.001..=0.1).logarithmic(true).text("minimum area (share of FOV)"));
+            let mut model = self.settings.depth_model.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+            ui.horizontal(|ui| {
+                let l = ui.label("Depth model (.onnx, empty: photometric)");
+                if ui.text_edit_singleline(&mut model).labelled_by(l.id).changed() {
+                    self.settings.depth_model = (!model.trim().is_empty()).then(|| PathBuf::from(model.trim()));
+                }
+            });
+            if ui.button("Apply settings").clicked() {
+                apply = true;
+            }
+        });
+        if apply {
+            let options = self.job_options();
+            if let Some(o) = self.open.as_mut() {
+                Self::reanalyse(o, options);
+            }
+        }
         ui.label(egui::RichText::new(pdf::CAVEAT).small());
     }
 
@@ -499,6 +529,7 @@ impl ReviewApp {
     }
 
     fn views_ui(&mut self, ui: &mut egui::Ui, ctx: &egui::Context) {
+        let options = self.job_options();
         let Some(o) = self.open.as_mut() else { return };
         let show_overlay = true;
         ui.horizontal_top(|ui| {
@@ -564,7 +595,7 @@ impl ReviewApp {
                     if let Some(z) = clicked {
                         let r = if self.pick_reference { o.review.override_section(None, Some(z)) } else { o.review.override_section(Some(z), None) };
                         match r {
-                            Ok(()) => Self::reanalyse(o),
+                            Ok(()) => Self::reanalyse(o, options.clone()),
                             Err(e) => o.review.error = Some(e.to_string()),
                         }
                     }

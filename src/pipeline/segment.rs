@@ -13,6 +13,7 @@ use super::label::{Labelling, Run, components_8};
 
 /// Segmentation parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct SegmentParams {
     /// A pixel is foreground when its stretched value is ≤ this (paper: 50).
     pub threshold: u8,

@@ -7,6 +7,7 @@ use super::frame::BoxXywh;
 
 /// Tracker parameters.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct TrackParams {
     /// A detection continues a track only when IoU is strictly greater than this (paper: 0.5).
     pub iou_threshold: f64,

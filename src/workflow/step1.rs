@@ -18,7 +18,8 @@ use crate::pipeline::slic::{self, SlicParams};
 use crate::pipeline::track::{KeyframeSelector, TrackParams};
 
 /// Everything step 1 is configured by.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct Step1Params {
     pub segment: SegmentParams,
     pub track: TrackParams,

@@ -182,6 +182,14 @@ impl Review {
         })
     }
 
+    /// Sets the calibration file used for this video (kept in the sidecar).
+    ///
+    /// # Errors
+    /// [`SidecarError`] when the sidecar cannot be saved.
+    pub fn set_calibration(&mut self, path: Option<PathBuf>) -> Result<(), SidecarError> {
+        self.edit(|a| a.calibration = path)
+    }
+
     /// Undoes the last annotation edit; false when there is nothing to undo.
     ///
     /// # Errors

@@ -461,6 +461,18 @@ impl ReviewApp {
                     self.settings.depth_model = (!model.trim().is_empty()).then(|| PathBuf::from(model.trim()));
                 }
             });
+            if let Some(o) = self.open.as_mut() {
+                let current = o.review.annotations.calibration.as_ref().map_or("calib.json beside the video".to_string(), |p| p.display().to_string());
+                ui.label(format!("Calibration for this video: {current}"));
+                if ui.button("Choose calibration…").clicked()
+                    && let Some(p) = rfd::FileDialog::new().add_filter("calibration", &["json", "xml"]).pick_file()
+                {
+                    match o.review.set_calibration(Some(p)) {
+                        Ok(()) => apply = true,
+                        Err(e) => o.review.error = Some(e.to_string()),
+                    }
+                }
+            }
             if ui.button("Apply settings").clicked() {
                 apply = true;
             }

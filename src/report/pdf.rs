@@ -144,7 +144,7 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     text(&mut s, MARGIN, cap_y, 7.5, grey, &format!("Keyframe, {kf}: lumen (cyan), detection (yellow),"));
     text(&mut s, MARGIN, cap_y + 9.0, 7.5, grey, "darkest pixel (red), field of view (white)");
     text(&mut s, MARGIN + box_w + 15.0, cap_y, 7.5, grey, "3D model: stenosis section (green),");
-    text(&mut s, MARGIN + box_w + 15.0, cap_y + 9.0, 7.5, grey, "reference section (blue)");
+    text(&mut s, MARGIN + box_w + 15.0, cap_y + 9.0, 7.5, grey, "reference section (blue), camera field of view (grey)");
     let cap_y = cap_y + 12.0;
     // Area profile plot.
     let plot = Rect::from_xywh(MARGIN + 30.0, cap_y + 24.0, W - 2.0 * MARGIN - 40.0, 150.0).ok_or_else(|| PdfError::Pdf("plot".into()))?;

@@ -61,3 +61,9 @@ fn fs_mesh(in: VertexOut) -> @location(0) vec4<f32> {
 fn fs_ring(in: VertexOut) -> @location(0) vec4<f32> {
     return vec4<f32>(in.color, 1.0);
 }
+
+@fragment
+fn fs_plane(in: VertexOut) -> @location(0) vec4<f32> {
+    // Translucent: blended over the mesh, depth-tested but not written.
+    return vec4<f32>(in.color, 0.35);
+}

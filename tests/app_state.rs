@@ -99,3 +99,25 @@ fn settings_reach_the_analysis() {
     let a = Job::spawn_with(video, Default::default(), onnx).wait().unwrap();
     assert!(a.depth_model.contains("shorthand_depth.onnx"));
 }
+
+#[test]
+fn settings_round_trip_through_storage_format() {
+    use stenoscope::app::ui::Settings;
+    let mut s = Settings::default();
+    s.params.segment.threshold = 42;
+    s.params.track.max_lost = 12;
+    s.overlay.lumen = false;
+    s.depth_model = Some(PathBuf::from("/models/depth.onnx"));
+    s.calibrations.insert(PathBuf::from("/v/a.mp4"), PathBuf::from("/v/scope3.json"));
+    // eframe storage keeps values as RON; JSON exercises the same serde derive.
+    let text = serde_json::to_string(&s).unwrap();
+    let back: Settings = serde_json::from_str(&text).unwrap();
+    assert_eq!(back.params.segment.threshold, 42);
+    assert_eq!(back.params.track.max_lost, 12);
+    assert!(!back.overlay.lumen);
+    assert_eq!(back.depth_model, s.depth_model);
+    assert_eq!(back.calibrations.get(&PathBuf::from("/v/a.mp4")), Some(&PathBuf::from("/v/scope3.json")));
+    // Older or partial settings still load, with defaults.
+    let partial: Settings = serde_json::from_str(r#"{"color_by_depth": true}"#).unwrap();
+    assert!(partial.color_by_depth && partial.params.segment.threshold == 50);
+}

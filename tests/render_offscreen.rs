@@ -111,3 +111,27 @@ fn mismatched_colours_are_an_error() {
         Err(RenderError::InvalidScene(_))
     ));
 }
+
+#[test]
+fn stenosis_plane_is_drawn_translucent() {
+    let mut scene = tube();
+    let disc = ring(3.5, 0.95, [40, 230, 60]);
+    scene.planes.push(disc);
+    let with = render_or_fail(&scene);
+    scene.planes.clear();
+    let without = render_or_fail(&scene);
+    // Where the plane covers the wall the colour moves towards green without
+    // becoming the plane's own colour: the wall shows through.
+    let mut tinted = 0;
+    let mut opaque = 0;
+    for (a, b) in with.chunks_exact(4).zip(without.chunks_exact(4)) {
+        if a != b {
+            tinted += 1;
+            if a[0] < 60 && a[1] > 200 {
+                opaque += 1;
+            }
+        }
+    }
+    assert!(tinted > 500, "the plane changed {tinted} pixels");
+    assert!(opaque * 10 < tinted, "{opaque} of {tinted} pixels are the plane's opaque colour");
+}

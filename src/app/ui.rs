@@ -24,6 +24,8 @@ pub struct Settings {
     pub depth_model: Option<PathBuf>,
     pub color_by_depth: bool,
     pub params: crate::workflow::step1::Step1Params,
+    /// The calibration chosen for each video (also kept in the video's sidecar).
+    pub calibrations: std::collections::BTreeMap<PathBuf, PathBuf>,
 }
 
 const SETTINGS_KEY: &str = "stenoscope-settings";
@@ -105,6 +107,11 @@ impl ReviewApp {
         match opened {
             Ok((source, mut review)) => {
                 review.overlay = self.settings.overlay;
+                if review.annotations.calibration.is_none()
+                    && let Some(c) = self.settings.calibrations.get(path)
+                {
+                    review.annotations.calibration = Some(c.clone());
+                }
                 let job = Some(Job::spawn_with(path.to_path_buf(), review.annotations.clone(), self.job_options()));
                 // Dropping the previous job cancels it.
                 self.open = Some(Open { source, review, job, fov: None, texture: None, model: None });
@@ -467,6 +474,9 @@ impl ReviewApp {
                 if ui.button("Choose calibration…").clicked()
                     && let Some(p) = rfd::FileDialog::new().add_filter("calibration", &["json", "xml"]).pick_file()
                 {
+                    if let Some(v) = o.review.video.clone() {
+                        self.settings.calibrations.insert(v, p.clone());
+                    }
                     match o.review.set_calibration(Some(p)) {
                         Ok(()) => apply = true,
                         Err(e) => o.review.error = Some(e.to_string()),

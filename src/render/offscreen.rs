@@ -20,6 +20,8 @@ pub struct Scene {
     /// Indices into `positions`.
     pub triangles: Vec<[u32; 3]>,
     pub rings: Vec<Ring>,
+    /// Filled polygons drawn translucent over the mesh (the stenosis plane).
+    pub planes: Vec<Ring>,
 }
 
 /// A closed polyline, points in order (the last point joins the first).
@@ -394,21 +396,16 @@ fn draw(
         bind_group_layouts: &[Some(&bgl)],
         immediate_size: 0,
     });
-    let mesh_pipeline = pipeline(
+    let mesh_pipeline = pipeline(device, &layout, &shader, "offscreen mesh pipeline", "fs_mesh", (true, true), None);
+    let ring_pipeline = pipeline(device, &layout, &shader, "offscreen ring pipeline", "fs_ring", (false, false), None);
+    let plane_pipeline = pipeline(
         device,
         &layout,
         &shader,
-        "offscreen mesh pipeline",
-        "fs_mesh",
-        true,
-    );
-    let ring_pipeline = pipeline(
-        device,
-        &layout,
-        &shader,
-        "offscreen ring pipeline",
-        "fs_ring",
-        false,
+        "offscreen plane pipeline",
+        "fs_plane",
+        (true, false),
+        Some(wgpu::BlendState::ALPHA_BLENDING),
     );
 
     let extent = wgpu::Extent3d {
@@ -467,6 +464,14 @@ fn draw(
         });
         (vb, ib)
     });
+    let plane_verts = plane_vertices(&scene.planes);
+    let plane_buffer = (!plane_verts.is_empty()).then(|| {
+        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("offscreen plane vertices"),
+            contents: bytemuck::cast_slice(&plane_verts),
+            usage: wgpu::BufferUsages::VERTEX,
+        })
+    });
     let ring_verts = ring_vertices(&scene.rings, camera);
     let ring_buffer = (!ring_verts.is_empty()).then(|| {
         device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -517,6 +522,11 @@ fn draw(
             pass.set_index_buffer(ib.slice(..), wgpu::IndexFormat::Uint32);
             pass.draw_indexed(0..(scene.triangles.len() * 3) as u32, 0, 0..1);
         }
+        if let Some(pb) = &plane_buffer {
+            pass.set_pipeline(&plane_pipeline);
+            pass.set_vertex_buffer(0, pb.slice(..));
+            pass.draw(0..plane_verts.len() as u32, 0..1);
+        }
         if let Some(rb) = &ring_buffer {
             pass.set_pipeline(&ring_pipeline);
             pass.set_vertex_buffer(0, rb.slice(..));
@@ -561,14 +571,33 @@ fn draw(
     Ok(pixels)
 }
 
-/// The mesh pipeline tests and writes depth; the ring pipeline ignores depth so bands stay on top.
+/// A triangle fan over each polygon, from its centroid.
+fn plane_vertices(planes: &[Ring]) -> Vec<Vertex> {
+    let mut out = Vec::new();
+    for p in planes.iter().filter(|p| p.points.len() >= 3) {
+        let n = p.points.len() as f32;
+        let c = [0, 1, 2].map(|k| p.points.iter().map(|q| q[k]).sum::<f32>() / n);
+        let color = [p.color[0], p.color[1], p.color[2], 255];
+        for i in 0..p.points.len() {
+            let (a, b) = (p.points[i], p.points[(i + 1) % p.points.len()]);
+            for q in [c, a, b] {
+                out.push(Vertex { position: q, color });
+            }
+        }
+    }
+    out
+}
+
+/// The mesh pipeline tests and writes depth; the ring pipeline ignores depth so
+/// bands stay on top; the plane pipeline tests depth without writing it and blends.
 fn pipeline(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     shader: &wgpu::ShaderModule,
     label: &str,
     fragment_entry: &str,
-    depth_test: bool,
+    (depth_test, depth_write): (bool, bool),
+    blend: Option<wgpu::BlendState>,
 ) -> wgpu::RenderPipeline {
     let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
@@ -590,7 +619,7 @@ fn pipeline(
         },
         depth_stencil: Some(wgpu::DepthStencilState {
             format: DEPTH_FORMAT,
-            depth_write_enabled: Some(depth_test),
+            depth_write_enabled: Some(depth_write),
             depth_compare: Some(if depth_test {
                 wgpu::CompareFunction::Less
             } else {
@@ -606,7 +635,7 @@ fn pipeline(
             compilation_options: Default::default(),
             targets: &[Some(wgpu::ColorTargetState {
                 format: COLOR_FORMAT,
-                blend: None,
+                blend,
                 write_mask: wgpu::ColorWrites::ALL,
             })],
         }),

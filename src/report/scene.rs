@@ -99,8 +99,11 @@ pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth:
         })
         .collect();
     let mut rings = Vec::new();
+    let mut planes = Vec::new();
     if let Some(m) = m {
         if let Some(r) = ring(cloud, &m.stenosis_plane, STENOSIS_GREEN) {
+            // The stenosis plane, filled and translucent, under its ring.
+            planes.push(Ring { points: r.points.clone(), color: STENOSIS_GREEN });
             rings.push(r);
         }
         if let Some(r) = ring(cloud, &Plane::at_depth(m.reference.depth), REFERENCE_BLUE) {
@@ -110,5 +113,5 @@ pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth:
             rings.extend(frustum(c, m.reference.depth * 0.25));
         }
     }
-    Scene { positions, colors, triangles, rings }
+    Scene { positions, colors, triangles, rings, planes }
 }

@@ -83,6 +83,9 @@ struct BenchArgs {
     /// SAM prompt decoder (ONNX).
     #[arg(long)]
     sam_decoder: Option<PathBuf>,
+    /// SAM runs on every N-th frame (a ViT on a CPU is slow); frames between repeat its detection.
+    #[arg(long, default_value_t = 5)]
+    sam_stride: usize,
     /// Where the tables go (Markdown and CSV).
     #[arg(long, default_value = "bench-out")]
     out: PathBuf,
@@ -510,12 +513,19 @@ fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                 if args.sam_encoder.is_none() || args.sam_decoder.is_none() {
                     eprintln!("sam: skipped: it needs --sam-encoder and --sam-decoder (ONNX exports of SAM or MobileSAM)");
                 } else {
-                    eprintln!("sam: skipped: prompting SAM through ONNX is not implemented in this version");
+                    methods.push(Method::Sam);
                 }
             }
             other => anyhow::bail!("unknown method '{other}' in --methods: expected intensity, slic, sam or manual"),
         }
     }
+    let mut sam = match (&args.sam_encoder, &args.sam_decoder) {
+        (Some(e), Some(d)) if methods.contains(&Method::Sam) => Some(b::SamRunner {
+            sam: stenoscope::io::sam::Sam::load(e, d, stenoscope::io::sam::SamNames::default())?,
+            stride: args.sam_stride,
+        }),
+        _ => None,
+    };
     let seqs = stenoscope::eval::dataset::load(&args.dataset)?;
     let bar = progress_bar((seqs.len() * methods.len()) as u64, "bench");
     let mut results = Vec::new();
@@ -524,7 +534,7 @@ fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         for (j, &m) in methods.iter().enumerate() {
             let mut depth = depth_estimator(&args.depth, &cal)?;
             bar.set_message(format!("{} {}", seq.name, m.name()));
-            results.push(b::run_one(seq, m, depth.as_mut()));
+            results.push(b::run_one(seq, m, depth.as_mut(), sam.as_mut()));
             bar.set_position((i * methods.len() + j + 1) as u64);
         }
     }

@@ -61,3 +61,27 @@ fn bench_on_a_folder_without_sequences_is_a_clear_error() {
     let o = bin().arg("bench").arg(empty.path()).args(["--methods", "intensity,magic"]).output().unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown method 'magic'"));
 }
+
+#[test]
+fn sam_baseline_runs_with_a_model_pair() {
+    let data = dataset();
+    let models = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models");
+    let out = tempfile::tempdir().unwrap();
+    let o = bin()
+        .arg("bench")
+        .arg(&data)
+        .args(["--methods", "sam", "--sam-stride", "10", "--sam-encoder"])
+        .arg(models.join("sam_tiny_encoder.onnx"))
+        .arg("--sam-decoder")
+        .arg(models.join("sam_tiny_decoder.onnx"))
+        .arg("--out")
+        .arg(out.path())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let per = std::fs::read_to_string(out.path().join("per_sequence.csv")).unwrap();
+    assert_eq!(per.lines().filter(|l| l.contains(",sam,")).count(), 4, "{per}");
+    let t2 = std::fs::read_to_string(out.path().join("table2.csv")).unwrap();
+    assert!(t2.lines().any(|l| l.starts_with("sam,")), "{t2}");
+}

@@ -22,6 +22,8 @@ use crate::workflow::step2;
 pub enum Method {
     Intensity,
     Slic,
+    /// SAM prompted with the darkest pixel, every `stride`-th frame.
+    Sam,
     Manual,
 }
 
@@ -30,6 +32,7 @@ impl Method {
         match self {
             Self::Intensity => "intensity",
             Self::Slic => "slic",
+            Self::Sam => "sam",
             Self::Manual => "manual",
         }
     }
@@ -60,8 +63,45 @@ impl SeqResult {
     }
 }
 
-/// Measures one sequence with one method.
-pub fn run_one(seq: &Sequence, method: Method, depth: &mut dyn DepthEstimator) -> SeqResult {
+/// SAM for the benchmark: the model pair and how often it runs.
+pub struct SamRunner {
+    pub sam: crate::io::sam::Sam,
+    /// SAM runs on every `stride`-th frame; frames between repeat its detection.
+    pub stride: usize,
+}
+
+/// The keyframe with SAM as the segmenter: sequential, as a ViT on a CPU is slow.
+fn sam_keyframe(
+    src: &mut dyn crate::io::FrameSource,
+    fov: &crate::pipeline::fov::FovMask,
+    params: &Step1Params,
+    start: usize,
+    runner: &mut SamRunner,
+) -> Result<Option<usize>, String> {
+    let mut selector = crate::pipeline::track::KeyframeSelector::new(params.track);
+    let mut last = Vec::new();
+    let stride = runner.stride.max(1);
+    for f in start..src.info().frames {
+        if (f - start) % stride == 0 {
+            let frame = src.frame(f).map_err(|e| e.to_string())?;
+            let s = crate::pipeline::segment::lumen(&frame, fov, &params.segment).map_err(|e| e.to_string())?;
+            last = match s.darkest {
+                Some(d) => {
+                    let mask = runner.sam.segment(&frame, d).map_err(|e| e.to_string())?;
+                    crate::io::sam::mask_box(&mask, frame.width).into_iter().collect()
+                }
+                None => Vec::new(),
+            };
+        }
+        if selector.push(f, &last).is_keyframe {
+            return Ok(Some(f));
+        }
+    }
+    Ok(None)
+}
+
+/// Measures one sequence with one method (`sam` is needed for [`Method::Sam`]).
+pub fn run_one(seq: &Sequence, method: Method, depth: &mut dyn DepthEstimator, sam: Option<&mut SamRunner>) -> SeqResult {
     let mut r = SeqResult {
         sequence: seq.name.clone(),
         patient: seq.gt.patient.clone(),
@@ -85,8 +125,13 @@ pub fn run_one(seq: &Sequence, method: Method, depth: &mut dyn DepthEstimator) -
         let opts = Step1Options { fov, segmenter, ..Step1Options::default() };
         let params = Step1Params::default();
         let s1 = step1::run(src.as_mut(), &params, &opts, &|_, _| {}, &AtomicBool::new(false)).map_err(|e| e.to_string())?;
-        r.keyframe = match method {
-            Method::Manual => seq.gt.keyframe_interval.map(|(a, _)| a),
+        r.keyframe = match (method, sam) {
+            (Method::Manual, _) => seq.gt.keyframe_interval.map(|(a, _)| a),
+            (Method::Sam, Some(runner)) => {
+                let mut frames = io::open(&seq.input).map_err(|e| e.to_string())?;
+                sam_keyframe(frames.as_mut(), &s1.fov, &params, 0, runner)?
+            }
+            (Method::Sam, None) => return Err("SAM models not given".into()),
             _ => s1.keyframe,
         };
         r.correct = match (r.keyframe, seq.gt.keyframe_interval) {

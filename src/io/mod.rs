@@ -8,6 +8,7 @@ pub mod mp4_writer;
 pub mod npy;
 pub mod onnx_depth;
 pub mod ply;
+pub mod sam;
 pub mod source;
 
 pub use source::{Decoder, FrameSource, SourceError, SourceInfo, open, open_with};

@@ -150,6 +150,26 @@ fn tensor_f32(t: &ValueType) -> Option<&[i64]> {
     }
 }
 
+/// Opens an ONNX model with the process's backend, optimised at level 3.
+///
+/// # Errors
+/// [`OnnxError`] naming the file: missing, not ONNX, or a backend failure.
+pub fn open_session(path: &Path) -> Result<Session, OnnxError> {
+    let p = || path.to_path_buf();
+    if !path.is_file() {
+        return Err(OnnxError::Missing { path: p() });
+    }
+    let rt = runtime();
+    let env = rt.env.as_ref().map_err(|e| OnnxError::Backend { path: p(), backend: rt.backend, reason: e.clone() })?;
+    let backend_err = |reason: String| OnnxError::Backend { path: p(), backend: rt.backend, reason };
+    Session::builder(env)
+        .map_err(|e| backend_err(e.to_string()))?
+        .with_optimization_level(GraphOptimizationLevel::Level3)
+        .map_err(|e| backend_err(e.to_string()))?
+        .commit_from_file(path)
+        .map_err(|e| OnnxError::NotOnnx { path: p(), reason: e.to_string() })
+}
+
 impl OnnxDepth {
     /// Loads the model at `path` and checks its inputs and outputs against the contract.
     ///
@@ -157,18 +177,7 @@ impl OnnxDepth {
     /// [`OnnxError`] naming the file: missing, not ONNX, or shapes that break the contract.
     pub fn load(path: &Path) -> Result<OnnxDepth, OnnxError> {
         let p = || path.to_path_buf();
-        if !path.is_file() {
-            return Err(OnnxError::Missing { path: p() });
-        }
-        let rt = runtime();
-        let env = rt.env.as_ref().map_err(|e| OnnxError::Backend { path: p(), backend: rt.backend, reason: e.clone() })?;
-        let backend_err = |reason: String| OnnxError::Backend { path: p(), backend: rt.backend, reason };
-        let session = Session::builder(env)
-            .map_err(|e| backend_err(e.to_string()))?
-            .with_optimization_level(GraphOptimizationLevel::Level3)
-            .map_err(|e| backend_err(e.to_string()))?
-            .commit_from_file(path)
-            .map_err(|e| OnnxError::NotOnnx { path: p(), reason: e.to_string() })?;
+        let session = open_session(path)?;
 
         let input_err = |what: String| OnnxError::Input { path: p(), what };
         let [input] = session.inputs() else {

@@ -246,13 +246,7 @@ impl Step1Args {
             .camera
             .for_size(width, height)
             .with_context(|| format!("calibration {} does not fit the video", path.display()))?;
-        let fov = match (self.fov, cal.fov_circle) {
-            (FovSpec::Auto, Some([cx, cy, r])) => {
-                let s = width as f64 / cal.camera.width as f64;
-                FovSpec::Circle { cx: (cx + 0.5) * s - 0.5, cy: (cy + 0.5) * s - 0.5, r: r * s }
-            }
-            (spec, _) => spec,
-        };
+        let fov = if self.fov == FovSpec::Auto { cal.fov_spec(width) } else { self.fov };
         Ok((Some(Calibration { camera, ..cal }), fov))
     }
 
@@ -318,15 +312,8 @@ fn step1_json(params: &Step1Params, info: &SourceInfo, opts: &Step1Options, cali
 
 /// The calibration for `analyze`: `--calib`, else `calib.json` beside the input.
 fn analyze_calibration(args: &AnalyzeArgs) -> anyhow::Result<PathBuf> {
-    if let Some(c) = &args.step1.calib {
-        return Ok(c.clone());
-    }
-    let dir = if args.input.is_dir() { args.input.clone() } else { args.input.parent().map(Path::to_path_buf).unwrap_or_default() };
-    let beside = dir.join("calib.json");
-    if beside.is_file() {
-        return Ok(beside);
-    }
-    anyhow::bail!("{}: no calibration: pass --calib FILE (calib.json or vicalib XML)", args.input.display())
+    calib::find_for(&args.input, args.step1.calib.as_deref())
+        .with_context(|| format!("{}: no calibration: pass --calib FILE (calib.json or vicalib XML)", args.input.display()))
 }
 
 fn depth_estimator(spec: &str, cal: &Calibration) -> anyhow::Result<Box<dyn DepthEstimator>> {

@@ -11,7 +11,6 @@ use super::sidecar::Annotations;
 use super::state::Analysis;
 use crate::io::{self, calib};
 use crate::pipeline::depth::{DepthEstimator, Photometric};
-use crate::pipeline::fov::FovSpec;
 use crate::pipeline::stenosis::{self, MeasureParams};
 use crate::workflow::step1::{self, Step1Options, Step1Params};
 use crate::workflow::step2;
@@ -28,16 +27,6 @@ pub struct Job {
     result: Option<Result<Analysis, String>>,
 }
 
-/// The calibration for a video: the annotated one, else `calib.json` beside it.
-pub fn calibration_for(video: &Path, annotated: Option<&Path>) -> Option<PathBuf> {
-    if let Some(p) = annotated {
-        return Some(p.to_path_buf());
-    }
-    let dir = if video.is_dir() { video.to_path_buf() } else { video.parent()?.to_path_buf() };
-    let beside = dir.join("calib.json");
-    beside.is_file().then_some(beside)
-}
-
 /// How the app analyses: step-1 parameters and the depth model (photometric when `None`).
 #[derive(Clone, Debug, Default)]
 pub struct JobOptions {
@@ -46,13 +35,12 @@ pub struct JobOptions {
 }
 
 fn analyze(video: &Path, a: &Annotations, o: &JobOptions, done: &AtomicUsize, total: &AtomicUsize, cancel: &AtomicBool) -> Result<Analysis, String> {
-    let cal_path = calibration_for(video, a.calibration.as_deref()).ok_or_else(|| format!("{}: no calibration (calib.json beside the video, or set one)", video.display()))?;
+    let cal_path = calib::find_for(video, a.calibration.as_deref()).ok_or_else(|| format!("{}: no calibration (calib.json beside the video, or set one)", video.display()))?;
     let cal = calib::load(&cal_path).map_err(|e| e.to_string())?;
     let mut src = io::open(video).map_err(|e| e.to_string())?;
     let (w, h) = (src.info().width, src.info().height);
     let camera = cal.camera.for_size(w, h).map_err(|e| format!("{}: {e}", cal_path.display()))?;
-    let s = w as f64 / cal.camera.width as f64;
-    let fov = cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx: (cx + 0.5) * s - 0.5, cy: (cy + 0.5) * s - 0.5, r: r * s });
+    let fov = cal.fov_spec(w);
     let opts = Step1Options { start: a.tracking_start.unwrap_or(0), stop_at_keyframe: false, fov, ..Step1Options::default() };
     let params = o.params;
     total.store(src.info().frames, Ordering::Relaxed);

@@ -10,7 +10,6 @@ use super::dataset::Sequence;
 use super::metrics::{mae, paired_t_test};
 use crate::io::{self, calib};
 use crate::pipeline::depth::DepthEstimator;
-use crate::pipeline::fov::FovSpec;
 use crate::pipeline::slic::SlicParams;
 use crate::pipeline::stenosis::MeasureParams;
 use crate::workflow::step1::{self, Segmenter, Step1Options, Step1Params};
@@ -119,8 +118,7 @@ pub fn run_one(seq: &Sequence, method: Method, depth: &mut dyn DepthEstimator, s
         let mut src = io::open_with(&seq.input, io::Decoder::Auto).map_err(|e| e.to_string())?;
         let (w, h) = (src.info().width, src.info().height);
         let camera = cal.camera.for_size(w, h).map_err(|e| format!("{}: {e}", seq.calib.display()))?;
-        let s = w as f64 / cal.camera.width as f64;
-        let fov = cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, rr]| FovSpec::Circle { cx: (cx + 0.5) * s - 0.5, cy: (cy + 0.5) * s - 0.5, r: rr * s });
+        let fov = cal.fov_spec(w);
         let segmenter = if method == Method::Slic { Segmenter::Slic(SlicParams::default()) } else { Segmenter::Intensity };
         let opts = Step1Options { fov, segmenter, ..Step1Options::default() };
         let params = Step1Params::default();

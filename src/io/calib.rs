@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{Value, json};
 
 use crate::pipeline::camera::{Camera, LensModel};
+use crate::pipeline::fov::FovSpec;
 use crate::pipeline::light::LightParams;
 
 /// A camera calibration with its light model and optional FOV circle.
@@ -200,6 +201,26 @@ pub fn parse_vicalib(text: &str, path: &Path) -> Result<Calibration, CalibError>
         "distortion": if want == 8 { json!(params[4..8]) } else { Value::Null },
     });
     parse_json(&v.to_string(), path)
+}
+
+impl Calibration {
+    /// The FOV for a video `width` pixels wide: the calibration's circle, rescaled
+    /// with the intrinsics (pixel centres at integers), or auto-detection when none.
+    pub fn fov_spec(&self, width: usize) -> FovSpec {
+        let s = width as f64 / self.camera.width.max(1) as f64;
+        self.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx: (cx + 0.5) * s - 0.5, cy: (cy + 0.5) * s - 0.5, r: r * s })
+    }
+}
+
+/// The calibration for a procedure: `given`, else `calib.json` beside the video
+/// (inside it, for a frame folder).
+pub fn find_for(video: &Path, given: Option<&Path>) -> Option<PathBuf> {
+    if let Some(p) = given {
+        return Some(p.to_path_buf());
+    }
+    let dir = if video.is_dir() { video.to_path_buf() } else { video.parent()?.to_path_buf() };
+    let beside = dir.join("calib.json");
+    beside.is_file().then_some(beside)
 }
 
 /// The JSON form of a calibration.

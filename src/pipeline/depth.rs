@@ -11,16 +11,14 @@
 //!
 //! d = √( exp(−μ(1 − cos ψ)) · V(ψ) · cos θ / I^γ ),   z = d · cos ψ.
 //!
-//! cos θ depends on the surface, which depends on d. The closed form sets
-//! cos θ = 1. Two corrections are implemented and selectable: a fixed-point
-//! iteration that takes the normals from the (smoothed) estimate and solves
-//! again, damped in log-depth ([`Photometric::iterations`]); and a tube prior,
-//! cos θ = sin(angle to the lumen axis) ([`Photometric::tube_prior`]). Measured
-//! on the project's phantoms (see `tests/accuracy.rs`), both lower the depth
-//! error on axis-parallel walls but distort the stenosis's converging wall, and
-//! PSA came out worse than with the closed form plus the section logic of
-//! `stenosis`; so the default is the closed form with albedo correction, and
-//! the corrections stay available for real data and further work.
+//! cos θ depends on the surface, which depends on d. Setting cos θ = 1 (the
+//! closed form, [`Cosine::One`]) inflates the depth of a wall seen at a grazing
+//! angle by 1/√cos θ: on a tube seen from its axis by 1/√sin ψ, which turns a
+//! straight airway into a funnel and has been measured to collapse PSA. The
+//! default ([`Cosine::Solved`]) solves for cos θ from the depth's own gradient,
+//! cos θ = 1/√(1 + |∇_S ln d|²), by near-light shape from shading: an eikonal
+//! equation propagated from the rim of the view inwards (see [`super::sfs`] for
+//! the equations and why it is stable in that direction).
 //!
 //! Albedo: the red channel is used, where haemoglobin's vessels and the whiter
 //! cords differ least from the mucosa; a median filter removes thin vessels that
@@ -72,6 +70,15 @@ pub trait DepthEstimator: Send {
     fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError>;
 }
 
+/// How [`Photometric`] handles the incidence cosine cos θ = n·ωi.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cosine {
+    /// cos θ = 1: the naive closed form d = 1/√q.
+    One,
+    /// cos θ solved from the depth's gradient by near-light shape from shading.
+    Solved,
+}
+
 /// The training-free photometric estimator.
 #[derive(Clone, Debug)]
 pub struct Photometric {
@@ -80,13 +87,8 @@ pub struct Photometric {
     pub saturation: u8,
     /// 8-bit level below which a pixel is noise (the far lumen).
     pub dark_floor: u8,
-    /// Fixed-point iterations refining the incidence cosine from the estimate's own normals.
-    pub iterations: usize,
-    /// Start from the normals of a tube around the lumen axis: cos θ = sin(angle
-    /// between the ray and the axis), exact on a straight airway seen from its
-    /// axis, and exactly at the sections that matter: the throat and the
-    /// reference, where the wall runs parallel to the axis.
-    pub tube_prior: bool,
+    /// How the incidence cosine cos θ is handled.
+    pub cosine: Cosine,
     /// Relative red albedo from chromaticity: ρ_R ∝ (G/R)^k in linear RGB, where
     /// shading cancels. Whiter tissue (cords, cartilage rings) has a higher G/R
     /// and a higher red albedo; vessels a lower one. 0 turns it off.
@@ -96,12 +98,12 @@ pub struct Photometric {
 
 impl Photometric {
     pub fn new(light: LightParams) -> Self {
-        Self { light, saturation: 250, dark_floor: 6, iterations: 0, tube_prior: false, albedo_exponent: 0.45, rays: None }
+        Self { light, saturation: 250, dark_floor: 6, cosine: Cosine::Solved, albedo_exponent: 0.45, rays: None }
     }
 
-    /// The naive closed form (cos θ = 1, no iteration), for comparison and the ONNX test model.
+    /// The naive closed form (cos θ = 1, no albedo correction), for comparison.
     pub fn closed_form(light: LightParams) -> Self {
-        Self { iterations: 0, tube_prior: false, albedo_exponent: 0.0, ..Self::new(light) }
+        Self { cosine: Cosine::One, albedo_exponent: 0.0, ..Self::new(light) }
     }
 
     fn rays(&mut self, camera: &Camera) -> &[[f32; 3]] {
@@ -151,9 +153,6 @@ fn correct_albedo(frame: &RgbFrame, fov: &FovMask, light: &LightParams, k: f64, 
         }
     }
 }
-
-/// Smallest incidence cosine the tube prior assigns (rays along the axis).
-const MIN_COS: f32 = 0.02;
 
 /// The lumen axis: the mean ray through the darkest 1 % of the field of view.
 fn lumen_axis(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]]) -> Option<[f32; 3]> {
@@ -275,9 +274,45 @@ fn fill_holes(w: usize, h: usize, v: &mut [f32], fill: &[bool]) {
     }
 }
 
+/// Replaces the closed form's ln d = −½ ln q by the shape-from-shading solution
+/// ([`super::sfs`]), started on the rim of the field of view with the tube prior
+/// cos θ = sin(angle to the lumen axis), clamped to [0.2, 1].
+fn solve_cosine(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]], closed: &[f32]) -> Vec<f32> {
+    let (w, h) = (frame.width, frame.height);
+    let log_q: Vec<f32> = closed.iter().map(|&d| -2.0 * d).collect();
+    let axis = lumen_axis(frame, fov, rays).unwrap_or([0.0, 0.0, 1.0]);
+    let tube = |i: usize| {
+        let r = rays[i];
+        let c = (r[0] * axis[0] + r[1] * axis[1] + r[2] * axis[2]).clamp(-1.0, 1.0);
+        closed[i] + 0.5 * (1.0 - c * c).sqrt().clamp(0.2, 1.0).ln()
+    };
+    let mut seeds = Vec::new();
+    for y in 0..h {
+        let (a, b) = fov.span(y);
+        for x in a..b {
+            let i = y * w + x;
+            let rim = x == a || x + 1 == b || y == 0 || y + 1 == h || !fov.contains(x, y - 1) || !fov.contains(x, y + 1);
+            if rim && closed[i].is_finite() {
+                seeds.push((i, tube(i)));
+            }
+        }
+    }
+    let mut out = super::sfs::propagate(w, h, &log_q, rays, &seeds);
+    // Islands the front cannot reach (walled in by the dark lumen) keep the tube prior.
+    for (i, v) in out.iter_mut().enumerate() {
+        if v.is_nan() && closed[i].is_finite() {
+            *v = tube(i);
+        }
+    }
+    out
+}
+
 impl DepthEstimator for Photometric {
     fn name(&self) -> String {
-        if self.iterations == 0 { "photometric (closed form)".into() } else { "photometric".into() }
+        match self.cosine {
+            Cosine::One => "photometric (closed form)".into(),
+            Cosine::Solved => "photometric (shape from shading)".into(),
+        }
     }
 
     fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError> {
@@ -286,7 +321,7 @@ impl DepthEstimator for Photometric {
             return Err(DepthError::SizeMismatch { got_w: w, got_h: h, want_w: camera.width, want_h: camera.height });
         }
         let light = self.light;
-        let (sat, floor, iters) = (self.saturation, self.dark_floor, self.iterations);
+        let (sat, floor) = (self.saturation, self.dark_floor);
         let rays = self.rays(camera).to_vec();
         // Linear radiance of the red channel, corrected for the spotlight and vignetting:
         // q = I^γ / (spot(ψ) V(ψ)), so that d = √(cos θ / q).
@@ -312,69 +347,12 @@ impl DepthEstimator for Photometric {
         if self.albedo_exponent != 0.0 {
             correct_albedo(frame, fov, &light, self.albedo_exponent, &mut q);
         }
-        // Distance along the ray, d = √(cos θ / q), with cos θ from the tube prior
-        // (or 1: the closed form).
-        let axis = if self.tube_prior { lumen_axis(frame, fov, &rays) } else { None };
-        let mut logd: Vec<f32> = q
-            .iter()
-            .zip(&rays)
-            .map(|(&v, r)| {
-                if v <= 0.0 || !v.is_finite() {
-                    return f32::NAN;
-                }
-                let cos_t = axis.map_or(1.0, |a| {
-                    let c = (r[0] * a[0] + r[1] * a[1] + r[2] * a[2]).clamp(-1.0, 1.0);
-                    (1.0 - c * c).sqrt().max(MIN_COS)
-                });
-                0.5 * (cos_t.ln() - v.ln())
-            })
-            .collect();
+        // The closed form d = 1/√q (cos θ = 1), highlights filled, then filtered.
+        let mut logd: Vec<f32> = q.iter().map(|&v| if v > 0.0 && v.is_finite() { -0.5 * v.ln() } else { f32::NAN }).collect();
         fill_holes(w, h, &mut logd, &saturated);
         median5(w, h, &mut logd);
-        // ln q with the holes filled (from d = 1/√q where cos θ = 1).
-        let log_q: Vec<f32> = q.iter().zip(&logd).map(|(&v, &l)| if v > 0.0 { v.ln() } else { -2.0 * l }).collect();
-        // The normals' feedback is unstable at pixel scale (it differentiates the
-        // image), so they come from a strongly smoothed surface: the incidence
-        // correction is a low-frequency field on an airway.
-        let radius = (w.max(h) / 48).max(2);
-        let step = radius;
-        for _ in 0..iters {
-            let smooth = box_blur(w, h, &box_blur(w, h, &logd, radius), radius);
-            let p = |x: usize, y: usize| -> Option<[f32; 3]> {
-                let l = smooth[y * w + x];
-                l.is_finite().then(|| {
-                    let d = l.exp();
-                    let r = rays[y * w + x];
-                    [r[0] * d, r[1] * d, r[2] * d]
-                })
-            };
-            let mut next = logd.clone();
-            for y in 0..h {
-                for x in 0..w {
-                    let i = y * w + x;
-                    if !logd[i].is_finite() {
-                        continue;
-                    }
-                    let (x0, x1) = (x.saturating_sub(step), (x + step).min(w - 1));
-                    let (y0, y1) = (y.saturating_sub(step), (y + step).min(h - 1));
-                    let (Some(xl), Some(xr), Some(yu), Some(yd)) = (p(x0, y), p(x1, y), p(x, y0), p(x, y1)) else {
-                        continue;
-                    };
-                    let du = [xr[0] - xl[0], xr[1] - xl[1], xr[2] - xl[2]];
-                    let dv = [yd[0] - yu[0], yd[1] - yu[1], yd[2] - yu[2]];
-                    let n = [du[1] * dv[2] - du[2] * dv[1], du[2] * dv[0] - du[0] * dv[2], du[0] * dv[1] - du[1] * dv[0]];
-                    let nn = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-                    if nn <= 0.0 {
-                        continue;
-                    }
-                    let r = rays[i];
-                    let cos_t = ((n[0] * r[0] + n[1] * r[1] + n[2] * r[2]) / nn).abs().clamp(0.12, 1.0);
-                    // d = √(cos θ / q)  ⇒  ln d = ½ (ln cos θ − ln q); damped update.
-                    let target = 0.5 * (cos_t.ln() - log_q[i]);
-                    next[i] = 0.5 * logd[i] + 0.5 * target;
-                }
-            }
-            logd = next;
+        if self.cosine == Cosine::Solved {
+            logd = solve_cosine(frame, fov, &rays, &logd);
         }
         let z = logd
             .iter()
@@ -447,7 +425,7 @@ mod tests {
             }
         }
         let fov = FovMask::full(w, h);
-        let mut est = Photometric { iterations: 8, ..Photometric::new(light) };
+        let mut est = Photometric::new(light);
         let d = est.estimate(&f, &cam, &fov).unwrap();
         let spread = |d: &DepthMap| {
             let inner: Vec<f32> = (8..h - 8).flat_map(|y| (8..w - 8).map(move |x| (x, y))).filter_map(|(x, y)| d.get(x, y)).collect();

@@ -10,6 +10,7 @@ pub mod label;
 pub mod light;
 pub mod section;
 pub mod segment;
+pub mod sfs;
 pub mod slic;
 pub mod stenosis;
 pub mod track;

@@ -113,6 +113,16 @@ pub enum MeasureError {
 /// narrowest one before it to be taken as the stenosis.
 const FAR_DIP: f64 = 0.75;
 
+/// A narrowing counts when the airway widens again behind it by this factor...
+const REWIDEN: f64 = 1.1;
+/// ...or, when nothing wider is seen behind it, when it keeps at most this share
+/// of the reference area (PSA ≥ 50). Shape from shading compresses depth where
+/// the tracheal rings are seen at grazing angles (about −7 % at 35–40 mm on the
+/// phantoms, measured against exact depth), so the far tail of a healthy airway
+/// narrows slowly and steadily towards the dark lumen and never widens again; a
+/// real grade I stenosis leaves the airway behind it in view, which does.
+const TERMINAL_MAX: f64 = 0.5;
+
 fn percentile(v: &mut [f64], q: f64) -> Option<f64> {
     if v.is_empty() {
         return None;
@@ -265,7 +275,9 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
                     if eligible {
                         let r = widest.filter(|&r| prof[r].1.is_some_and(|w| w.area > s.area)).unwrap_or(k);
                         let ratio = prof[r].1.map_or(1.0, |w| s.area / w.area);
-                        if best.is_none_or(|b| ratio < b.0) {
+                        let rewidens = prof[k + 1..].iter().any(|(_, b)| b.is_some_and(|b| b.area >= REWIDEN * s.area));
+                        let narrowing = ratio >= 1.0 || rewidens || ratio <= TERMINAL_MAX;
+                        if narrowing && best.is_none_or(|b| ratio < b.0) {
                             best = Some((ratio, k, r));
                         }
                     }

@@ -11,6 +11,7 @@ use stenoscope::pipeline::depth::{DepthEstimator, DepthMap, Photometric};
 use stenoscope::pipeline::fov::{FovMask, FovSpec};
 use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::stenosis::MeasureParams;
+use stenoscope::synth::{Phantom, render};
 use stenoscope::workflow::step1::{self, Step1Options, Step1Params};
 use stenoscope::workflow::step2;
 
@@ -19,7 +20,9 @@ struct Case {
     psa_gt: f64,
     auto: Option<f64>,
     manual: Option<f64>,
-    exact_depth: Option<f64>,
+    /// With the phantom's exact depth, at the manual and at the auto keyframe.
+    exact_manual: Option<f64>,
+    exact_auto: Option<f64>,
 }
 
 /// A depth "estimator" that returns the phantom's rendered depth (to isolate the geometry).
@@ -36,6 +39,14 @@ impl DepthEstimator for Exact {
     ) -> Result<DepthMap, stenoscope::pipeline::depth::DepthError> {
         Ok(self.0.clone())
     }
+}
+
+/// The phantom's exact z-depth at frame `k`, rendered again from its plan.
+fn exact_depth(params: &stenoscope::synth::SynthParams, k: usize) -> DepthMap {
+    let ph = Phantom::plan(params).unwrap();
+    let r = ph.render(k, &render::rays(&ph.camera));
+    let z = r.depth.into_iter().map(|v| if v.is_finite() { v } else { f32::NAN }).collect();
+    DepthMap { width: ph.camera.width, height: ph.camera.height, z }
 }
 
 fn run_cases() -> Vec<Case> {
@@ -55,27 +66,33 @@ fn run_cases() -> Vec<Case> {
         let mut at = |k: usize, est: &mut dyn DepthEstimator| {
             step2::analyze_frame(src.as_mut(), k, &cal.camera, &s1.fov, &seg, est, &mp).unwrap().measurement.ok().map(|m| m.psa)
         };
-        let auto = s1.keyframe.and_then(|k| at(k, &mut photo));
+        let k = s1.keyframe.unwrap_or_else(|| panic!("{name}: no auto keyframe"));
+        let auto = at(k, &mut photo);
         let manual = at(a, &mut photo);
-        let (w, h, z) = npy::read_f32(&dir.join(format!("depth/{a:06}.npy"))).unwrap();
-        let z = z.into_iter().map(|v| if v.is_finite() { v } else { f32::NAN }).collect();
-        let exact_depth = at(a, &mut Exact(DepthMap { width: w, height: h, z }));
-        out.push(Case { name, psa_gt: gt["psa"].as_f64().unwrap(), auto, manual, exact_depth });
+        let exact_manual = at(a, &mut Exact(exact_depth(&params, a)));
+        let exact_auto = at(k, &mut Exact(exact_depth(&params, k)));
+        out.push(Case { name, psa_gt: gt["psa"].as_f64().unwrap(), auto, manual, exact_manual, exact_auto });
     }
     out
 }
 
+fn fmt(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.2}"))
+}
+
+/// The table, and the MAE at the auto and at the manual keyframe.
 fn report(cases: &[Case]) -> (String, f64, f64) {
     let mut report = String::new();
     let (mut sum_auto, mut sum_manual, mut n) = (0.0, 0.0, 0.0);
     for c in cases {
         report += &format!(
-            "{:<10} GT {:6.2}  auto {:>7}  manual {:>7}  exact-depth {:>7}\n",
+            "{:<10} GT {:6.2}  auto {:>7}  manual {:>7}  exact depth: auto {:>7} manual {:>7}\n",
             c.name,
             c.psa_gt,
-            c.auto.map_or("-".into(), |v| format!("{v:.2}")),
-            c.manual.map_or("-".into(), |v| format!("{v:.2}")),
-            c.exact_depth.map_or("-".into(), |v| format!("{v:.2}")),
+            fmt(c.auto),
+            fmt(c.manual),
+            fmt(c.exact_auto),
+            fmt(c.exact_manual),
         );
         if let (Some(a), Some(m)) = (c.auto, c.manual) {
             sum_auto += (a - c.psa_gt).abs();
@@ -89,38 +106,30 @@ fn report(cases: &[Case]) -> (String, f64, f64) {
 }
 
 /// The issue's target: |PSA − GT| ≤ 5 on every case at the auto and a manual
-/// keyframe with the default depth. Not met yet (see the issue's note); run with
-/// `cargo test --release --test accuracy -- --ignored`.
+/// keyframe (the first frame of the ground-truth interval) with the default
+/// depth; and the same for the geometry alone, with the phantom's exact depth.
 #[test]
-#[ignore = "target not yet met by the default photometric depth; tracked in the step-2 issue"]
 fn psa_within_five_points_on_every_phantom() {
     let cases = run_cases();
     let (report, _, _) = report(&cases);
     eprintln!("{report}");
     for c in &cases {
-        for (what, v) in [("auto", c.auto), ("manual", c.manual)] {
+        for (what, v) in [("auto", c.auto), ("manual", c.manual), ("exact-depth auto", c.exact_auto), ("exact-depth manual", c.exact_manual)] {
             let v = v.unwrap_or_else(|| panic!("{}: {what} keyframe not measurable\n{report}", c.name));
             assert!((v - c.psa_gt).abs() <= 5.0, "{}: {what} PSA {v:.2} vs GT {:.2}\n{report}", c.name, c.psa_gt);
         }
     }
 }
 
-/// What step 2 achieves today, held so that it cannot regress: with the
-/// phantom's exact depth the geometry (profile, sections, PSA) is within 5
-/// points on every case; with the photometric depth every case is measurable,
-/// the manual-keyframe MAE is at most 4 and the auto-keyframe MAE at most 9.
+/// The aim: an MAE of at most 3 points at both keyframes (the paper: 4.84 at its
+/// keyframes, 1.21 at manual ones, on real data).
 #[test]
-fn psa_accuracy_does_not_regress() {
+fn psa_mae_is_at_most_three_points() {
     let cases = run_cases();
     let (report, mae_auto, mae_manual) = report(&cases);
     eprintln!("{report}");
-    for c in &cases {
-        let exact = c.exact_depth.unwrap_or_else(|| panic!("{}: not measurable with exact depth\n{report}", c.name));
-        assert!((exact - c.psa_gt).abs() <= 5.0, "{}: exact-depth PSA {exact:.2} vs GT {:.2}\n{report}", c.name, c.psa_gt);
-        assert!(c.auto.is_some() && c.manual.is_some(), "{}: not measurable\n{report}", c.name);
-    }
-    assert!(mae_manual <= 4.0, "manual-keyframe MAE {mae_manual:.2}\n{report}");
-    assert!(mae_auto <= 9.0, "auto-keyframe MAE {mae_auto:.2}\n{report}");
+    assert!(mae_auto <= 3.0, "auto-keyframe MAE {mae_auto:.2}\n{report}");
+    assert!(mae_manual <= 3.0, "manual-keyframe MAE {mae_manual:.2}\n{report}");
 }
 
 /// Median relative error of a depth map against the truth between 5 and 40 mm,
@@ -150,9 +159,12 @@ fn relative_error(est: &DepthMap, truth: &[f32]) -> (f64, Vec<(f64, f64, usize)>
     (errs[errs.len() / 2], bins)
 }
 
+/// The default depth's median relative error between 5 and 40 mm stays under
+/// 0.08 on every depth frame of every phantom, and on average is under 0.6 of
+/// the closed form's (cos θ = 1).
 #[test]
 fn photometric_depth_relative_error_between_5_and_40_mm() {
-    let mut worst: f64 = 0.0;
+    let (mut worst, mut sum, mut sum_naive, mut n): (f64, f64, f64, f64) = (0.0, 0.0, 0.0, 0.0);
     let mut lines = String::new();
     for (name, params) in common::cases() {
         let dir = common::phantom(name, &params);
@@ -168,9 +180,15 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
             let (e, bins) = relative_error(&est, &truth);
             let (en, _) = relative_error(&naive, &truth);
             worst = worst.max(e);
+            sum += e;
+            sum_naive += en;
+            n += 1.0;
             lines += &format!("{name} frame {f}: median rel. error {e:.3} (closed form {en:.3}); by depth {bins:.3?}\n");
         }
     }
+    let (mean, mean_naive) = (sum / n, sum_naive / n);
+    lines += &format!("mean {mean:.3}, closed form {mean_naive:.3}\n");
     eprintln!("{lines}");
-    assert!(worst < 0.15, "worst median relative depth error {worst:.3}\n{lines}");
+    assert!(worst < 0.08, "worst median relative depth error {worst:.3}\n{lines}");
+    assert!(mean < 0.6 * mean_naive, "no better than the closed form\n{lines}");
 }

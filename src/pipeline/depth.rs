@@ -406,37 +406,49 @@ mod tests {
         Camera { model: LensModel::Pinhole, width: w, height: h, fx: 30.0, fy: 30.0, cx: (w as f64 - 1.0) / 2.0, cy: (h as f64 - 1.0) / 2.0 }
     }
 
-    /// Renders a fronto-parallel plane at z = 10 with the light model, then checks
-    /// the estimate is flat (up to scale) once the spotlight fall-off is undone.
+    /// Renders a tube of radius 1 seen from its axis with the light model (wall
+    /// cos θ = sin ψ, d = 1/sin ψ), then checks the estimate's depth up to scale:
+    /// the default solves cos θ, the closed form bends the tube into a funnel.
     #[test]
-    fn recovers_a_fronto_parallel_plane() {
-        let (w, h) = (64, 48);
+    fn recovers_a_tube_seen_from_its_axis() {
+        let (w, h) = (96, 96);
         let cam = camera(w, h);
         let light = LightParams::default();
         let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
+        let mut truth = vec![f32::NAN; w * h];
         for y in 0..h {
             for x in 0..w {
                 let r = cam.unproject([x as f64, y as f64]).unwrap();
-                let d = 10.0 / r[2];
-                let cos_t = r[2]; // plane normal is the axis
-                let lin = 60.0 * light.spot(r[2]) * cos_t / (d * d);
+                let sin_psi = (1.0 - r[2] * r[2]).sqrt().max(1e-9);
+                let d = 1.0 / sin_psi;
+                let lin = 0.8 * light.spot(r[2]) * sin_psi / (d * d);
                 let v = (light.response(lin) * 255.0).round() as u8;
                 f.set(x, y, [v, v / 2, v / 2]);
+                truth[y * w + x] = (d * r[2]) as f32;
             }
         }
         let fov = FovMask::full(w, h);
-        let mut est = Photometric::new(light);
-        let d = est.estimate(&f, &cam, &fov).unwrap();
-        let spread = |d: &DepthMap| {
-            let inner: Vec<f32> = (8..h - 8).flat_map(|y| (8..w - 8).map(move |x| (x, y))).filter_map(|(x, y)| d.get(x, y)).collect();
-            let mean = inner.iter().sum::<f32>() / inner.len() as f32;
-            inner.iter().map(|v| (v - mean).abs() / mean).fold(0.0f32, f32::max)
+        // Median relative error over walls 15°–35° off the axis, after scale alignment.
+        let error = |est: &mut Photometric| {
+            let d = est.estimate(&f, &cam, &fov).unwrap();
+            let pairs: Vec<(f32, f32)> = (0..w * h)
+                .filter(|&i| {
+                    let r = cam.unproject([(i % w) as f64, (i / w) as f64]).unwrap();
+                    (0.26..0.57).contains(&(1.0 - r[2] * r[2]).sqrt())
+                })
+                .filter_map(|i| d.z[i].is_finite().then_some((d.z[i], truth[i])))
+                .collect();
+            let mut ratios: Vec<f32> = pairs.iter().map(|(e, t)| t / e).collect();
+            ratios.sort_by(f32::total_cmp);
+            let s = ratios[ratios.len() / 2];
+            let mut errs: Vec<f32> = pairs.iter().map(|(e, t)| (e * s - t).abs() / t).collect();
+            errs.sort_by(f32::total_cmp);
+            errs[errs.len() * 9 / 10]
         };
-        let s = spread(&d);
-        assert!(s < 0.08, "relative spread {s}");
-        // The closed form, ignoring cos θ, bends the plane away towards the edges.
-        let naive = Photometric::closed_form(light).estimate(&f, &cam, &fov).unwrap();
-        assert!(spread(&naive) > 1.5 * s, "naive spread {} vs iterated {s}", spread(&naive));
+        let solved = error(&mut Photometric::new(light));
+        let naive = error(&mut Photometric::closed_form(light));
+        assert!(solved < 0.04, "90th-percentile relative error {solved}");
+        assert!(naive > 0.15, "the closed form should bend the tube: {naive}");
     }
 
     #[test]

@@ -24,8 +24,19 @@
 //! Σ_i ((w − w_i)⁺ / h_i)² = e^{−4w}/q² − 1,
 //!
 //! with h_i the angle between the pixel's ray and its neighbour's. A pixel
-//! brighter than its neighbours allow (the root would pass w_cf = −½ ln q, where
-//! cos θ = 1) faces the light: it takes w_cf, a step towards the camera.
+//! brighter than Lambert allows at its upwind neighbours' depth (w_cf = −½ ln q,
+//! where cos θ = 1, lies below them) faces the light and keeps their depth
+//! rather than stepping towards the camera: seen from inside an airway such a
+//! pixel is far more often a specular highlight on a wall facing the scope than
+//! a surface jutting out, and since fast marching takes the minimum over paths,
+//! one step down would carry over to everything behind it. Measured on a short
+//! (3 mm) stenosis, whose entry faces the scope and shines, stepping down
+//! underestimated the throat's depth by 12 %, keeping by 4 %.
+//!
+//! What it assumes: the view looks along a lumen, so depth grows from the rim
+//! inwards. A wall facing the scope squarely with no lumen in view (a plane
+//! seen head-on) has its nearest point inside, which the front from the rim
+//! cannot reach from below: such a wall comes out bowed.
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -60,7 +71,7 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
     let w_cf = -0.5 * log_q;
     let lo0 = upwind.iter().map(|u| u.0).fold(f64::INFINITY, f64::min);
     if lo0 >= w_cf {
-        return w_cf;
+        return lo0;
     }
     let g = |w: f64| -> (f64, f64) {
         let mut v = 0.0;
@@ -209,10 +220,10 @@ mod tests {
     }
 
     #[test]
-    fn a_pixel_facing_the_light_takes_the_closed_form() {
-        // Upwind neighbour farther than this pixel's brightness allows.
+    fn a_pixel_brighter_than_lambert_allows_keeps_the_upwind_depth() {
+        // Upwind neighbour farther than this pixel's brightness allows (w_cf = 1).
         let w = solve(&[(2.0, 0.01)], -2.0);
-        assert!((w - 1.0).abs() < 1e-12);
+        assert!((w - 2.0).abs() < 1e-12);
         // Otherwise the root lies between the neighbour and the closed form.
         let w = solve(&[(0.0, 0.01)], -0.5);
         assert!(w > 0.0 && w < 0.25, "{w}");

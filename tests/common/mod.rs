@@ -24,7 +24,7 @@ pub fn small(stenosis: Option<Stenosis>) -> SynthParams {
     SynthParams { frames: 120, width: 160, height: 128, stenosis, ..SynthParams::default() }
 }
 
-/// The named test cases, mild to severe, eccentric, long, pinhole and fisheye, FOV border, healthy.
+/// The named test cases, mild to severe, eccentric, long and short, pinhole and fisheye, FOV border, healthy.
 pub fn cases() -> Vec<(&'static str, SynthParams)> {
     use stenoscope::synth::Lens;
     let s = |ax, ay, ox, oy, length_mm| Some(Stenosis { ax, ay, ox, oy, length_mm });
@@ -39,6 +39,8 @@ pub fn cases() -> Vec<(&'static str, SynthParams)> {
         ("severe", SynthParams { seed: 5, ..small(s(0.3, 0.3, 0.1, 0.0, 5.5)) }),
         ("eccentric", SynthParams { seed: 6, ..small(s(0.45, 0.5, 0.3, -0.2, 5.5)) }),
         ("long", SynthParams { seed: 7, ..small(s(0.5, 0.5, 0.0, 0.0, 14.0)) }),
+        // Short and steep: its entry faces the scope and shines (specular).
+        ("short", SynthParams { seed: 22, ..small(s(0.5, 0.5, 0.0, 0.0, 3.0)) }),
         ("healthy", SynthParams { seed: 8, ..small(None) }),
     ]
 }

@@ -1,4 +1,5 @@
-//! Keyframe → PSA/PSD at 640×512: depth (photometric, or the test ONNX model
+//! Keyframe → PSA/PSD at 640×512: depth (photometric with the cosine solved, the
+//! closed form for comparison, or the test ONNX model
 //! through tract), 3D model, area profile and sections, on a rendered phantom
 //! frame. The phantom is rendered once, outside the measurement.
 
@@ -21,7 +22,10 @@ fn bench(c: &mut Criterion) {
     let seg = SegmentParams::default();
     let mp = MeasureParams::default();
     let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx");
-    let mut estimators: Vec<(&str, Box<dyn DepthEstimator>)> = vec![("photometric", Box::new(Photometric::new(ph.optics.light)))];
+    let mut estimators: Vec<(&str, Box<dyn DepthEstimator>)> = vec![
+        ("photometric", Box::new(Photometric::new(ph.optics.light))),
+        ("photometric_closed_form", Box::new(Photometric::closed_form(ph.optics.light))),
+    ];
     match OnnxDepth::load(&model) {
         Ok(m) => estimators.push(("onnx_test_model", Box::new(m))),
         Err(e) => eprintln!("skipping the ONNX bench: {e}"),

@@ -2,6 +2,9 @@
 //! every case at the auto keyframe and at a manual one, and the depth's relative
 //! error between 5 and 40 mm.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use std::sync::atomic::AtomicBool;

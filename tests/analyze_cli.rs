@@ -1,6 +1,9 @@
 //! The `analyze` command on the demo procedure, and its bad inputs: each gives a
 //! clear error or `measurable: false` with a reason, never a panic or a silent number.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

@@ -2,6 +2,9 @@
 //! background analysis, keyframe override changing the results, section
 //! override, the annotation sidecar, and cancelling a job.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 
@@ -94,8 +97,10 @@ fn settings_reach_the_analysis() {
     let quick = Job::spawn_with(video.clone(), Default::default(), options).wait().unwrap();
     // A track dies after 6 misses instead of 26: the keyframe comes earlier.
     assert!(quick.auto_keyframe.unwrap() < default.auto_keyframe.unwrap(), "{:?} vs {:?}", quick.auto_keyframe, default.auto_keyframe);
-    let mut onnx = JobOptions::default();
-    onnx.depth_model = Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx"));
+    let onnx = JobOptions {
+        depth_model: Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx")),
+        ..JobOptions::default()
+    };
     let a = Job::spawn_with(video, Default::default(), onnx).wait().unwrap();
     assert!(a.depth_model.contains("shorthand_depth.onnx"));
 }

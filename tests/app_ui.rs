@@ -2,6 +2,9 @@
 //! driven through real widgets found by their labels. `UPDATE_SNAPSHOTS=1`
 //! rewrites the images in tests/snapshots/.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use std::path::PathBuf;

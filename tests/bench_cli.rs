@@ -1,6 +1,9 @@
 //! `stenoscope bench` on a small phantom dataset: Tables 2 and 3 come out as
 //! Markdown and CSV, and our intensity method selects every keyframe correctly.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::Command;
 

@@ -1,6 +1,9 @@
 //! Bad inputs through the real binary: each gives a non-zero exit and a clear
 //! message naming the file, never a panic.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

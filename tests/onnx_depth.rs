@@ -1,5 +1,8 @@
 //! The ONNX depth estimator against the committed test models (assets/models).
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 
 use stenoscope::io::onnx_depth::{self, OnnxDepth, OnnxError};

@@ -1,6 +1,9 @@
 //! The SAM plumbing with a tiny encoder/decoder pair of the common export's
 //! interface (assets/models/make_sam_tiny.py): a dark disc is segmented at the prompt.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 
 use stenoscope::io::sam::{Sam, SamNames, mask_box};

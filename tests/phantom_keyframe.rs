@@ -1,6 +1,9 @@
 //! End-to-end step 1 on rendered phantoms: the keyframe must fall inside the
 //! ground-truth interval, and the ground truth must agree with itself.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 mod common;
 
 use std::sync::atomic::AtomicBool;

@@ -1,5 +1,8 @@
 //! Offscreen renderer: a synthetic pink tube with a green and a blue ring.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::f32::consts::TAU;
 
 use stenoscope::render::offscreen::{RenderError, Ring, Scene, render};

@@ -2,6 +2,9 @@
 //! numbers and the notices but not the video's file name, the page rasterises,
 //! and the JSON and CSV carry the same numbers. Needs poppler-utils (.ci/run installs it).
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::path::PathBuf;
 use std::process::Command;
 

@@ -1,6 +1,9 @@
 //! Frame sources on real files: an H.264 High-profile MP4 with B-frames, frame
 //! folders, and the ffmpeg path.
 
+// Test helpers outside #[test] functions may panic too.
+#![allow(clippy::unwrap_used)]
+
 use std::path::{Path, PathBuf};
 
 use stenoscope::io;

@@ -572,7 +572,7 @@ impl ReviewApp {
                 });
                 if let Some(tex) = Self::model_texture(o, ctx, self.settings.color_by_depth, &self.view) {
                     let size = tex.size_vec2();
-                    let scale = (ui.available_width() / size.x).min(1.0).max(0.1);
+                    let scale = (ui.available_width() / size.x).clamp(0.1, 1.0);
                     let r = ui.add(egui::Image::new((tex.id(), size * scale)).sense(egui::Sense::click_and_drag()));
                     // Drag to orbit, right-drag to pan, scroll to zoom.
                     let d = r.drag_delta();

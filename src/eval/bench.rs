@@ -81,7 +81,7 @@ fn sam_keyframe(
     let mut last = Vec::new();
     let stride = runner.stride.max(1);
     for f in start..src.info().frames {
-        if (f - start) % stride == 0 {
+        if (f - start).is_multiple_of(stride) {
             let frame = src.frame(f).map_err(|e| e.to_string())?;
             let s = crate::pipeline::segment::lumen(&frame, fov, &params.segment).map_err(|e| e.to_string())?;
             last = match s.darkest {

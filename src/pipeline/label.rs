@@ -91,9 +91,8 @@ pub fn components_8(runs: Vec<Run>) -> Labelling {
     }
     let mut label_of_root = vec![usize::MAX; n];
     let mut components: Vec<Component> = Vec::new();
-    for i in 0..n {
+    for (i, &r) in runs.iter().enumerate() {
         let root = find(&mut parent, i);
-        let r = runs[i];
         let len = u64::from(r.x1 - r.x0);
         if label_of_root[root] == usize::MAX {
             label_of_root[root] = components.len();

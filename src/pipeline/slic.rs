@@ -175,7 +175,7 @@ mod tests {
         // Superpixels are ~48 px here, so the disc (≈ 314 px) splits into a few; the
         // darkest pixel's superpixel stays inside the disc: it does not leak into the background.
         assert!(b.holds_point(40, 30));
-        assert!(n >= 20 && n <= 320, "segment of {n} px");
+        assert!((20..=320).contains(&n), "segment of {n} px");
         assert!(b.x >= 29 && b.y >= 19 && b.x + b.w <= 51 && b.y + b.h <= 41, "{b:?}");
         let labels = superpixels(&f, &SlicParams::default());
         let distinct: std::collections::HashSet<usize> = labels.iter().copied().collect();

@@ -28,8 +28,8 @@ pub fn ring(cloud: &Cloud, plane: &Plane, color: [u8; 3]) -> Option<Ring> {
         let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
         let a = section::dot(d, v).atan2(section::dot(d, u));
         let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * sectors as f64) as usize).min(sectors - 1);
-        for j in 0..3 {
-            acc[k].0[j] += p[j];
+        for (a, v) in acc[k].0.iter_mut().zip(p) {
+            *a += v;
         }
         acc[k].1 += 1;
     }

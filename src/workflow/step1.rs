@@ -54,6 +54,9 @@ impl Default for Step1Options {
     }
 }
 
+/// A frame's detection boxes and its darkest pixel.
+type Detections = (Vec<BoxXywh>, Option<(i64, i64)>);
+
 /// One frame's detections and darkest pixel with the chosen segmenter.
 fn detect(
     frame: &crate::pipeline::frame::RgbFrame,
@@ -61,7 +64,7 @@ fn detect(
     fov: &FovMask,
     seg: &SegmentParams,
     segmenter: Segmenter,
-) -> Result<(Vec<BoxXywh>, Option<(i64, i64)>), SegmentError> {
+) -> Result<Detections, SegmentError> {
     let s = segment::lumen_gray(gray, fov, seg)?;
     match segmenter {
         Segmenter::Intensity => Ok((s.detections, s.darkest)),

@@ -1,7 +1,7 @@
 //! Shared helpers for end-to-end tests: phantoms rendered once and cached under
 //! the target directory, keyed by their parameters and the generator's source.
 
-#![allow(dead_code)]
+#![allow(dead_code, clippy::unwrap_used)]
 
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};

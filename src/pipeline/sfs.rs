@@ -38,25 +38,15 @@
 //! seen head-on) has its nearest point inside, which the front from the rim
 //! cannot reach from below: such a wall comes out bowed.
 
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-/// A heap entry ordered so that the smallest w pops first.
-#[derive(PartialEq)]
-struct Entry(f32, usize);
-
-impl Eq for Entry {}
-
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
-}
-
-impl Ord for Entry {
-    fn cmp(&self, other: &Self) -> Ordering {
-        other.0.total_cmp(&self.0)
-    }
+/// A heap key that orders by w (smallest first through `Reverse`), then by pixel:
+/// the f32's bits made monotone (negative values flipped), above the index.
+fn key(w: f32, i: usize) -> Reverse<u64> {
+    let b = w.to_bits();
+    let ordered = if b >> 31 == 1 { !b } else { b | 0x8000_0000 };
+    Reverse((u64::from(ordered) << 32) | i as u64)
 }
 
 /// Angle between two unit rays (the chord, accurate at pixel spacing).
@@ -115,38 +105,39 @@ pub fn propagate(width: usize, height: usize, log_q: &[f32], rays: &[[f32; 3]], 
     for &(i, v) in seeds {
         if i < n && log_q[i].is_finite() && v < w[i] {
             w[i] = v;
-            heap.push(Entry(v, i));
+            heap.push(key(v, i));
         }
     }
-    let neighbours = |i: usize| {
+    // Angular steps to the right and downward neighbour.
+    let hx: Vec<f64> = (0..n).map(|i| if i % width + 1 < width { angle(rays[i], rays[i + 1]) } else { 0.0 }).collect();
+    let hy: Vec<f64> = (0..n).map(|i| if i + width < n { angle(rays[i], rays[i + width]) } else { 0.0 }).collect();
+    // Neighbours along x and along y, each with the angle to it.
+    let axes = |i: usize| -> [[Option<(usize, f64)>; 2]; 2] {
         let (x, y) = (i % width, i / width);
         [
-            (x > 0).then(|| i - 1),
-            (x + 1 < width).then(|| i + 1),
-            (y > 0).then(|| i - width),
-            (y + 1 < height).then(|| i + width),
+            [(x > 0).then(|| (i - 1, hx[i - 1])), (x + 1 < width).then(|| (i + 1, hx[i]))],
+            [(y > 0).then(|| (i - width, hy[i - width])), (y + 1 < height).then(|| (i + width, hy[i]))],
         ]
     };
     let mut upwind: Vec<(f64, f64)> = Vec::with_capacity(2);
-    while let Some(Entry(v, i)) = heap.pop() {
-        if known[i] || v > w[i] {
+    while let Some(Reverse(k)) = heap.pop() {
+        let i = (k & 0xffff_ffff) as usize;
+        if known[i] {
             continue;
         }
         known[i] = true;
-        for j in neighbours(i).into_iter().flatten() {
+        for j in axes(i).into_iter().flatten().flatten().map(|(j, _)| j) {
             if known[j] || !log_q[j].is_finite() {
                 continue;
             }
             // The smaller known neighbour along each axis is the upwind one.
-            let nb = neighbours(j);
             upwind.clear();
-            for pair in [[nb[0], nb[1]], [nb[2], nb[3]]] {
+            for pair in axes(j) {
                 let best = pair
                     .into_iter()
                     .flatten()
-                    .filter(|&k| known[k])
-                    .map(|k| (f64::from(w[k]), angle(rays[j], rays[k])))
-                    .filter(|u| u.1 > 0.0)
+                    .filter(|&(k, h)| known[k] && h > 0.0)
+                    .map(|(k, h)| (f64::from(w[k]), h))
                     .min_by(|a, b| a.0.total_cmp(&b.0));
                 upwind.extend(best);
             }
@@ -156,7 +147,7 @@ pub fn propagate(width: usize, height: usize, log_q: &[f32], rays: &[[f32; 3]], 
             let cand = solve(&upwind, f64::from(log_q[j])) as f32;
             if cand < w[j] {
                 w[j] = cand;
-                heap.push(Entry(cand, j));
+                heap.push(key(cand, j));
             }
         }
     }
@@ -217,6 +208,15 @@ mod tests {
         }
         assert!(worst < 0.06, "worst relative depth error {worst}");
         assert!(worst_cf > 0.4, "the closed form should be far off: {worst_cf}");
+    }
+
+    #[test]
+    fn heap_keys_order_by_depth_then_pixel() {
+        let ws = [-3.5f32, -0.0, 0.0, 1e-6, 2.0, 7.25];
+        for pair in ws.windows(2) {
+            assert!(key(pair[0], 9) >= key(pair[1], 0), "{pair:?}");
+        }
+        assert!(key(1.0, 3) > key(1.0, 4));
     }
 
     #[test]

@@ -195,3 +195,39 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
     assert!(worst < 0.08, "worst median relative depth error {worst:.3}\n{lines}");
     assert!(mean < 0.6 * mean_naive, "no better than the closed form\n{lines}");
 }
+
+/// An estimator that cannot fork, so the band runs on one thread.
+struct OneThread(Photometric);
+impl DepthEstimator for OneThread {
+    fn name(&self) -> String {
+        self.0.name()
+    }
+    fn estimate(
+        &mut self,
+        f: &stenoscope::pipeline::frame::RgbFrame,
+        c: &stenoscope::pipeline::camera::Camera,
+        fov: &FovMask,
+    ) -> Result<DepthMap, stenoscope::pipeline::depth::DepthError> {
+        self.0.estimate(f, c, fov)
+    }
+}
+
+/// The band spread over threads (own decoder and estimator each) gives exactly
+/// what one thread gives, and reports progress up to the number of frames.
+#[test]
+fn band_over_threads_matches_one_thread() {
+    let (name, params) = common::cases().remove(0);
+    let dir = common::phantom(name, &params);
+    let cal = calib::load(&dir.join("calib.json")).unwrap();
+    let mut src = io::open(&dir.join("video.mp4")).unwrap();
+    let fov = step1::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
+    let (seg, mp) = (SegmentParams::default(), MeasureParams::default());
+    let last = std::sync::atomic::AtomicUsize::new(0);
+    let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);
+    let threaded = step2::band(src.as_mut(), 50, 6, &cal.camera, &fov, &seg, &mut Photometric::new(cal.light), &mp, &progress).unwrap().unwrap();
+    assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
+    let single = step2::band(src.as_mut(), 50, 6, &cal.camera, &fov, &seg, &mut OneThread(Photometric::new(cal.light)), &mp, &|_, _| {}).unwrap().unwrap();
+    assert_eq!(threaded.psa, single.psa);
+    assert_eq!(threaded.psd, single.psd);
+    assert_eq!((threaded.frames, threaded.measured), ([44, 56], 13));
+}

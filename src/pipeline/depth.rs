@@ -68,6 +68,12 @@ pub trait DepthEstimator: Send {
     /// # Errors
     /// [`DepthError`] when sizes disagree or a model misbehaves.
     fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError>;
+
+    /// An independent copy for another thread, when the estimator can make one
+    /// cheaply; `None` keeps the work on this one.
+    fn fork(&self) -> Option<Box<dyn DepthEstimator>> {
+        None
+    }
 }
 
 /// How [`Photometric`] handles the incidence cosine cos θ = n·ωi.
@@ -313,6 +319,10 @@ impl DepthEstimator for Photometric {
             Cosine::One => "photometric (closed form)".into(),
             Cosine::Solved => "photometric (shape from shading)".into(),
         }
+    }
+
+    fn fork(&self) -> Option<Box<dyn DepthEstimator>> {
+        Some(Box::new(self.clone()))
     }
 
     fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError> {

@@ -1,6 +1,7 @@
 //! Step 2 at a keyframe: depth, 3D model, sections, PSA/PSD and grade, plus the
 //! repeatability band over neighbouring frames.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -124,7 +125,10 @@ fn min_med_max(v: &mut [f64]) -> [f64; 3] {
     [v[0], med, v[n - 1]]
 }
 
-/// Measures frames keyframe − half … keyframe + half (clipped to the video).
+/// Measures frames keyframe − half … keyframe + half (clipped to the video),
+/// spread over the available cores when the source reopens and the estimator
+/// forks (each thread then has its own decoder and estimator); progress is
+/// reported from the calling thread.
 ///
 /// # Errors
 /// As [`analyze_frame`].
@@ -142,18 +146,49 @@ pub fn band(
 ) -> Result<Option<Band>, Step2Error> {
     let n = source.info().frames;
     let (a, b) = (keyframe.saturating_sub(half), (keyframe + half).min(n.saturating_sub(1)));
-    let (mut psa, mut psd) = (Vec::new(), Vec::new());
-    for (i, f) in (a..=b).enumerate() {
-        let r = analyze_frame(source, f, camera, fov, seg, depth, mp)?;
-        if let Ok(m) = r.measurement {
-            psa.push(m.psa);
-            psd.push(m.psd);
+    let total = b + 1 - a.min(b + 1);
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total.max(1));
+    let mut helpers: Vec<(Box<dyn FrameSource>, Box<dyn DepthEstimator>)> = Vec::new();
+    for _ in 1..threads {
+        match (source.reopen(), depth.fork()) {
+            (Ok(s), Some(d)) => helpers.push((s, d)),
+            _ => break,
         }
-        progress(i + 1, b - a + 1);
     }
-    if psa.is_empty() {
+    let stride = helpers.len() + 1;
+    let done = AtomicUsize::new(0);
+    // Frame k·stride + t goes to thread t; each returns its (psa, psd) pairs.
+    let run = |t: usize, src: &mut dyn FrameSource, est: &mut dyn DepthEstimator, report: &dyn Fn()| -> Result<Vec<(f64, f64)>, Step2Error> {
+        let mut out = Vec::new();
+        for f in (a..=b).skip(t).step_by(stride) {
+            let r = analyze_frame(src, f, camera, fov, seg, est, mp)?;
+            if let Ok(m) = r.measurement {
+                out.push((m.psa, m.psd));
+            }
+            done.fetch_add(1, Ordering::Relaxed);
+            report();
+        }
+        Ok(out)
+    };
+    let results: Vec<Result<Vec<(f64, f64)>, Step2Error>> = std::thread::scope(|s| {
+        let handles: Vec<_> = helpers
+            .iter_mut()
+            .enumerate()
+            .map(|(k, (src, est))| s.spawn(move || run(k + 1, src.as_mut(), est.as_mut(), &|| {})))
+            .collect();
+        let mut all = vec![run(0, source, depth, &|| progress(done.load(Ordering::Relaxed), total))];
+        all.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))));
+        all
+    });
+    progress(total, total);
+    let mut pairs = Vec::new();
+    for r in results {
+        pairs.extend(r?);
+    }
+    if pairs.is_empty() {
         return Ok(None);
     }
+    let (mut psa, mut psd): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
     let measured = psa.len();
     Ok(Some(Band { psa: min_med_max(&mut psa), psd: min_med_max(&mut psd), frames: [a, b], measured }))
 }

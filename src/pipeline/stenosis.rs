@@ -269,6 +269,9 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
             let near_min = prof[..split].iter().filter_map(|(_, s)| s.filter(|s| !s.completed)).map(|s| s.area).fold(f64::INFINITY, f64::min);
             let mut best: Option<(f64, usize, usize)> = None; // (ratio A_s/A_r, sten, ref)
             let mut widest: Option<usize> = None;
+            // The narrowest candidate left out because nothing widens behind it.
+            let mut unwidened: Option<f64> = None;
+            let mut widest_candidate: Option<usize> = None;
             for k in 0..prof.len() {
                 if let Some(s) = prof[k].1 {
                     let eligible = !s.completed && (k < split || s.area < FAR_DIP * near_min);
@@ -280,16 +283,33 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
                         if narrowing && best.is_none_or(|b| ratio < b.0) {
                             best = Some((ratio, k, r));
                         }
+                        if !narrowing && unwidened.is_none_or(|u| ratio < u) {
+                            unwidened = Some(ratio);
+                        }
+                        if widest_candidate.and_then(|w| prof[w].1).is_none_or(|w| s.area > w.area) {
+                            widest_candidate = Some(k);
+                        }
                     }
                     if widest.and_then(|w| prof[w].1).is_none_or(|w| s.area > w.area) {
                         widest = Some(k);
                     }
                 }
             }
-            let (_, ks, kr) = best.ok_or(MeasureError::NoCompleteSection)?;
+            // Every narrowing left out: the airway does not narrow, measured at the
+            // widest candidate against itself.
+            let best = best.or_else(|| widest_candidate.map(|k| (1.0, k, k)));
+            let (ratio, ks, kr) = best.ok_or(MeasureError::NoCompleteSection)?;
             let (zs, ss) = (prof[ks].0, prof[ks].1.ok_or(MeasureError::NoCompleteSection)?);
             let (zr, sr) = (prof[kr].0, prof[kr].1.ok_or(MeasureError::NoReference)?);
-            let sten = chosen(zs, &ss, "complete section (coverage ≥ threshold) before the dark region with the largest narrowing relative to the widest section in front of it");
+            let mut rule = "complete section (coverage ≥ threshold) before the dark region with the largest narrowing relative to the widest section in front of it".to_string();
+            if let Some(u) = unwidened.filter(|&u| u < ratio) {
+                rule += &format!(
+                    "; a narrowing to {:.0} % of the reference towards the dark lumen was not counted: the airway does not widen again behind it and it keeps over {:.0} % (the far tail's depth compression looks like this)",
+                    100.0 * u,
+                    100.0 * TERMINAL_MAX
+                );
+            }
+            let sten = chosen(zs, &ss, &rule);
             let rule = if kr == ks {
                 "no wider section in front of the stenosis: the airway does not narrow"
             } else if sr.completed {
@@ -384,6 +404,59 @@ pub fn fit_plane(pts: &[[f64; 3]]) -> Option<Plane> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    use crate::pipeline::camera::LensModel;
+    use crate::pipeline::depth::DepthMap;
+
+    /// A camera on the axis of a surface of revolution r(t) (t along the axis),
+    /// rendered as exact z-depth; rays that reach t = 12 unhit see the dark lumen.
+    fn revolution(r: impl Fn(f64) -> f64) -> (Cloud, DarkRegion, Camera) {
+        let n = 240;
+        let cam = Camera { model: LensModel::Pinhole, width: n, height: n, fx: 100.0, fy: 100.0, cx: 119.5, cy: 119.5 };
+        let mut z = vec![f32::NAN; n * n];
+        let mut runs = Vec::new();
+        for y in 0..n {
+            for x in 0..n {
+                let ray = cam.unproject([x as f64, y as f64]).unwrap();
+                let slope = ray[0].hypot(ray[1]) / ray[2];
+                // The first t with slope·t ≥ r(t), by bisection (r falls slower than slope·t rises).
+                let (mut lo, mut hi) = (0.0, 12.0);
+                if slope * hi < r(hi) {
+                    runs.push(Run { y: y as u32, x0: x as u32, x1: x as u32 + 1 });
+                    continue;
+                }
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    if slope * mid < r(mid) { lo = mid } else { hi = mid }
+                }
+                z[y * n + x] = hi as f32;
+            }
+        }
+        (Cloud::from_depth(&DepthMap { width: n, height: n, z }, &cam), DarkRegion { runs }, cam)
+    }
+
+    #[test]
+    fn a_narrowing_that_widens_again_is_the_stenosis() {
+        // Radius 1, halved at t = 5 (a Gaussian of σ 1), radius 1 again behind it.
+        let (cloud, dark, cam) = revolution(|t| 1.0 - 0.5 * (-0.5 * (t - 5.0f64).powi(2)).exp());
+        let m = measure(&cloud, &dark, &cam, &MeasureParams::default()).unwrap();
+        // Exactly on the axis the wall grazes the rays at the throat, where the
+        // pixel grid hardly samples it: the narrowest complete section lies just in
+        // front (PSA 69.5 here, 75 at the throat itself).
+        assert!(m.psa > 65.0 && m.psa <= 75.5, "PSA {}", m.psa);
+        assert!((m.stenosis.depth - 5.0).abs() < 0.6, "at {}", m.stenosis.depth);
+        assert!(!m.stenosis.rule.contains("not counted"), "{}", m.stenosis.rule);
+    }
+
+    #[test]
+    fn a_slow_narrowing_into_the_dark_lumen_is_not_a_stenosis() {
+        // Radius 1 up to t = 3, then falling steadily to 0.75 at t = 12 with nothing
+        // wider behind: the far tail of a healthy airway in estimated depth.
+        let (cloud, dark, cam) = revolution(|t| if t < 3.0 { 1.0 } else { 1.0 - 0.25 * (t - 3.0) / 9.0 });
+        let m = measure(&cloud, &dark, &cam, &MeasureParams::default()).unwrap();
+        assert!(m.psa.abs() < 1.0, "PSA {}", m.psa);
+        assert!(m.stenosis.rule.contains("not counted"), "{}", m.stenosis.rule);
+    }
 
     #[test]
     fn plane_fit_recovers_a_tilted_plane() {

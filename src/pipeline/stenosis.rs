@@ -310,14 +310,19 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
                 );
             }
             let sten = chosen(zs, &ss, &rule);
-            let rule = if kr == ks {
+            let mut rule = if kr == ks {
                 "no wider section in front of the stenosis: the airway does not narrow"
             } else if sr.completed {
                 "widest section between the camera and the stenosis, completed with an ellipse fitted to its visible arc"
             } else {
                 "widest complete section between the camera and the stenosis"
-            };
-            let reference = chosen(zr, &sr, rule);
+            }
+            .to_string();
+            // A late keyframe: the healthy airway above may lie out of view.
+            if kr != ks && prof.iter().position(|(_, s)| s.is_some()) == Some(kr) {
+                rule += "; it is the nearest section in view, so the airway may narrow from before it and PSA may be underestimated";
+            }
+            let reference = chosen(zr, &sr, &rule);
             Ok(finish(Reading::Profile, sten, reference, Plane::at_depth(zs), &prof, p))
         }
         Reading::Paper => {

@@ -28,20 +28,25 @@ struct Case {
     exact_auto: Option<f64>,
 }
 
-/// A depth "estimator" that returns the phantom's rendered depth (to isolate the geometry).
-struct Exact(DepthMap);
-impl DepthEstimator for Exact {
+type Frame = stenoscope::pipeline::frame::RgbFrame;
+type Cam = stenoscope::pipeline::camera::Camera;
+type DepthResult = Result<DepthMap, stenoscope::pipeline::depth::DepthError>;
+
+/// A depth estimator made of a closure, which cannot fork (so a band over it
+/// runs on one thread).
+struct Using<F>(F);
+impl<F: FnMut(&Frame, &Cam, &FovMask) -> DepthResult + Send> DepthEstimator for Using<F> {
     fn name(&self) -> String {
-        "exact".into()
+        "test closure".into()
     }
-    fn estimate(
-        &mut self,
-        _: &stenoscope::pipeline::frame::RgbFrame,
-        _: &stenoscope::pipeline::camera::Camera,
-        _: &FovMask,
-    ) -> Result<DepthMap, stenoscope::pipeline::depth::DepthError> {
-        Ok(self.0.clone())
+    fn estimate(&mut self, frame: &Frame, camera: &Cam, fov: &FovMask) -> DepthResult {
+        (self.0)(frame, camera, fov)
     }
+}
+
+/// A depth "estimator" that returns the phantom's rendered depth (to isolate the geometry).
+fn exact(depth: DepthMap) -> impl DepthEstimator {
+    Using(move |_: &Frame, _: &Cam, _: &FovMask| Ok(depth.clone()))
 }
 
 /// The phantom's exact z-depth at frame `k`, rendered again from its plan.
@@ -72,8 +77,8 @@ fn run_cases() -> Vec<Case> {
         let k = s1.keyframe.unwrap_or_else(|| panic!("{name}: no auto keyframe"));
         let auto = at(k, &mut photo);
         let manual = at(a, &mut photo);
-        let exact_manual = at(a, &mut Exact(exact_depth(&params, a)));
-        let exact_auto = at(k, &mut Exact(exact_depth(&params, k)));
+        let exact_manual = at(a, &mut exact(exact_depth(&params, a)));
+        let exact_auto = at(k, &mut exact(exact_depth(&params, k)));
         out.push(Case { name, psa_gt: gt["psa"].as_f64().unwrap(), auto, manual, exact_manual, exact_auto });
     }
     out
@@ -196,22 +201,6 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
     assert!(mean < 0.6 * mean_naive, "no better than the closed form\n{lines}");
 }
 
-/// An estimator that cannot fork, so the band runs on one thread.
-struct OneThread(Photometric);
-impl DepthEstimator for OneThread {
-    fn name(&self) -> String {
-        self.0.name()
-    }
-    fn estimate(
-        &mut self,
-        f: &stenoscope::pipeline::frame::RgbFrame,
-        c: &stenoscope::pipeline::camera::Camera,
-        fov: &FovMask,
-    ) -> Result<DepthMap, stenoscope::pipeline::depth::DepthError> {
-        self.0.estimate(f, c, fov)
-    }
-}
-
 /// The band spread over threads (own decoder and estimator each) gives exactly
 /// what one thread gives, and reports progress up to the number of frames.
 #[test]
@@ -226,7 +215,9 @@ fn band_over_threads_matches_one_thread() {
     let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);
     let threaded = step2::band(src.as_mut(), 50, 6, &cal.camera, &fov, &seg, &mut Photometric::new(cal.light), &mp, &progress).unwrap().unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
-    let single = step2::band(src.as_mut(), 50, 6, &cal.camera, &fov, &seg, &mut OneThread(Photometric::new(cal.light)), &mp, &|_, _| {}).unwrap().unwrap();
+    let mut photo = Photometric::new(cal.light);
+    let mut one_thread = Using(move |f: &Frame, c: &Cam, v: &FovMask| photo.estimate(f, c, v));
+    let single = step2::band(src.as_mut(), 50, 6, &cal.camera, &fov, &seg, &mut one_thread, &mp, &|_, _| {}).unwrap().unwrap();
     assert_eq!(threaded.psa, single.psa);
     assert_eq!(threaded.psd, single.psd);
     assert_eq!((threaded.frames, threaded.measured), ([44, 56], 13));

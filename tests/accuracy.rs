@@ -50,8 +50,7 @@ fn exact(depth: DepthMap) -> impl DepthEstimator {
 }
 
 /// The phantom's exact z-depth at frame `k`, rendered again from its plan.
-fn exact_depth(params: &stenoscope::synth::SynthParams, k: usize) -> DepthMap {
-    let ph = Phantom::plan(params).unwrap();
+fn exact_depth(ph: &Phantom, k: usize) -> DepthMap {
     let r = ph.render(k, &render::rays(&ph.camera));
     let z = r.depth.into_iter().map(|v| if v.is_finite() { v } else { f32::NAN }).collect();
     DepthMap { width: ph.camera.width, height: ph.camera.height, z }
@@ -77,8 +76,9 @@ fn run_cases() -> Vec<Case> {
         let k = s1.keyframe.unwrap_or_else(|| panic!("{name}: no auto keyframe"));
         let auto = at(k, &mut photo);
         let manual = at(a, &mut photo);
-        let exact_manual = at(a, &mut exact(exact_depth(&params, a)));
-        let exact_auto = at(k, &mut exact(exact_depth(&params, k)));
+        let ph = Phantom::plan(&params).unwrap();
+        let exact_manual = at(a, &mut exact(exact_depth(&ph, a)));
+        let exact_auto = at(k, &mut exact(exact_depth(&ph, k)));
         out.push(Case { name, psa_gt: gt["psa"].as_f64().unwrap(), auto, manual, exact_manual, exact_auto });
     }
     out

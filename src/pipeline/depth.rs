@@ -426,6 +426,7 @@ mod tests {
         let light = LightParams::default();
         let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
         let mut truth = vec![f32::NAN; w * h];
+        let mut sines = vec![0.0; w * h];
         for y in 0..h {
             for x in 0..w {
                 let r = cam.unproject([x as f64, y as f64]).unwrap();
@@ -435,17 +436,15 @@ mod tests {
                 let v = (light.response(lin) * 255.0).round() as u8;
                 f.set(x, y, [v, v / 2, v / 2]);
                 truth[y * w + x] = (d * r[2]) as f32;
+                sines[y * w + x] = sin_psi;
             }
         }
         let fov = FovMask::full(w, h);
-        // Median relative error over walls 15°–35° off the axis, after scale alignment.
+        // 90th-percentile relative error over walls 15°–35° off the axis, after scale alignment.
         let error = |est: &mut Photometric| {
             let d = est.estimate(&f, &cam, &fov).unwrap();
             let pairs: Vec<(f32, f32)> = (0..w * h)
-                .filter(|&i| {
-                    let r = cam.unproject([(i % w) as f64, (i / w) as f64]).unwrap();
-                    (0.26..0.57).contains(&(1.0 - r[2] * r[2]).sqrt())
-                })
+                .filter(|&i| (0.26..0.57).contains(&sines[i]))
                 .filter_map(|i| d.z[i].is_finite().then_some((d.z[i], truth[i])))
                 .collect();
             let mut ratios: Vec<f32> = pairs.iter().map(|(e, t)| t / e).collect();

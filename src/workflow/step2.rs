@@ -146,12 +146,13 @@ pub fn band(
 ) -> Result<Option<Band>, Step2Error> {
     let n = source.info().frames;
     let (a, b) = (keyframe.saturating_sub(half), (keyframe + half).min(n.saturating_sub(1)));
-    let total = b + 1 - a.min(b + 1);
+    let total = (b + 1).saturating_sub(a);
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total.max(1));
     let mut helpers: Vec<(Box<dyn FrameSource>, Box<dyn DepthEstimator>)> = Vec::new();
+    // Fork first: a video is only reopened for an estimator that can run beside.
     for _ in 1..threads {
-        match (source.reopen(), depth.fork()) {
-            (Ok(s), Some(d)) => helpers.push((s, d)),
+        match depth.fork().map(|d| source.reopen().map(|s| (s, d))) {
+            Some(Ok(pair)) => helpers.push(pair),
             _ => break,
         }
     }

@@ -4,6 +4,8 @@
 // Test helpers outside #[test] functions may panic too.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -13,22 +15,11 @@ fn bin() -> Command {
 
 /// The first four sequences of the phantom dataset (patients A and B, B repeated), cached.
 fn dataset() -> PathBuf {
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("bench-dataset-{}", env!("CARGO_PKG_VERSION")));
-    if dir.join("seq04/gt.json").exists() {
-        return dir;
-    }
-    let tmp = dir.with_extension(format!("tmp{}", std::process::id()));
-    let ok = bin()
-        .args(["synth", "--dataset", "--dataset-sequences", "4", "--frames", "120", "--size", "160x128"])
-        .arg(&tmp)
-        .status()
-        .unwrap()
-        .success();
-    assert!(ok);
-    if std::fs::rename(&tmp, &dir).is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    dir
+    let args = ["synth", "--dataset", "--dataset-sequences", "4", "--frames", "120", "--size", "160x128"];
+    common::fixture("bench-dataset", &common::key(&args.join(" ")), |tmp| {
+        let o = bin().args(args).arg(tmp).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    })
 }
 
 #[test]

@@ -3,8 +3,11 @@
 
 #![allow(dead_code, clippy::unwrap_used)]
 
+use std::collections::HashMap;
 use std::hash::{Hash, Hasher};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex, OnceLock};
 
 use stenoscope::synth::SynthParams;
 use stenoscope::synth::airway::Stenosis;
@@ -45,30 +48,73 @@ pub fn cases() -> Vec<(&'static str, SynthParams)> {
     ]
 }
 
-fn key(params: &SynthParams) -> String {
+/// A hash of the generator's source and `what`: the cache key of a fixture made from `what`.
+pub fn key(what: &str) -> String {
     let mut h = std::collections::hash_map::DefaultHasher::new();
     GENERATOR.hash(&mut h);
-    format!("{params:?}").hash(&mut h);
+    what.hash(&mut h);
     format!("{:016x}", h.finish())
 }
 
-/// Renders `params` once into the target directory and returns the folder.
-pub fn phantom(name: &str, params: &SynthParams) -> PathBuf {
-    let root = Path::new(env!("CARGO_TARGET_TMPDIR")).join("phantoms");
-    let dir = root.join(format!("{name}-{}", key(params)));
-    if dir.join("gt.json").exists() {
+/// Marks a finished fixture folder (written last, before the rename).
+const COMPLETE: &str = ".fixture-complete";
+
+/// The process-wide lock of one fixture folder: threads of one test binary build it once.
+fn lock_for(dir: &Path) -> Arc<Mutex<()>> {
+    static LOCKS: OnceLock<Mutex<HashMap<PathBuf, Arc<Mutex<()>>>>> = OnceLock::new();
+    let mut locks = LOCKS.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner());
+    locks.entry(dir.to_path_buf()).or_default().clone()
+}
+
+/// The one way to make a cached test fixture: `build` fills an empty folder, once.
+///
+/// Threads of one process take a lock per fixture, so one builds and the others
+/// wait for it. Each builder writes into a temporary folder of its own (process id
+/// and a counter) and renames it into place when complete, so separate processes
+/// (nextest, two `cargo test` runs) never see half a fixture either: the loser of
+/// a rename race drops its identical copy.
+pub fn fixture_in(root: &Path, name: &str, key: &str, build: impl FnOnce(&Path)) -> PathBuf {
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let dir = root.join(format!("{name}-{key}"));
+    let lock = lock_for(&dir);
+    let _guard = lock.lock().unwrap_or_else(|e| e.into_inner());
+    if dir.join(COMPLETE).exists() {
         return dir;
     }
-    std::fs::create_dir_all(&root).unwrap();
-    // Render beside, then rename, so parallel tests never see half a phantom.
-    let tmp = root.join(format!(".tmp-{name}-{}-{:?}", std::process::id(), std::thread::current().id()));
+    std::fs::create_dir_all(root).unwrap();
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let tmp = root.join(format!(".tmp-{name}-{key}-{}-{n}", std::process::id()));
     let _ = std::fs::remove_dir_all(&tmp);
-    stenoscope::synth::output::write(&tmp, params, 30, &|_, _| {}).unwrap();
-    if std::fs::rename(&tmp, &dir).is_err() {
-        // Another test won the race; its copy is identical.
+    std::fs::create_dir_all(&tmp).unwrap();
+    build(&tmp);
+    std::fs::write(tmp.join(COMPLETE), b"").unwrap();
+    if let Err(e) = std::fs::rename(&tmp, &dir) {
+        // Another process won the race (its copy is identical), or a stale
+        // incomplete folder is in the way.
+        if !dir.join(COMPLETE).exists() {
+            let _ = std::fs::remove_dir_all(&dir);
+            std::fs::rename(&tmp, &dir).unwrap_or_else(|e2| panic!("{}: cannot move the fixture into place: {e}; {e2}", dir.display()));
+        }
         let _ = std::fs::remove_dir_all(&tmp);
     }
     dir
+}
+
+/// [`fixture_in`] the tests' cache, `CARGO_TARGET_TMPDIR` (which `.ci/run` wipes).
+pub fn fixture(name: &str, key: &str, build: impl FnOnce(&Path)) -> PathBuf {
+    fixture_in(Path::new(env!("CARGO_TARGET_TMPDIR")), name, key, build)
+}
+
+/// Renders `params` once into the fixture cache and returns the folder.
+pub fn phantom(name: &str, params: &SynthParams) -> PathBuf {
+    phantom_in(Path::new(env!("CARGO_TARGET_TMPDIR")), name, params)
+}
+
+/// Renders `params` once into `root`.
+pub fn phantom_in(root: &Path, name: &str, params: &SynthParams) -> PathBuf {
+    fixture_in(&root.join("phantoms"), name, &key(&format!("{params:?}")), |tmp| {
+        stenoscope::synth::output::write(tmp, params, 30, &|_, _| {}).unwrap();
+    })
 }
 
 pub fn gt(dir: &Path) -> serde_json::Value {

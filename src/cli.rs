@@ -3,23 +3,21 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Mutex;
 use std::sync::atomic::AtomicBool;
 
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use serde_json::json;
 
-use stenoscope::io::onnx_depth::OnnxDepth;
-use stenoscope::io::{Decoder, SourceInfo};
-use stenoscope::pipeline::depth::{DepthEstimator, Photometric};
-use stenoscope::pipeline::stenosis::{MeasureParams, Reading};
-use stenoscope::workflow::step1::Step1Result;
-use stenoscope::workflow::step2;
-use stenoscope::io::calib::{self, Calibration};
+use stenoscope::io::Decoder;
 use stenoscope::pipeline::fov::FovSpec;
 use stenoscope::pipeline::segment::SegmentParams;
+use stenoscope::pipeline::stenosis::Reading;
 use stenoscope::pipeline::track::TrackParams;
-use stenoscope::workflow::step1::{self, Step1Options, Step1Params};
+use stenoscope::workflow::analyze::{DepthChoice, Stage};
+use stenoscope::workflow::keyframe::KeyframeParams;
+use stenoscope::workflow::{ProcedureAnalysis, Request};
 
 #[derive(Parser)]
 #[command(name = "stenoscope", version, about = "Measure subglottic stenosis from bronchoscopy video", args_conflicts_with_subcommands = true)]
@@ -238,28 +236,46 @@ struct KeyframeArgs {
 }
 
 impl Step1Args {
-    /// Loads the calibration, checks it against the video size, and resolves the FOV.
-    fn calibration(&self, width: usize, height: usize) -> anyhow::Result<(Option<Calibration>, FovSpec)> {
-        let Some(path) = &self.calib else { return Ok((None, self.fov)) };
-        let cal = calib::load(path)?;
-        let camera = cal
-            .camera
-            .for_size(width, height)
-            .with_context(|| format!("calibration {} does not fit the video", path.display()))?;
-        let fov = if self.fov == FovSpec::Auto { cal.fov_spec(width) } else { self.fov };
-        Ok((Some(Calibration { camera, ..cal }), fov))
-    }
-
-    fn params(&self) -> anyhow::Result<Step1Params> {
+    fn params(&self) -> anyhow::Result<KeyframeParams> {
         if !(0.0..1.0).contains(&self.iou) {
             anyhow::bail!("--iou must be in [0, 1), got {}", self.iou);
         }
         if !(0.0..1.0).contains(&self.area_fraction) {
             anyhow::bail!("--area-fraction must be in [0, 1), got {}", self.area_fraction);
         }
-        Ok(Step1Params {
+        Ok(KeyframeParams {
             segment: SegmentParams { threshold: self.threshold, min_area_fraction: self.area_fraction },
             track: TrackParams { iou_threshold: self.iou, max_lost: self.max_lost },
+        })
+    }
+
+    /// The request for a keyframe pass (no measurement) over `input`.
+    fn request(&self, input: &Path) -> anyhow::Result<Request> {
+        Ok(Request {
+            calibration: self.calib.clone(),
+            measure: false,
+            decoder: self.decoder.into(),
+            fov: self.fov,
+            start: self.start,
+            threads: self.threads,
+            params: self.params()?,
+            ..Request::new(input)
+        })
+    }
+}
+
+impl AnalyzeArgs {
+    fn request(&self) -> anyhow::Result<Request> {
+        Ok(Request {
+            measure: true,
+            keyframe: self.keyframe,
+            depth: DepthChoice::parse(&self.depth).map_err(anyhow::Error::msg)?,
+            reading: match self.reading {
+                ReadingArg::Profile => Reading::Profile,
+                ReadingArg::Paper => Reading::Paper,
+            },
+            band: self.band,
+            ..self.step1.request(&self.input)?
         })
     }
 }
@@ -278,6 +294,45 @@ fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
     bar
 }
 
+/// One progress bar per stage of an analysis, each cleared when the next starts.
+#[derive(Default)]
+struct StageBars(Mutex<Option<(Stage, indicatif::ProgressBar)>>);
+
+impl StageBars {
+    fn update(&self, stage: Stage, done: usize, total: usize) {
+        let mut current = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        if current.as_ref().map(|c| c.0) != Some(stage) {
+            if let Some((_, bar)) = current.take() {
+                bar.finish_and_clear();
+            }
+            let name = match stage {
+                Stage::Keyframe => "step 1",
+                Stage::Measure => "step 2",
+                Stage::Band => "band",
+            };
+            *current = Some((stage, progress_bar(total as u64, name)));
+        }
+        if let Some((_, bar)) = current.as_ref() {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        }
+    }
+
+    fn finish(&self) {
+        if let Some((_, bar)) = self.0.lock().unwrap_or_else(|e| e.into_inner()).take() {
+            bar.finish_and_clear();
+        }
+    }
+}
+
+/// Runs the analysis service with progress bars on stderr.
+fn run(req: &Request) -> anyhow::Result<ProcedureAnalysis> {
+    let bars = StageBars::default();
+    let a = stenoscope::workflow::analyze(req, &|s, d, t| bars.update(s, d, t), &AtomicBool::new(false));
+    bars.finish();
+    Ok(a?)
+}
+
 fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(value)?;
     println!("{text}");
@@ -287,178 +342,27 @@ fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<(
     Ok(())
 }
 
-/// The fields the `keyframe` and `analyze` commands share.
-fn step1_json(params: &Step1Params, info: &SourceInfo, opts: &Step1Options, calib: Option<&PathBuf>, result: &Step1Result) -> serde_json::Value {
-    json!({
-        "version": env!("CARGO_PKG_VERSION"),
-        "params": {
-            "threshold": params.segment.threshold,
-            "min_area_fraction": params.segment.min_area_fraction,
-            "iou_threshold": params.track.iou_threshold,
-            "max_lost": params.track.max_lost,
-        },
-        "input": info.path,
-        "frames": info.frames,
-        "fps": info.fps,
-        "width": info.width,
-        "height": info.height,
-        "decoder": info.backend,
-        "calibration": calib,
-        "tracking_start": opts.start,
-        "fov": result.fov.report(),
-        "keyframe": result.keyframe,
-    })
-}
-
-/// The calibration for `analyze`: `--calib`, else `calib.json` beside the input.
-fn analyze_calibration(args: &AnalyzeArgs) -> anyhow::Result<PathBuf> {
-    calib::find_for(&args.input, args.step1.calib.as_deref())
-        .with_context(|| format!("{}: no calibration: pass --calib FILE (calib.json or vicalib XML)", args.input.display()))
-}
-
-fn depth_estimator(spec: &str, cal: &Calibration) -> anyhow::Result<Box<dyn DepthEstimator>> {
-    if spec == "photometric" {
-        return Ok(Box::new(Photometric::new(cal.light)));
+/// Measures as `analyze` says, writes the mesh if asked, and returns the analysis and its JSON.
+fn analysis(args: &AnalyzeArgs) -> anyhow::Result<(ProcedureAnalysis, serde_json::Value)> {
+    let a = run(&args.request()?)?;
+    let mut json = serde_json::to_value(&a)?;
+    if let (Some(mesh), Some(fa)) = (&args.mesh, a.measured.as_ref().and_then(|m| m.frame.as_ref())) {
+        stenoscope::io::ply::write(mesh, &fa.cloud, &fa.frame)?;
+        json["mesh"] = json!(mesh);
     }
-    let path = Path::new(spec);
-    if path.extension().and_then(|e| e.to_str()) != Some("onnx") {
-        anyhow::bail!("--depth must be 'photometric' or a path to an .onnx model, got '{spec}'");
-    }
-    Ok(Box::new(OnnxDepth::load(path)?))
-}
-
-/// What `analyze` computed: the JSON, and what the report draws.
-struct Analysis {
-    json: serde_json::Value,
-    calibration: Calibration,
-    keyframe: Option<usize>,
-    keyframe_source: &'static str,
-    depth_model: String,
-    fov: stenoscope::pipeline::fov::FovMask,
-    frame: Option<step2::FrameAnalysis>,
-    band: Option<step2::Band>,
+    Ok((a, json))
 }
 
 fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
-    let a = run_analysis(args)?;
-    write_json(&a.json, args.json.as_deref())
-}
-
-fn run_analysis(args: &AnalyzeArgs) -> anyhow::Result<Analysis> {
-    let params = args.step1.params()?;
-    let mut step1_args = args.step1.clone();
-    step1_args.calib = Some(analyze_calibration(args)?);
-    let mut source = stenoscope::io::open_with(&args.input, args.step1.decoder.into())?;
-    let info = source.info().clone();
-    let (cal, fov) = step1_args.calibration(info.width, info.height)?;
-    let cal = cal.context("calibration missing")?;
-    let mut depth = depth_estimator(&args.depth, &cal)?;
-    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: true, threads: args.step1.threads, fov, ..Step1Options::default() };
-    let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
-    let cancel = AtomicBool::new(false);
-    let t1 = std::time::Instant::now();
-    let s1 = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
-    bar.finish_and_clear();
-    let step1_ms = t1.elapsed().as_secs_f64() * 1e3;
-    let (keyframe, keyframe_source) = match args.keyframe {
-        Some(k) if k >= info.frames => {
-            anyhow::bail!("{}: --keyframe {k} is out of range (the video has {} frames, indexed from 0)", info.path.display(), info.frames)
-        }
-        Some(k) => (Some(k), "manual"),
-        None => (s1.keyframe, "auto"),
-    };
-    let mut out = step1_json(&params, &info, &opts, step1_args.calib.as_ref(), &s1);
-    out["auto_keyframe"] = json!(s1.keyframe);
-    out["keyframe"] = json!(keyframe);
-    out["keyframe_source"] = json!(keyframe_source);
-    out["depth_model"] = json!(depth.name());
-    out["units"] = json!("relative");
-    let mp = MeasureParams {
-        reading: match args.reading {
-            ReadingArg::Profile => Reading::Profile,
-            ReadingArg::Paper => Reading::Paper,
-        },
-        ..MeasureParams::default()
-    };
-    out["reading"] = json!(mp.reading);
-    let Some(k) = keyframe else {
-        out["measurable"] = json!(false);
-        out["reason"] = json!("no keyframe: the track never ended; pass --keyframe N to measure a frame of your choice");
-        out["timings_ms"] = json!({"step1": step1_ms});
-        let depth_model = depth.name();
-        return Ok(Analysis { json: out, calibration: cal, keyframe: None, keyframe_source, depth_model, fov: s1.fov, frame: None, band: None });
-    };
-    // Reopen for random access (the step-1 pass may have streamed through ffmpeg).
-    let mut frames = stenoscope::io::open(&args.input)?;
-    let camera = cal.camera;
-    // Camera and frames may have been rescaled: intrinsics follow the video size.
-    let fa = step2::analyze_frame(frames.as_mut(), k, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp)?;
-    if let Some(mesh) = &args.mesh {
-        stenoscope::io::ply::write(mesh, &fa.cloud, &fa.frame)?;
-        out["mesh"] = json!(mesh);
-    }
-    let t2 = std::time::Instant::now();
-    let band = if args.band > 0 && fa.measurement.is_ok() {
-        let bar = progress_bar((2 * args.band + 1) as u64, "band");
-        let b = step2::band(frames.as_mut(), k, args.band, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp, &|d, _| bar.set_position(d as u64))?;
-        bar.finish_and_clear();
-        b
-    } else {
-        None
-    };
-    let band_ms = t2.elapsed().as_secs_f64() * 1e3;
-    out["timings_ms"] = json!({
-        "step1": step1_ms,
-        "step2": fa.timings.total(),
-        "step2_stages": fa.timings,
-        "band": band_ms,
-    });
-    match &fa.measurement {
-        Ok(m) => {
-            out["measurable"] = json!(true);
-            out["psa"] = json!(m.psa);
-            out["psd"] = json!(m.psd);
-            out["band"] = json!(band.as_ref().map(|b| json!({"psa": b.psa, "psd": b.psd, "frames": b.frames, "measured": b.measured})));
-            out["myer_cotton"] = json!(m.myer_cotton.label());
-            out["stenosis_area"] = json!(m.stenosis.area);
-            out["reference_area"] = json!(m.reference.area);
-            out["stenosis_depth"] = json!(m.stenosis.depth);
-            out["reference_depth"] = json!(m.reference.depth);
-            out["sections"] = json!({
-                "stenosis": m.stenosis,
-                "reference": m.reference,
-                "complete_coverage": mp.complete_coverage,
-                "incomplete": format!("sections with coverage in [{}, {}) are completed with an ellipse fitted to the visible arc (direct least squares); below {} they are excluded", mp.min_coverage, mp.complete_coverage, mp.min_coverage),
-                "diameter_fit": "geometric least-squares circle (Kåsa fit refined by Gauss-Newton) through the section's sector polygon",
-            });
-            out["stenosis_plane"] = json!(m.stenosis_plane);
-            out["area_profile"] = json!(m.area_profile.iter().map(|e| json!([e.depth, e.area, e.coverage])).collect::<Vec<_>>());
-        }
-        Err(e) => {
-            out["measurable"] = json!(false);
-            out["reason"] = json!(e.to_string());
-        }
-    }
-    let depth_model = depth.name();
-    Ok(Analysis { json: out, calibration: cal, keyframe: Some(k), keyframe_source, depth_model, fov: s1.fov, frame: Some(fa), band })
+    let (_, json) = analysis(args)?;
+    write_json(&json, args.json.as_deref())
 }
 
 fn report(args: &ReportArgs) -> anyhow::Result<()> {
-    let a = run_analysis(&args.analysis)?;
-    let fa = a.frame.as_ref().context("no keyframe to report: the track never ended; pass --keyframe N")?;
-    let request = stenoscope::report::ReportRequest {
-        label: &args.label,
-        operator: &args.operator,
-        calibration: &a.calibration,
-        fov: &a.fov,
-        keyframe: a.keyframe.unwrap_or(0),
-        keyframe_source: a.keyframe_source,
-        depth_model: &a.depth_model,
-        band: a.band.as_ref(),
-    };
-    let (bytes, date) = stenoscope::report::build(fa, &request)?;
+    let (a, mut json) = analysis(&args.analysis)?;
+    let meta = stenoscope::report::ReportMeta { label: &args.label, operator: &args.operator };
+    let (bytes, date) = stenoscope::report::build(&a, &meta)?;
     std::fs::write(&args.out, bytes).with_context(|| format!("cannot write {}", args.out.display()))?;
-    let mut json = a.json.clone();
     json["report"] = json!({"pdf": args.out, "label": args.label, "operator": args.operator, "date": date});
     write_json(&json, args.analysis.json.as_deref())?;
     if let Some(csv_path) = &args.csv {
@@ -471,15 +375,15 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
             args.operator.clone(),
             date,
             args.analysis.input.display().to_string(),
-            a.keyframe.map_or(String::new(), |k| k.to_string()),
-            a.keyframe_source.to_string(),
+            json["keyframe"].as_u64().map_or(String::new(), |k| k.to_string()),
+            json["keyframe_source"].as_str().unwrap_or_default().to_string(),
             num("psa"),
             num("psd"),
             band("psa", 0),
             band("psa", 1),
             band("psa", 2),
             json["myer_cotton"].as_str().unwrap_or_default().to_string(),
-            a.depth_model.clone(),
+            json["depth_model"].as_str().unwrap_or_default().to_string(),
             json["measurable"].to_string(),
         ])?;
         w.flush().with_context(|| format!("cannot write {}", csv_path.display()))?;
@@ -513,87 +417,33 @@ fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         }),
         _ => None,
     };
+    let depth = DepthChoice::parse(&args.depth).map_err(anyhow::Error::msg)?;
     let seqs = stenoscope::eval::dataset::load(&args.dataset)?;
     let bar = progress_bar((seqs.len() * methods.len()) as u64, "bench");
     let mut results = Vec::new();
     for (i, seq) in seqs.iter().enumerate() {
-        let cal = calib::load(&seq.calib)?;
         for (j, &m) in methods.iter().enumerate() {
-            let mut depth = depth_estimator(&args.depth, &cal)?;
             bar.set_message(format!("{} {}", seq.name, m.name()));
-            results.push(b::run_one(seq, m, depth.as_mut(), sam.as_mut()));
+            results.push(b::run_one(seq, m, &depth, sam.as_mut()));
             bar.set_position((i * methods.len() + j + 1) as u64);
         }
     }
     bar.finish_and_clear();
     let t2: Vec<b::Table2Row> = methods.iter().map(|&m| b::table2(m, &results)).collect();
     let t3: Vec<b::Table3Row> = methods.iter().flat_map(|&m| b::table3(m, &results)).collect();
-    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
-    let md = b::markdown(&t2, &t3, seqs.len());
-    std::fs::write(args.out.join("tables.md"), &md).with_context(|| format!("cannot write {}", args.out.display()))?;
-    let write_csv = |name: &str, rows: &dyn Fn(&mut csv::Writer<std::fs::File>) -> csv::Result<()>| -> anyhow::Result<()> {
-        let path = args.out.join(name);
-        let mut w = csv::Writer::from_path(&path).with_context(|| format!("cannot write {}", path.display()))?;
-        rows(&mut w).with_context(|| format!("cannot write {}", path.display()))?;
-        w.flush().with_context(|| format!("cannot write {}", path.display()))?;
-        Ok(())
-    };
-    let opt = |v: Option<f64>| v.map_or(String::new(), |x| format!("{x:.4}"));
-    write_csv("table2.csv", &|w| {
-        w.write_record(["method", "correct_kf_pct", "psa_mae_correct", "psa_mae_all", "psd_mae_correct", "psd_mae_all", "psa_p", "psd_p"])?;
-        for r in &t2 {
-            w.write_record([r.method.name().to_string(), format!("{:.2}", r.correct_pct), opt(r.psa_mae_correct), opt(r.psa_mae_all), opt(r.psd_mae_correct), opt(r.psd_mae_all), opt(r.psa_p), opt(r.psd_p)])?;
-        }
-        Ok(())
-    })?;
-    write_csv("table3.csv", &|w| {
-        w.write_record(["method", "patient", "sequences", "psa_min", "psa_max", "psa_diff", "psd_min", "psd_max", "psd_diff"])?;
-        for r in &t3 {
-            let (a, bb) = (r.psa_range.map(|x| x[0]), r.psa_range.map(|x| x[1]));
-            let (c, d) = (r.psd_range.map(|x| x[0]), r.psd_range.map(|x| x[1]));
-            w.write_record([r.method.name().to_string(), r.patient.clone(), r.sequences.join(" "), opt(a), opt(bb), opt(r.psa_diff), opt(c), opt(d), opt(r.psd_diff)])?;
-        }
-        Ok(())
-    })?;
-    write_csv("per_sequence.csv", &|w| {
-        w.write_record(["sequence", "patient", "method", "keyframe", "correct", "psa", "psd", "psa_gt", "psd_gt", "psa_error", "psd_error", "note"])?;
-        for r in &results {
-            w.write_record([
-                r.sequence.clone(),
-                r.patient.clone().unwrap_or_default(),
-                r.method.name().to_string(),
-                r.keyframe.map_or(String::new(), |k| k.to_string()),
-                r.correct.to_string(),
-                opt(r.psa),
-                opt(r.psd),
-                opt(r.psa_gt),
-                opt(r.psd_gt),
-                opt(r.psa_error()),
-                opt(r.psd_error()),
-                r.note.clone().unwrap_or_default(),
-            ])?;
-        }
-        Ok(())
-    })?;
+    let md = stenoscope::eval::tables::write(&args.out, &t2, &t3, &results, seqs.len())?;
     println!("{md}");
     eprintln!("tables written to {}", args.out.display());
     Ok(())
 }
 
 fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
-    let params = args.step1.params()?;
-    let mut source = stenoscope::io::open_with(&args.input, args.step1.decoder.into())?;
-    let info = source.info().clone();
-    let (_calibration, fov) = args.step1.calibration(info.width, info.height)?;
-    let opts = Step1Options { start: args.step1.start, stop_at_keyframe: !args.per_frame, threads: args.step1.threads, fov, ..Step1Options::default() };
-    let bar = progress_bar(info.frames.saturating_sub(opts.start) as u64, "step 1");
-    let cancel = AtomicBool::new(false);
-    let result = step1::run(source.as_mut(), &params, &opts, &|done, _| bar.set_position(done as u64), &cancel)?;
-    bar.finish_and_clear();
-    let mut out = step1_json(&params, &info, &opts, args.step1.calib.as_ref(), &result);
-    out["elapsed_ms"] = json!(result.elapsed_ms);
+    let req = Request { to_end: args.per_frame, ..args.step1.request(&args.input)? };
+    let a = run(&req)?;
+    let mut out = serde_json::to_value(&a)?;
+    out["elapsed_ms"] = json!(a.timings.keyframe);
     if args.per_frame {
-        out["per_frame"] = serde_json::to_value(&result.per_frame)?;
+        out["per_frame"] = serde_json::to_value(&a.per_frame)?;
     }
     write_json(&out, args.json.as_deref())
 }

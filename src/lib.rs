@@ -3,12 +3,13 @@
 //! | module | role |
 //! |---|---|
 //! | [`pipeline`] | pure stages: frames, FOV, segmentation, tracking, camera, depth, 3D model, sections, grade |
-//! | [`io`] | frame sources (MP4/H.264, frame folders, ffmpeg), calibration, ONNX depth, npy, PLY |
-//! | [`workflow`] | runs step 1 over a source in parallel (progress, cancel) and step 2 at a frame |
+//! | [`io`] | frame sources (MP4/H.264, frame folders, ffmpeg), calibration, ONNX models, npy, PLY |
+//! | [`workflow`] | the keyframe pass and the measurement over a procedure, and [`workflow::analyze()`], the one service |
 //! | [`synth`] | phantom procedures with ground truth |
 //! | [`eval`] | dataset benchmark: Tables 2 and 3, baselines, statistics |
-//! | [`render`] | wgpu offscreen renderer |
-//! | [`report`] | the clinical PDF report |
+//! | [`render`] | wgpu renderer of the 3D model |
+//! | [`report`] | the clinical PDF report of an analysis |
+//! | [`app`] | the review application: egui-free state and jobs, and the window |
 
 pub mod app;
 pub mod eval;

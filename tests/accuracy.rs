@@ -15,8 +15,8 @@ use stenoscope::pipeline::fov::{FovMask, FovSpec};
 use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::stenosis::MeasureParams;
 use stenoscope::synth::{Phantom, render};
-use stenoscope::workflow::step1::{self, Step1Options, Step1Params};
-use stenoscope::workflow::step2;
+use stenoscope::workflow::keyframe::{self, KeyframeOptions, KeyframeParams};
+use stenoscope::workflow::measure::{self, MeasureContext};
 
 struct Case {
     name: &'static str,
@@ -64,15 +64,14 @@ fn run_cases() -> Vec<Case> {
         let cal = calib::load(&dir.join("calib.json")).unwrap();
         let fov_spec = cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx, cy, r });
         let mut src = io::open(&dir.join("video.mp4")).unwrap();
-        let opts = Step1Options { fov: fov_spec, ..Step1Options::default() };
-        let s1 = step1::run(src.as_mut(), &Step1Params::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
+        let opts = KeyframeOptions { fov: fov_spec, ..KeyframeOptions::default() };
+        let s1 = keyframe::run(src.as_mut(), &KeyframeParams::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
         let (a, _) = common::interval(&gt);
         let mp = MeasureParams::default();
         let seg = SegmentParams::default();
         let mut photo = Photometric::new(cal.light);
-        let mut at = |k: usize, est: &mut dyn DepthEstimator| {
-            step2::analyze_frame(src.as_mut(), k, &cal.camera, &s1.fov, &seg, est, &mp).unwrap().measurement.ok().map(|m| m.psa)
-        };
+        let ctx = MeasureContext { camera: &cal.camera, fov: &s1.fov, segment: &seg, measure: &mp };
+        let mut at = |k: usize, est: &mut dyn DepthEstimator| measure::measure_frame(src.as_mut(), k, &ctx, est).unwrap().measurement.ok().map(|m| m.psa);
         let k = s1.keyframe.unwrap_or_else(|| panic!("{name}: no auto keyframe"));
         let auto = at(k, &mut photo);
         let manual = at(a, &mut photo);
@@ -179,7 +178,7 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
         let gt = common::gt(&dir);
         let cal = calib::load(&dir.join("calib.json")).unwrap();
         let mut src = io::open(&dir.join("video.mp4")).unwrap();
-        let fov = step1::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
+        let fov = keyframe::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
         for f in gt["depth_frames"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize) {
             let (_, _, truth) = npy::read_f32(&dir.join(format!("depth/{f:06}.npy"))).unwrap();
             let frame = src.frame(f).unwrap();
@@ -209,15 +208,17 @@ fn band_over_threads_matches_one_thread() {
     let dir = common::phantom(name, &params);
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let fov = step1::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
+    let fov = keyframe::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
     let (seg, mp) = (SegmentParams::default(), MeasureParams::default());
     let last = std::sync::atomic::AtomicUsize::new(0);
     let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);
-    let threaded = step2::band(src.as_mut(), 50, 6, &cal.camera, &fov, &seg, &mut Photometric::new(cal.light), &mp, &progress).unwrap().unwrap();
+    let ctx = MeasureContext { camera: &cal.camera, fov: &fov, segment: &seg, measure: &mp };
+    let no = AtomicBool::new(false);
+    let threaded = measure::band(src.as_mut(), 50, 6, &ctx, &mut Photometric::new(cal.light), &progress, &no).unwrap().unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
     let mut photo = Photometric::new(cal.light);
     let mut one_thread = Using(move |f: &Frame, c: &Cam, v: &FovMask| photo.estimate(f, c, v));
-    let single = step2::band(src.as_mut(), 50, 6, &cal.camera, &fov, &seg, &mut one_thread, &mp, &|_, _| {}).unwrap().unwrap();
+    let single = measure::band(src.as_mut(), 50, 6, &ctx, &mut one_thread, &|_, _| {}, &no).unwrap().unwrap();
     assert_eq!(threaded.psa, single.psa);
     assert_eq!(threaded.psd, single.psd);
     assert_eq!((threaded.frames, threaded.measured), ([44, 56], 13));

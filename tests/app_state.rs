@@ -12,7 +12,7 @@ use std::path::PathBuf;
 
 use common::demo_copy;
 
-use stenoscope::app::jobs::Job;
+use stenoscope::app::jobs;
 use stenoscope::app::state::{KeyframeSource, Review};
 
 
@@ -22,21 +22,21 @@ fn keyframe_override_changes_the_results_and_survives_reopening() {
     let gt: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("gt.json")).unwrap()).unwrap();
     let (a, b) = (gt["keyframe_interval"][0].as_u64().unwrap() as usize, gt["keyframe_interval"][1].as_u64().unwrap() as usize);
     let mut review = Review::open(&video, 120, 25.0).unwrap();
-    let first = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
-    let auto = first.auto_keyframe.unwrap();
+    let first = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    let auto = first.analysis.auto_keyframe.unwrap();
     assert!(a <= auto && auto <= b, "auto keyframe {auto} outside [{a}, {b}]");
-    assert_eq!(first.per_frame.len(), 120, "per-frame records for the timeline plot");
-    let psa_auto = first.measurement.as_ref().unwrap().psa;
-    review.analysis = Some(first);
+    assert_eq!(first.analysis.per_frame.len(), 120, "per-frame records for the timeline plot");
+    let psa_auto = first.analysis.measurement().unwrap().psa;
+    review.set_analysis(first);
     assert_eq!(review.keyframe(), Some((auto, KeyframeSource::Auto)));
     // The clinician moves to another frame of the interval and overrides the keyframe.
     review.seek(a);
     review.override_keyframe_here().unwrap();
-    let second = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
-    assert_eq!(second.keyframe, Some(a));
-    let psa_manual = second.measurement.as_ref().unwrap().psa;
+    let second = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    assert_eq!(second.analysis.keyframe(), Some(a));
+    let psa_manual = second.analysis.measurement().unwrap().psa;
     assert!((psa_manual - psa_auto).abs() > 1e-6, "the results must change with the keyframe");
-    review.analysis = Some(second);
+    review.set_analysis(second);
     assert_eq!(review.keyframe(), Some((a, KeyframeSource::Manual)));
     // Interval annotation, saved and restored.
     review.seek(a + 2);
@@ -56,13 +56,13 @@ fn keyframe_override_changes_the_results_and_survives_reopening() {
 fn section_override_re_measures_with_the_chosen_depths() {
     let (_dir, video) = demo_copy();
     let mut review = Review::open(&video, 120, 25.0).unwrap();
-    let first = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
-    let m = first.measurement.unwrap();
+    let first = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    let m = first.analysis.measurement().unwrap().clone();
     // Pick the reference at the first measured section of the profile instead.
     let first_depth = m.area_profile.iter().find(|e| e.area.is_some()).unwrap().depth;
     review.override_section(None, Some(first_depth)).unwrap();
-    let again = Job::spawn(video.clone(), review.annotations.clone()).wait().unwrap();
-    let m2 = again.measurement.unwrap();
+    let again = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    let m2 = again.analysis.measurement().unwrap().clone();
     assert!((m2.reference.depth - first_depth).abs() < 1e-9);
     assert!(m2.reference.rule.contains("clinician"));
     assert_eq!(m2.stenosis.depth, m.stenosis.depth);
@@ -71,43 +71,43 @@ fn section_override_re_measures_with_the_chosen_depths() {
 #[test]
 fn a_job_reports_progress_and_can_be_cancelled() {
     let (_dir, video) = demo_copy();
-    let mut job = Job::spawn(video.clone(), Default::default());
+    let mut job = jobs::analyse(video.clone(), Default::default(), Default::default());
     job.cancel();
     let r = loop {
-        if let Some(r) = job.poll() {
-            break r.clone();
+        if let Some(r) = job.take() {
+            break r;
         }
         std::thread::sleep(std::time::Duration::from_millis(5));
     };
     // Cancelled early it reports "cancelled"; a job fast enough to finish first is fine too.
     if let Err(e) = &r {
-        assert!(e.contains("cancelled"), "{e}");
+        assert!(e.to_string().contains("cancelled"), "{e}");
     }
-    let bad = Job::spawn(_dir.path().join("missing.mp4"), Default::default()).wait();
-    assert!(bad.unwrap_err().contains("missing.mp4"));
+    let bad = jobs::analyse(_dir.path().join("missing.mp4"), Default::default(), Default::default()).wait();
+    assert!(bad.unwrap_err().to_string().contains("missing.mp4"));
 }
 
 #[test]
 fn settings_reach_the_analysis() {
     use stenoscope::app::jobs::JobOptions;
     let (_dir, video) = demo_copy();
-    let default = Job::spawn(video.clone(), Default::default()).wait().unwrap();
+    let default = jobs::analyse(video.clone(), Default::default(), Default::default()).wait().unwrap().analysis;
     let mut options = JobOptions::default();
     options.params.track.max_lost = 5;
-    let quick = Job::spawn_with(video.clone(), Default::default(), options).wait().unwrap();
+    let quick = jobs::analyse(video.clone(), Default::default(), options).wait().unwrap().analysis;
     // A track dies after 6 misses instead of 26: the keyframe comes earlier.
     assert!(quick.auto_keyframe.unwrap() < default.auto_keyframe.unwrap(), "{:?} vs {:?}", quick.auto_keyframe, default.auto_keyframe);
     let onnx = JobOptions {
         depth_model: Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx")),
         ..JobOptions::default()
     };
-    let a = Job::spawn_with(video, Default::default(), onnx).wait().unwrap();
-    assert!(a.depth_model.contains("shorthand_depth.onnx"));
+    let a = jobs::analyse(video, Default::default(), onnx).wait().unwrap().analysis;
+    assert!(a.measured.as_ref().unwrap().depth_model.contains("shorthand_depth.onnx"));
 }
 
 #[test]
 fn settings_round_trip_through_storage_format() {
-    use stenoscope::app::ui::Settings;
+    use stenoscope::app::app_state::AppState as Settings;
     let mut s = Settings::default();
     s.params.segment.threshold = 42;
     s.params.track.max_lost = 12;

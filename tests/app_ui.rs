@@ -50,9 +50,9 @@ fn main_window_with_the_demo_at_a_fixed_frame() {
     let mut h = harness(video);
     settle(&mut h);
     h.state_mut().review_mut().unwrap().seek(40);
-    h.run_steps(3);
+    settle(&mut h);
     let r = h.state().review().unwrap();
-    assert!(r.analysis.as_ref().unwrap().measurement.is_ok());
+    assert!(r.analysis.as_ref().unwrap().measurement().is_ok());
     assert!(r.overlay.lumen && r.overlay.detection);
     h.snapshot_options("main_window", &tolerance());
 }
@@ -76,7 +76,7 @@ fn a_changed_window_fails_the_snapshot() {
     r.seek(90);
     r.overlay.lumen = false;
     r.overlay.detection = false;
-    h.run_steps(3);
+    settle(&mut h);
     h.snapshot_options("main_window", &tolerance().output_path(probe.path()));
 }
 
@@ -85,7 +85,7 @@ fn keyframe_override_through_the_widgets_changes_the_results() {
     let (_dir, video) = demo_copy();
     let mut h = harness(video);
     settle(&mut h);
-    let before = h.state().review().unwrap().analysis.as_ref().unwrap().measurement.as_ref().unwrap().psa;
+    let before = h.state().review().unwrap().analysis.as_ref().unwrap().measurement().unwrap().psa;
     let auto = h.state().review().unwrap().keyframe().unwrap().0;
     h.state_mut().review_mut().unwrap().seek(auto - 12);
     h.run_steps(2);
@@ -94,7 +94,7 @@ fn keyframe_override_through_the_widgets_changes_the_results() {
     settle(&mut h);
     let r = h.state().review().unwrap();
     assert_eq!(r.keyframe(), Some((auto - 12, KeyframeSource::Manual)));
-    let after = r.analysis.as_ref().unwrap().measurement.as_ref().unwrap().psa;
+    let after = r.analysis.as_ref().unwrap().measurement().unwrap().psa;
     assert!((after - before).abs() > 1e-6, "PSA {before} → {after}");
     h.snapshot_options("keyframe_override_3d_view", &tolerance());
     // Undo goes back to the automatic keyframe.
@@ -132,7 +132,7 @@ fn unreadable_file_shows_an_error_and_keeps_the_procedure() {
     let bad = dir.path().join("notes.mp4");
     std::fs::write(&bad, "not a video").unwrap();
     h.state_mut().open_file(&bad);
-    h.run_steps(2);
+    settle(&mut h);
     assert!(h.state().error().unwrap().contains("notes.mp4"));
     assert_eq!(h.state().review().unwrap().video.as_deref(), Some(video.as_path()));
 }
@@ -142,7 +142,7 @@ fn report_export_from_the_app_writes_a_pdf() {
     let (dir, video) = demo_copy();
     let mut h = harness(video);
     settle(&mut h);
-    let band = h.state().review().unwrap().analysis.as_ref().unwrap().band.clone();
+    let band = h.state().review().unwrap().analysis.as_ref().unwrap().measured.as_ref().unwrap().band.clone();
     assert!(band.is_some(), "the repeatability band is computed in the background");
     let pdf = dir.path().join("from_app.pdf");
     h.state().export_report_to(&pdf).unwrap();

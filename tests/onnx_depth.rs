@@ -5,7 +5,8 @@
 
 use std::path::PathBuf;
 
-use stenoscope::io::onnx_depth::{self, OnnxDepth, OnnxError};
+use stenoscope::io::onnx_depth::{OnnxDepth, OnnxError};
+use stenoscope::io::onnx_runtime::{self, ModelError};
 use stenoscope::pipeline::camera::{Camera, LensModel};
 use stenoscope::pipeline::depth::{DepthEstimator, shorthand_depth};
 use stenoscope::pipeline::fov::FovMask;
@@ -35,8 +36,8 @@ fn shorthand_model_matches_the_rust_shorthand_at_native_size() {
     let mut est = OnnxDepth::load(&model("shorthand_depth.onnx")).unwrap();
     assert_eq!(est.input_size(), (256, 320));
     let name = est.name();
-    assert!(name.starts_with("shorthand_depth.onnx (") && name.contains(onnx_depth::backend()), "{name}");
-    eprintln!("backend: {} ({:?})", onnx_depth::backend(), onnx_depth::backend_note());
+    assert!(name.starts_with("shorthand_depth.onnx (") && name.contains(onnx_runtime::backend()), "{name}");
+    eprintln!("backend: {} ({:?})", onnx_runtime::backend(), onnx_runtime::backend_note());
     let (w, h) = (320, 256);
     let frame = pattern(w, h);
     let d = est.estimate(&frame, &camera(w, h), &FovMask::full(w, h)).unwrap();
@@ -102,7 +103,7 @@ fn a_missing_file_or_a_non_onnx_file_is_a_clear_error() {
     let missing = model("no_such_model.onnx");
     let err = OnnxDepth::load(&missing).unwrap_err();
     eprintln!("{err}");
-    assert!(matches!(err, OnnxError::Missing { .. }), "{err:?}");
+    assert!(matches!(err, OnnxError::Session(ModelError::Missing { .. })), "{err:?}");
     assert!(err.to_string().contains("no_such_model.onnx") && err.to_string().contains("no such file"), "{err}");
 
     let dir = tempfile::tempdir().unwrap();
@@ -110,7 +111,7 @@ fn a_missing_file_or_a_non_onnx_file_is_a_clear_error() {
     std::fs::write(&text, "this is not a protobuf, just some text\n").unwrap();
     let err = OnnxDepth::load(&text).unwrap_err();
     eprintln!("{err}");
-    assert!(matches!(err, OnnxError::NotOnnx { .. }), "{err:?}");
+    assert!(matches!(err, OnnxError::Session(ModelError::NotOnnx { .. })), "{err:?}");
     assert!(err.to_string().contains("notes.onnx") && err.to_string().contains("not a usable ONNX model"), "{err}");
 }
 

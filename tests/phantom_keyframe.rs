@@ -10,11 +10,11 @@ use std::sync::atomic::AtomicBool;
 
 use stenoscope::io::{self, calib};
 use stenoscope::io::npy;
-use stenoscope::workflow::step1::{self, Step1Options, Step1Params};
+use stenoscope::workflow::keyframe::{self, KeyframeOptions, KeyframeParams};
 
 fn keyframe_of(dir: &std::path::Path) -> Option<usize> {
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let r = step1::run(src.as_mut(), &Step1Params::default(), &Step1Options::default(), &|_, _| {}, &AtomicBool::new(false))
+    let r = keyframe::run(src.as_mut(), &KeyframeParams::default(), &KeyframeOptions::default(), &|_, _| {}, &AtomicBool::new(false))
         .unwrap();
     r.keyframe
 }
@@ -39,7 +39,7 @@ fn frame_folder_and_mp4_agree_on_the_keyframe() {
     let (name, params) = common::cases().remove(0);
     let dir = common::phantom(name, &params);
     let mut folder = io::open(&dir.join("frames")).unwrap();
-    let r = step1::run(folder.as_mut(), &Step1Params::default(), &Step1Options::default(), &|_, _| {}, &AtomicBool::new(false))
+    let r = keyframe::run(folder.as_mut(), &KeyframeParams::default(), &KeyframeOptions::default(), &|_, _| {}, &AtomicBool::new(false))
         .unwrap();
     let (a, b) = common::interval(&common::gt(&dir));
     let k = r.keyframe.unwrap();
@@ -56,7 +56,7 @@ fn fov_border_phantom_gets_its_circle_detected() {
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let [cx, cy, r] = cal.fov_circle.unwrap();
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let fov = step1::field_of_view(src.as_mut(), stenoscope::pipeline::fov::FovSpec::Auto, 0).unwrap();
+    let fov = keyframe::field_of_view(src.as_mut(), stenoscope::pipeline::fov::FovSpec::Auto, 0).unwrap();
     let truth = stenoscope::pipeline::fov::FovMask::circle(160, 128, cx, cy, r).unwrap();
     assert_eq!(fov.kind, stenoscope::pipeline::fov::FovKind::Circle);
     assert!(fov.iou(&truth) > 0.95, "IoU {}", fov.iou(&truth));
@@ -215,8 +215,8 @@ fn committed_demo_procedure_finds_its_keyframe_in_the_interval() {
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let [cx, cy, r] = cal.fov_circle.unwrap();
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let opts = Step1Options { fov: stenoscope::pipeline::fov::FovSpec::Circle { cx, cy, r }, ..Step1Options::default() };
-    let res = step1::run(src.as_mut(), &Step1Params::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
+    let opts = KeyframeOptions { fov: stenoscope::pipeline::fov::FovSpec::Circle { cx, cy, r }, ..KeyframeOptions::default() };
+    let res = keyframe::run(src.as_mut(), &KeyframeParams::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
     let k = res.keyframe.unwrap();
     assert!(a <= k && k <= b, "demo keyframe {k} outside [{a}, {b}]");
     assert!(gt["psa"].as_f64().unwrap() > 50.0);

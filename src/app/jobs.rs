@@ -1,128 +1,107 @@
-//! Background analysis: step 1 over the whole procedure and step 2 at the
-//! keyframe run on a worker thread that reports progress; the window never
-//! blocks, and opening another file cancels the running job (dropping it does).
+//! Background work of the review app, off the UI thread: the analysis (through
+//! the one service, [`crate::workflow::analyze()`]), the report export and the
+//! annotations export. Each job runs on a worker thread, reports progress, and
+//! is cancelled when dropped (opening another file drops the running one).
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
 
-use super::sidecar::Annotations;
-use super::state::Analysis;
-use crate::io::{self, calib};
-use crate::pipeline::depth::{DepthEstimator, Photometric};
-use crate::pipeline::stenosis::{self, MeasureParams};
-use crate::workflow::step1::{self, Step1Options, Step1Params};
-use crate::workflow::step2;
+use super::sidecar::{self, Annotations, SidecarError};
+use super::state::{Analysed, Review};
+use crate::io::{FrameSource, SourceError};
+use crate::io::calib;
+use crate::render::offscreen::Scene;
+use crate::report::{self, ReportError, ReportMeta, scene};
+use crate::workflow::analyze::{AnalysisError, DepthChoice, Stage};
+use crate::workflow::keyframe::KeyframeParams;
+use crate::workflow::{ProcedureAnalysis, Request};
 
 /// Half-width of the repeatability band, frames.
 pub const BAND_HALF: usize = 10;
 
-/// A running analysis.
-pub struct Job {
-    done: Arc<AtomicUsize>,
-    total: Arc<AtomicUsize>,
-    cancel: Arc<AtomicBool>,
-    rx: mpsc::Receiver<Result<Analysis, String>>,
-    result: Option<Result<Analysis, String>>,
+/// Why a job of the app failed; every message names the file at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum JobError {
+    #[error(transparent)]
+    Analysis(#[from] AnalysisError),
+    #[error(transparent)]
+    Report(#[from] ReportError),
+    #[error("{}: cannot write: {source}", .path.display())]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    #[error(transparent)]
+    Sidecar(#[from] SidecarError),
+    #[error("{0}")]
+    Demo(String),
+    #[error("cannot export the annotations: {0}")]
+    Export(String),
+    #[error("the background work stopped unexpectedly")]
+    Stopped,
 }
 
 /// How the app analyses: step-1 parameters and the depth model (photometric when `None`).
 #[derive(Clone, Debug, Default)]
 pub struct JobOptions {
-    pub params: Step1Params,
+    pub params: KeyframeParams,
     pub depth_model: Option<PathBuf>,
 }
 
-fn analyze(video: &Path, a: &Annotations, o: &JobOptions, done: &AtomicUsize, total: &AtomicUsize, cancel: &AtomicBool) -> Result<Analysis, String> {
-    let cal_path = calib::find_for(video, a.calibration.as_deref()).ok_or_else(|| format!("{}: no calibration (calib.json beside the video, or set one)", video.display()))?;
-    let cal = calib::load(&cal_path).map_err(|e| e.to_string())?;
-    let mut src = io::open(video).map_err(|e| e.to_string())?;
-    let (w, h) = (src.info().width, src.info().height);
-    let camera = cal.camera.for_size(w, h).map_err(|e| format!("{}: {e}", cal_path.display()))?;
-    let fov = cal.fov_spec(w);
-    let opts = Step1Options { start: a.tracking_start.unwrap_or(0), stop_at_keyframe: false, fov, ..Step1Options::default() };
-    let params = o.params;
-    total.store(src.info().frames, Ordering::Relaxed);
-    let s1 = step1::run(src.as_mut(), &params, &opts, &|d, _| done.store(d, Ordering::Relaxed), cancel).map_err(|e| e.to_string())?;
-    let keyframe = a.keyframe_override.or(s1.keyframe);
-    let mut depth: Box<dyn DepthEstimator> = match &o.depth_model {
-        Some(p) => Box::new(io::onnx_depth::OnnxDepth::load(p).map_err(|e| e.to_string())?),
-        None => Box::new(Photometric::new(cal.light)),
-    };
-    let mp = MeasureParams::default();
-    let (measurement, frame, band) = match keyframe {
-        None => (Err("no keyframe: the track never ended; set one by hand".to_string()), None, None),
-        Some(k) => {
-            let mut fa = step2::analyze_frame(src.as_mut(), k, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp).map_err(|e| e.to_string())?;
-            let o = a.section_override;
-            if let Ok(m) = &fa.measurement
-                && (o.stenosis_depth.is_some() || o.reference_depth.is_some())
-            {
-                fa.measurement = stenosis::with_overrides(m, o.stenosis_depth, o.reference_depth, &mp);
-            }
-            let measurement = fa.measurement.clone().map_err(|e| e.to_string());
-            let band = if measurement.is_ok() && !cancel.load(Ordering::Relaxed) {
-                step2::band(src.as_mut(), k, BAND_HALF, &camera, &s1.fov, &params.segment, depth.as_mut(), &mp, &|_, _| {}).ok().flatten()
-            } else {
-                None
-            };
-            (measurement, Some(fa), band)
-        }
-    };
-    Ok(Analysis {
-        per_frame: s1.per_frame,
-        auto_keyframe: s1.keyframe,
-        keyframe,
-        measurement,
-        depth_model: depth.name(),
-        frame,
-        band,
-        fov: Some(s1.fov),
-        calibration: Some(cal_path),
-    })
+/// A running job with progress: (what, done, total).
+pub struct Job<T> {
+    progress: Arc<Mutex<(&'static str, usize, usize)>>,
+    cancel: Arc<AtomicBool>,
+    rx: mpsc::Receiver<Result<T, JobError>>,
+    result: Option<Result<T, JobError>>,
 }
 
-impl Job {
-    /// Starts analysing `video` with the clinician's annotations and the default options.
-    pub fn spawn(video: PathBuf, annotations: Annotations) -> Self {
-        Self::spawn_with(video, annotations, JobOptions::default())
-    }
-
-    /// Starts analysing `video` with the clinician's annotations and `options`.
-    pub fn spawn_with(video: PathBuf, annotations: Annotations, options: JobOptions) -> Self {
+impl<T: Send + 'static> Job<T> {
+    /// Runs `work` on a worker thread; it reports progress through its first argument.
+    pub fn run(work: impl FnOnce(&(dyn Fn(&'static str, usize, usize) + Sync), &AtomicBool) -> Result<T, JobError> + Send + 'static) -> Self {
         let (tx, rx) = mpsc::channel();
-        let (done, total, cancel) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)), Arc::new(AtomicBool::new(false)));
-        let (d, t, c) = (done.clone(), total.clone(), cancel.clone());
+        let progress = Arc::new(Mutex::new(("starting", 0, 0)));
+        let cancel = Arc::new(AtomicBool::new(false));
+        let (p, c) = (progress.clone(), cancel.clone());
         std::thread::spawn(move || {
-            let _ = tx.send(analyze(&video, &annotations, &options, &d, &t, &c));
+            let report = |what, done, total| *p.lock().unwrap_or_else(|e| e.into_inner()) = (what, done, total);
+            let _ = tx.send(work(&report, &c));
         });
-        Self { done, total, cancel, rx, result: None }
+        Self { progress, cancel, rx, result: None }
     }
 
-    /// Frames done and to do.
-    pub fn progress(&self) -> (usize, usize) {
-        (self.done.load(Ordering::Relaxed), self.total.load(Ordering::Relaxed))
+    /// What the job is doing, and how far it is: (what, done, total).
+    pub fn progress(&self) -> (&'static str, usize, usize) {
+        *self.progress.lock().unwrap_or_else(|e| e.into_inner())
     }
 
     /// The result once the job has finished (without blocking).
-    pub fn poll(&mut self) -> Option<&Result<Analysis, String>> {
+    pub fn poll(&mut self) -> Option<&Result<T, JobError>> {
         if self.result.is_none() {
             match self.rx.try_recv() {
                 Ok(r) => self.result = Some(r),
-                Err(mpsc::TryRecvError::Disconnected) => self.result = Some(Err("the analysis stopped unexpectedly".into())),
+                Err(mpsc::TryRecvError::Disconnected) => self.result = Some(Err(JobError::Stopped)),
                 Err(mpsc::TryRecvError::Empty) => {}
             }
         }
         self.result.as_ref()
     }
 
+    /// Takes the result once the job has finished (without blocking).
+    pub fn take(&mut self) -> Option<Result<T, JobError>> {
+        self.poll();
+        self.result.take()
+    }
+
     /// Blocks until the job has finished (tests and headless use).
-    pub fn wait(mut self) -> Result<Analysis, String> {
+    ///
+    /// # Errors
+    /// The job's error.
+    pub fn wait(mut self) -> Result<T, JobError> {
         if let Some(r) = self.result.take() {
             return r;
         }
-        self.rx.recv().unwrap_or_else(|_| Err("the analysis stopped unexpectedly".into()))
+        self.rx.recv().unwrap_or(Err(JobError::Stopped))
     }
 
     pub fn cancel(&self) {
@@ -130,8 +109,178 @@ impl Job {
     }
 }
 
-impl Drop for Job {
+impl<T> Drop for Job<T> {
     fn drop(&mut self) {
-        self.cancel();
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+}
+
+/// The service request for the app: the whole procedure (the timeline shows
+/// every frame), the clinician's annotations, the settings.
+pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
+    Request {
+        calibration: a.calibration.clone(),
+        start: a.tracking_start.unwrap_or(0),
+        keyframe: a.keyframe_override,
+        to_end: true,
+        params: o.params,
+        depth: o.depth_model.clone().map_or(DepthChoice::Photometric, DepthChoice::Onnx),
+        sections: a.section_override,
+        band: BAND_HALF,
+        ..Request::new(video)
+    }
+}
+
+/// The 3D scenes of an analysis' keyframe, coloured by the image and by depth.
+fn scenes(a: &ProcedureAnalysis) -> Option<[Arc<Scene>; 2]> {
+    let fa = a.measured.as_ref()?.frame.as_ref()?;
+    let m = fa.measurement.as_ref().ok();
+    let camera = a.calibration.as_ref().map(|c| &c.1.camera);
+    let by = |depth| Arc::new(scene::build(&fa.cloud, &fa.frame, m, depth, camera));
+    Some([by(false), by(true)])
+}
+
+/// Starts analysing `video` with the clinician's annotations and `options`.
+pub fn analyse(video: PathBuf, annotations: Annotations, options: JobOptions) -> Job<Analysed> {
+    let req = request(&video, &annotations, &options);
+    Job::run(move |report, cancel| {
+        let progress = |stage: Stage, done, total| {
+            let what = match stage {
+                Stage::Keyframe => "tracking",
+                Stage::Measure => "measuring",
+                Stage::Band => "repeatability band",
+            };
+            report(what, done, total);
+        };
+        let analysis = crate::workflow::analyze(&req, &progress, cancel)?;
+        report("3D model", 0, 1);
+        let scenes = scenes(&analysis);
+        Ok(Analysed { analysis: Arc::new(analysis), scenes })
+    })
+}
+
+/// Writes the PDF report of `analysis` to `path`, atomically.
+///
+/// # Errors
+/// [`JobError`] naming what failed.
+pub fn write_report(analysis: &ProcedureAnalysis, meta: &ReportMeta<'_>, path: &Path) -> Result<(), JobError> {
+    let (bytes, _date) = report::build(analysis, meta)?;
+    write_atomically(path, &bytes)
+}
+
+/// Starts writing the PDF report of `analysis` to `path`.
+pub fn export_report(analysis: Arc<ProcedureAnalysis>, label: String, operator: String, path: PathBuf) -> Job<PathBuf> {
+    Job::run(move |report, _| {
+        report("writing the report", 0, 1);
+        write_report(&analysis, &ReportMeta { label: &label, operator: &operator }, &path)?;
+        Ok(path)
+    })
+}
+
+/// Starts writing `value` (the annotations as gt.json) to `path`.
+pub fn export_json(value: serde_json::Value, path: PathBuf) -> Job<PathBuf> {
+    Job::run(move |_, _| {
+        let text = serde_json::to_string_pretty(&value).map_err(|e| JobError::Export(e.to_string()))?;
+        write_atomically(&path, text.as_bytes())?;
+        Ok(path)
+    })
+}
+
+/// Checks a calibration file before it is kept for a video (a worker thread's job).
+pub fn check_calibration(path: PathBuf) -> Job<PathBuf> {
+    Job::run(move |_, _| {
+        calib::load(&path).map_err(AnalysisError::from)?;
+        Ok(path)
+    })
+}
+
+/// A temporary file beside `path`, then a rename: no half-written export.
+fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), JobError> {
+    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
+    let err = |source| JobError::Write { path: path.to_path_buf(), source };
+    std::fs::write(&tmp, bytes).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        err(e)
+    })
+}
+
+/// A procedure opened off the UI thread: its frames and its review (the sidecar restored).
+pub struct Opened {
+    pub path: PathBuf,
+    pub source: Box<dyn FrameSource>,
+    pub review: Review,
+}
+
+/// Starts opening `path`, or the embedded demo when `None` (written out first).
+pub fn open(path: Option<PathBuf>) -> Job<Opened> {
+    Job::run(move |report, _| {
+        report("opening", 0, 1);
+        let path = match path {
+            Some(p) => p,
+            None => super::demo::procedure().map_err(JobError::Demo)?,
+        };
+        let source = crate::io::open(&path)?;
+        let info = source.info().clone();
+        let review = Review::open(&path, info.frames, info.fps)?;
+        Ok(Opened { path, source, review })
+    })
+}
+
+/// The writer of the annotation sidecars: one thread that writes them in the
+/// order they were edited, so the newest always wins, and that finishes every
+/// queued write before it is dropped (no annotation is lost when the window
+/// closes or another procedure opens).
+pub struct Saver {
+    tx: Option<mpsc::Sender<(PathBuf, Annotations)>>,
+    errors: mpsc::Receiver<SidecarError>,
+    queued: Arc<std::sync::atomic::AtomicUsize>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Saver {
+    pub fn start() -> Self {
+        let (tx, rx) = mpsc::channel::<(PathBuf, Annotations)>();
+        let (etx, errors) = mpsc::channel();
+        let queued = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let q = queued.clone();
+        let thread = std::thread::spawn(move || {
+            for (video, a) in rx {
+                if let Err(e) = sidecar::save(&video, &a) {
+                    let _ = etx.send(e);
+                }
+                q.fetch_sub(1, Ordering::SeqCst);
+            }
+        });
+        Self { tx: Some(tx), errors, queued, thread: Some(thread) }
+    }
+
+    /// Queues the annotations of `video` for writing.
+    pub fn save(&self, video: PathBuf, a: Annotations) {
+        if let Some(tx) = &self.tx {
+            self.queued.fetch_add(1, Ordering::SeqCst);
+            if tx.send((video, a)).is_err() {
+                self.queued.fetch_sub(1, Ordering::SeqCst);
+            }
+        }
+    }
+
+    /// A write that failed since the last call.
+    pub fn error(&self) -> Option<SidecarError> {
+        self.errors.try_recv().ok()
+    }
+
+    /// True while writes are queued.
+    pub fn busy(&self) -> bool {
+        self.queued.load(Ordering::SeqCst) > 0
+    }
+}
+
+impl Drop for Saver {
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
     }
 }

@@ -9,12 +9,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-/// The clinician's overrides of the stenosis and reference sections (depths in the model's units).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct SectionOverride {
-    pub stenosis_depth: Option<f64>,
-    pub reference_depth: Option<f64>,
-}
+pub use crate::pipeline::stenosis::SectionOverride;
 
 /// Everything the clinician annotates on a procedure.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -6,9 +6,12 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use std::sync::Arc;
+
 use super::sidecar::{self, Annotations, SidecarError};
-use crate::pipeline::stenosis::Measurement;
-use crate::workflow::step1::FrameRecord;
+use crate::render::offscreen::Scene;
+use crate::workflow::ProcedureAnalysis;
+pub use crate::workflow::analyze::KeyframeSource;
 
 /// Which overlay layers are drawn on the frame.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -26,29 +29,12 @@ impl Default for OverlayToggles {
     }
 }
 
-/// Where the measured keyframe came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum KeyframeSource {
-    Auto,
-    Manual,
-}
-
-/// The latest analysis of the open procedure.
+/// What the analysis job hands back: the analysis, and the 3D scenes of its
+/// keyframe (coloured by the image and by depth), built off the UI thread.
 #[derive(Clone, Debug)]
-pub struct Analysis {
-    pub per_frame: Vec<FrameRecord>,
-    pub auto_keyframe: Option<usize>,
-    pub keyframe: Option<usize>,
-    pub measurement: Result<Measurement, String>,
-    pub depth_model: String,
-    /// The keyframe's frame, depth, 3D model and measurement (for the 3D view and the report).
-    pub frame: Option<crate::workflow::step2::FrameAnalysis>,
-    /// PSA and PSD over keyframe ± 10 frames.
-    pub band: Option<crate::workflow::step2::Band>,
-    /// The FOV used, and the calibration file.
-    pub fov: Option<crate::pipeline::fov::FovMask>,
-    pub calibration: Option<std::path::PathBuf>,
+pub struct Analysed {
+    pub analysis: Arc<ProcedureAnalysis>,
+    pub scenes: Option<[Arc<Scene>; 2]>,
 }
 
 /// The review session.
@@ -61,9 +47,17 @@ pub struct Review {
     pub overlay: OverlayToggles,
     pub annotations: Annotations,
     undo: Vec<Annotations>,
-    pub analysis: Option<Analysis>,
+    /// The latest analysis of the procedure, and the 3D scenes of its keyframe.
+    pub analysis: Option<Arc<ProcedureAnalysis>>,
+    pub scenes: Option<[Arc<Scene>; 2]>,
+    /// Counts analyses: what was drawn from an older one is redrawn.
+    pub generation: u64,
     /// The last error to show, if any.
     pub error: Option<String>,
+    /// When set, edits are not written here but kept for [`Review::take_unsaved`]
+    /// (the window hands them to a writer thread); otherwise each edit is saved at once.
+    pub deferred_save: bool,
+    unsaved: bool,
 }
 
 impl Review {
@@ -75,6 +69,14 @@ impl Review {
     pub fn open(video: &Path, frames: usize, fps: f64) -> Result<Self, SidecarError> {
         let annotations = sidecar::load(video)?.unwrap_or_default();
         Ok(Self { video: Some(video.to_path_buf()), frames, fps, annotations, ..Self::default() })
+    }
+
+    /// Takes a finished analysis.
+    pub fn set_analysis(&mut self, a: Analysed) {
+        self.analysis = Some(a.analysis);
+        self.scenes = a.scenes;
+        self.generation += 1;
+        self.error = None;
     }
 
     /// The current time in seconds.
@@ -110,11 +112,23 @@ impl Review {
         Ok(())
     }
 
-    fn save(&self) -> Result<(), SidecarError> {
+    fn save(&mut self) -> Result<(), SidecarError> {
+        if self.deferred_save {
+            self.unsaved = true;
+            return Ok(());
+        }
         match &self.video {
             Some(v) => sidecar::save(v, &self.annotations),
             None => Ok(()),
         }
+    }
+
+    /// The annotations to write, when edits were deferred since the last call.
+    pub fn take_unsaved(&mut self) -> Option<(PathBuf, Annotations)> {
+        if !std::mem::take(&mut self.unsaved) {
+            return None;
+        }
+        Some((self.video.clone()?, self.annotations.clone()))
     }
 
     /// Sets the tracking start at the current frame.
@@ -208,7 +222,7 @@ impl Review {
     /// The annotations as a dataset `gt.json` (the phantom format's fields that
     /// a clinician annotates, plus the measured PSA and PSD when there are any).
     pub fn export_gt(&self, patient: Option<&str>) -> serde_json::Value {
-        let m = self.analysis.as_ref().and_then(|a| a.measurement.as_ref().ok());
+        let m = self.analysis.as_ref().and_then(|a| a.measurement().ok());
         serde_json::json!({
             "patient": patient,
             "keyframe_interval": self.annotations.optimal_interval,

@@ -8,12 +8,12 @@ use serde::Serialize;
 
 use super::dataset::Sequence;
 use super::metrics::{mae, paired_t_test};
-use crate::io::{self, calib};
-use crate::pipeline::depth::DepthEstimator;
+use crate::io::FrameSource;
+use crate::pipeline::fov::FovMask;
 use crate::pipeline::slic::SlicParams;
-use crate::pipeline::stenosis::MeasureParams;
-use crate::workflow::step1::{self, Segmenter, Step1Options, Step1Params};
-use crate::workflow::step2;
+use crate::workflow::Request;
+use crate::workflow::analyze::{ChooseKeyframe, DepthChoice, analyze_with};
+use crate::workflow::keyframe::{self, KeyframeParams, Segmenter};
 
 /// A keyframe-selection method (paper §4.2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
@@ -69,38 +69,21 @@ pub struct SamRunner {
     pub stride: usize,
 }
 
-/// The keyframe with SAM as the segmenter: sequential, as a ViT on a CPU is slow.
-fn sam_keyframe(
-    src: &mut dyn crate::io::FrameSource,
-    fov: &crate::pipeline::fov::FovMask,
-    params: &Step1Params,
-    start: usize,
-    runner: &mut SamRunner,
-) -> Result<Option<usize>, String> {
-    let mut selector = crate::pipeline::track::KeyframeSelector::new(params.track);
-    let mut last = Vec::new();
-    let stride = runner.stride.max(1);
-    for f in start..src.info().frames {
-        if (f - start).is_multiple_of(stride) {
-            let frame = src.frame(f).map_err(|e| e.to_string())?;
-            let s = crate::pipeline::segment::lumen(&frame, fov, &params.segment).map_err(|e| e.to_string())?;
-            last = match s.darkest {
-                Some(d) => {
-                    let mask = runner.sam.segment(&frame, d).map_err(|e| e.to_string())?;
-                    crate::io::sam::mask_box(&mask, frame.width).into_iter().collect()
-                }
-                None => Vec::new(),
-            };
-        }
-        if selector.push(f, &last).is_keyframe {
-            return Ok(Some(f));
-        }
+impl ChooseKeyframe for SamRunner {
+    /// The keyframe with SAM as the segmenter, prompted with the darkest pixel:
+    /// sequential, as a ViT on a CPU is slow.
+    fn choose(&mut self, src: &mut dyn FrameSource, fov: &FovMask, params: &KeyframeParams, start: usize) -> Result<Option<usize>, String> {
+        let sam = &mut self.sam;
+        keyframe::run_prompted(src, fov, params, start, self.stride, &mut |frame, darkest| {
+            let mask = sam.segment(frame, darkest).map_err(|e| e.to_string())?;
+            Ok(crate::io::sam::mask_box(&mask, frame.width).into_iter().collect())
+        })
+        .map_err(|e| e.to_string())
     }
-    Ok(None)
 }
 
 /// Measures one sequence with one method (`sam` is needed for [`Method::Sam`]).
-pub fn run_one(seq: &Sequence, method: Method, depth: &mut dyn DepthEstimator, sam: Option<&mut SamRunner>) -> SeqResult {
+pub fn run_one(seq: &Sequence, method: Method, depth: &DepthChoice, sam: Option<&mut SamRunner>) -> SeqResult {
     let mut r = SeqResult {
         sequence: seq.name.clone(),
         patient: seq.gt.patient.clone(),
@@ -113,39 +96,44 @@ pub fn run_one(seq: &Sequence, method: Method, depth: &mut dyn DepthEstimator, s
         psd_gt: seq.gt.psd,
         note: None,
     };
-    let outcome = (|| -> Result<(), String> {
-        let cal = calib::load(&seq.calib).map_err(|e| e.to_string())?;
-        let mut src = io::open_with(&seq.input, io::Decoder::Auto).map_err(|e| e.to_string())?;
-        let (w, h) = (src.info().width, src.info().height);
-        let camera = cal.camera.for_size(w, h).map_err(|e| format!("{}: {e}", seq.calib.display()))?;
-        let fov = cal.fov_spec(w);
-        let segmenter = if method == Method::Slic { Segmenter::Slic(SlicParams::default()) } else { Segmenter::Intensity };
-        let opts = Step1Options { fov, segmenter, ..Step1Options::default() };
-        let params = Step1Params::default();
-        let s1 = step1::run(src.as_mut(), &params, &opts, &|_, _| {}, &AtomicBool::new(false)).map_err(|e| e.to_string())?;
-        r.keyframe = match (method, sam) {
-            (Method::Manual, _) => seq.gt.keyframe_interval.map(|(a, _)| a),
-            (Method::Sam, Some(runner)) => {
-                let mut frames = io::open(&seq.input).map_err(|e| e.to_string())?;
-                sam_keyframe(frames.as_mut(), &s1.fov, &params, 0, runner)?
+    let segmenter = if method == Method::Slic { Segmenter::Slic(SlicParams::default()) } else { Segmenter::Intensity };
+    let req = Request {
+        calibration: Some(seq.calib.clone()),
+        segmenter,
+        keyframe: if method == Method::Manual { seq.gt.keyframe_interval.map(|(a, _)| a) } else { None },
+        depth: depth.clone(),
+        band: 0,
+        ..Request::new(&seq.input)
+    };
+    if method == Method::Manual && req.keyframe.is_none() {
+        r.note = Some("no keyframe interval in gt.json".into());
+        return r;
+    }
+    let chooser: Option<&mut dyn ChooseKeyframe> = match (method, sam) {
+        (Method::Sam, Some(runner)) => Some(runner),
+        (Method::Sam, None) => {
+            r.note = Some("SAM models not given".into());
+            return r;
+        }
+        _ => None,
+    };
+    match analyze_with(&req, chooser, &|_, _, _| {}, &AtomicBool::new(false)) {
+        Ok(a) => {
+            r.keyframe = a.keyframe();
+            r.correct = match (r.keyframe, seq.gt.keyframe_interval) {
+                (Some(k), Some((lo, hi))) => lo <= k && k <= hi,
+                _ => false,
+            };
+            match a.measurement() {
+                Ok(m) => {
+                    r.psa = Some(m.psa);
+                    r.psd = Some(m.psd);
+                }
+                Err(e) => r.note = Some(e),
             }
-            (Method::Sam, None) => return Err("SAM models not given".into()),
-            _ => s1.keyframe,
-        };
-        r.correct = match (r.keyframe, seq.gt.keyframe_interval) {
-            (Some(k), Some((a, b))) => a <= k && k <= b,
-            _ => false,
-        };
-        let k = r.keyframe.ok_or("no keyframe")?;
-        let mut frames = io::open(&seq.input).map_err(|e| e.to_string())?;
-        let fa = step2::analyze_frame(frames.as_mut(), k, &camera, &s1.fov, &params.segment, depth, &MeasureParams::default())
-            .map_err(|e| e.to_string())?;
-        let m = fa.measurement.map_err(|e| e.to_string())?;
-        r.psa = Some(m.psa);
-        r.psd = Some(m.psd);
-        Ok(())
-    })();
-    r.note = outcome.err();
+        }
+        Err(e) => r.note = Some(e.to_string()),
+    }
     r
 }
 

@@ -1,4 +1,5 @@
-//! Input and output with no GUI and no GPU: frame sources.
+//! Input and output with no GUI and no GPU: frame sources and their opener,
+//! calibration files, ONNX models, npy and PLY.
 
 pub mod calib;
 pub mod ffmpeg;
@@ -7,8 +8,11 @@ pub mod mp4;
 pub mod mp4_writer;
 pub mod npy;
 pub mod onnx_depth;
+pub mod onnx_runtime;
+pub mod open;
 pub mod ply;
 pub mod sam;
 pub mod source;
 
-pub use source::{Decoder, FrameSource, SourceError, SourceInfo, open, open_with};
+pub use open::{Decoder, open, open_with};
+pub use source::{FrameSource, SourceError, SourceInfo};

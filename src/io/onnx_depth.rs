@@ -16,23 +16,13 @@
 //! inside it, NaN, infinite, non-positive or constant depth is an error (see
 //! [`depth::validate`]).
 //!
-//! # Backends
-//!
-//! `ort` is built with `alternative-backend`, so the backend is chosen here, once
-//! per process: ONNX Runtime when the library named by `ORT_DYLIB_PATH` (or
-//! `libonnxruntime.so` on the loader's path) loads and offers the API version
-//! `ort` needs; otherwise the pure-Rust tract. A failure to load ONNX Runtime
-//! falls back to tract silently; [`backend_note`] says why. Sessions always use
-//! graph optimisation level 3 (tract is about 4× slower without it).
+//! Sessions come from [`super::onnx_runtime`], which picks the backend once per process.
 
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
-
-use ort::environment::Environment;
 use ort::session::Session;
-use ort::session::builder::GraphOptimizationLevel;
 use ort::value::{Tensor, ValueType};
 
+use super::onnx_runtime::{ModelError, backend, open_session};
 use crate::pipeline::camera::Camera;
 use crate::pipeline::depth::{self, DepthError, DepthEstimator, DepthMap};
 use crate::pipeline::fov::FovMask;
@@ -44,77 +34,12 @@ pub const DEFAULT_SIZE: (usize, usize) = (256, 320);
 /// Why an ONNX depth model could not be loaded; every message names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum OnnxError {
-    #[error("depth model {}: no such file", .path.display())]
-    Missing { path: PathBuf },
-    #[error("depth model {}: not a usable ONNX model ({reason})", .path.display())]
-    NotOnnx { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Session(#[from] ModelError),
     #[error("depth model {}: {what}", .path.display())]
     Input { path: PathBuf, what: String },
     #[error("depth model {}: {what}", .path.display())]
     Output { path: PathBuf, what: String },
-    #[error("depth model {}: the {backend} backend failed to start: {reason}", .path.display())]
-    Backend { path: PathBuf, backend: &'static str, reason: String },
-}
-
-/// The process-wide backend: which one, why not ONNX Runtime, and the environment.
-struct Runtime {
-    backend: &'static str,
-    note: Option<String>,
-    env: Result<Environment, String>,
-}
-
-static RUNTIME: OnceLock<Runtime> = OnceLock::new();
-
-/// Loads ONNX Runtime with libloading and returns its API table.
-fn load_onnxruntime() -> Result<ort::sys::OrtApi, String> {
-    let path = match std::env::var("ORT_DYLIB_PATH") {
-        Ok(p) if !p.is_empty() => p,
-        _ => format!("{}onnxruntime{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX),
-    };
-    // SAFETY: loading ONNX Runtime runs its initialisers, which have no preconditions.
-    let lib = unsafe { libloading::Library::new(&path) }.map_err(|e| format!("cannot load {path}: {e}"))?;
-    // SAFETY: the symbol has this signature in every ONNX Runtime release.
-    let get_base = unsafe { lib.get::<unsafe extern "C" fn() -> *const ort::sys::OrtApiBase>(b"OrtGetApiBase\0") }
-        .map_err(|e| format!("{path} has no OrtGetApiBase: {e}"))?;
-    // SAFETY: OrtGetApiBase returns a pointer to a static table (or null), and GetApi
-    // returns a static OrtApi for a supported version, null otherwise.
-    let api = unsafe {
-        let base = get_base();
-        if base.is_null() {
-            return Err(format!("{path}: OrtGetApiBase returned null"));
-        }
-        let api = ((*base).GetApi)(ort::sys::ORT_API_VERSION);
-        if api.is_null() {
-            return Err(format!("{path} does not offer ONNX Runtime API version {}", ort::sys::ORT_API_VERSION));
-        }
-        (*api).clone()
-    };
-    // The API's function pointers live in the library: keep it loaded for the process.
-    std::mem::forget(lib);
-    Ok(api)
-}
-
-fn runtime() -> &'static Runtime {
-    RUNTIME.get_or_init(|| {
-        let (api, backend, note) = match load_onnxruntime() {
-            Ok(api) => (api, "onnxruntime", None),
-            Err(why) => (ort_tract::api(), "tract", Some(why)),
-        };
-        // `false` means another caller set an API first; it is the one in use either way.
-        let _ = ort::set_api(api);
-        let env = ort::init().with_name("stenoscope").with_telemetry(false).build().map_err(|e| e.to_string());
-        Runtime { backend, note, env }
-    })
-}
-
-/// The backend in use: "onnxruntime" or "tract" (chosen on first call).
-pub fn backend() -> &'static str {
-    runtime().backend
-}
-
-/// Why ONNX Runtime is not in use (e.g. no library found), or `None` when it is.
-pub fn backend_note() -> Option<&'static str> {
-    runtime().note.as_deref()
 }
 
 /// A depth estimator backed by an ONNX model (see the module docs for the contract).
@@ -150,26 +75,6 @@ fn tensor_f32(t: &ValueType) -> Option<&[i64]> {
     }
 }
 
-/// Opens an ONNX model with the process's backend, optimised at level 3.
-///
-/// # Errors
-/// [`OnnxError`] naming the file: missing, not ONNX, or a backend failure.
-pub fn open_session(path: &Path) -> Result<Session, OnnxError> {
-    let p = || path.to_path_buf();
-    if !path.is_file() {
-        return Err(OnnxError::Missing { path: p() });
-    }
-    let rt = runtime();
-    let env = rt.env.as_ref().map_err(|e| OnnxError::Backend { path: p(), backend: rt.backend, reason: e.clone() })?;
-    let backend_err = |reason: String| OnnxError::Backend { path: p(), backend: rt.backend, reason };
-    Session::builder(env)
-        .map_err(|e| backend_err(e.to_string()))?
-        .with_optimization_level(GraphOptimizationLevel::Level3)
-        .map_err(|e| backend_err(e.to_string()))?
-        .commit_from_file(path)
-        .map_err(|e| OnnxError::NotOnnx { path: p(), reason: e.to_string() })
-}
-
 impl OnnxDepth {
     /// Loads the model at `path` and checks its inputs and outputs against the contract.
     ///
@@ -177,7 +82,7 @@ impl OnnxDepth {
     /// [`OnnxError`] naming the file: missing, not ONNX, or shapes that break the contract.
     pub fn load(path: &Path) -> Result<OnnxDepth, OnnxError> {
         let p = || path.to_path_buf();
-        let session = open_session(path)?;
+        let session = open_session(path, "depth model")?;
 
         let input_err = |what: String| OnnxError::Input { path: p(), what };
         let [input] = session.inputs() else {

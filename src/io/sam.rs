@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use ort::session::Session;
 use ort::value::Tensor;
 
-use super::onnx_depth::{OnnxError, open_session};
+use super::onnx_runtime::{ModelError, open_session};
 use crate::pipeline::frame::{BoxXywh, RgbFrame};
 
 /// Tensor names of the decoder interface.
@@ -47,7 +47,7 @@ impl Default for SamNames {
 #[derive(Debug, thiserror::Error)]
 pub enum SamError {
     #[error(transparent)]
-    Onnx(#[from] OnnxError),
+    Model(#[from] ModelError),
     #[error("SAM {path}: {what}")]
     Run { path: PathBuf, what: String },
 }
@@ -72,8 +72,8 @@ impl Sam {
     /// [`SamError`] naming the file at fault.
     pub fn load(encoder: &Path, decoder: &Path, names: SamNames) -> Result<Self, SamError> {
         Ok(Self {
-            encoder: open_session(encoder)?,
-            decoder: open_session(decoder)?,
+            encoder: open_session(encoder, "SAM encoder")?,
+            decoder: open_session(decoder, "SAM decoder")?,
             encoder_path: encoder.to_path_buf(),
             decoder_path: decoder.to_path_buf(),
             names,

@@ -82,6 +82,20 @@ pub struct ChosenSection {
     pub rule: String,
 }
 
+/// The clinician's choice of the stenosis and reference sections, by depth in the
+/// model's units; `None` keeps the automatic choice.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct SectionOverride {
+    pub stenosis_depth: Option<f64>,
+    pub reference_depth: Option<f64>,
+}
+
+impl SectionOverride {
+    pub fn is_empty(&self) -> bool {
+        self.stenosis_depth.is_none() && self.reference_depth.is_none()
+    }
+}
+
 /// The measurement.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Measurement {

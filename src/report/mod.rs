@@ -11,9 +11,7 @@ pub mod scene;
 
 use crate::io::calib::Calibration;
 use crate::pipeline::camera::LensModel;
-use crate::pipeline::fov::FovMask;
-use crate::pipeline::segment::{self, SegmentParams};
-use crate::workflow::step2::{Band, FrameAnalysis};
+use crate::workflow::ProcedureAnalysis;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -21,20 +19,14 @@ pub enum ReportError {
     Pdf(#[from] pdf::PdfError),
     #[error("cannot encode an image for the report: {0}")]
     Image(String),
-    #[error("cannot segment the keyframe: {0}")]
-    Segment(String),
+    #[error("no keyframe to report: the track never ended; pass --keyframe N")]
+    NoKeyframe,
 }
 
-/// What a report needs besides the measured frame.
-pub struct ReportRequest<'a> {
+/// What the user types for the report.
+pub struct ReportMeta<'a> {
     pub label: &'a str,
     pub operator: &'a str,
-    pub calibration: &'a Calibration,
-    pub fov: &'a FovMask,
-    pub keyframe: usize,
-    pub keyframe_source: &'a str,
-    pub depth_model: &'a str,
-    pub band: Option<&'a Band>,
 }
 
 /// A one-line description of the calibration (no file name: it may name the patient).
@@ -53,23 +45,28 @@ fn png(img: image::DynamicImage) -> Result<Vec<u8>, ReportError> {
     Ok(out.into_inner())
 }
 
-/// Builds the PDF report of a measured frame: overlay, 3D view (offscreen wgpu),
-/// profile, results and notices. Returns the PDF bytes and the date printed.
+/// Builds the PDF report of an analysis: overlay, 3D view (offscreen wgpu),
+/// profile, results and notices, all drawn from what the analysis holds.
+/// Returns the PDF bytes and the date printed.
 ///
 /// # Errors
-/// [`ReportError`] when an image or the PDF cannot be produced; a 3D view that
-/// cannot be rendered is reported on the page instead.
-pub fn build(fa: &FrameAnalysis, r: &ReportRequest<'_>) -> Result<(Vec<u8>, String), ReportError> {
-    let seg = segment::lumen(&fa.frame, r.fov, &SegmentParams::default()).map_err(|e| ReportError::Segment(e.to_string()))?;
+/// [`ReportError`] when nothing was measured, or an image or the PDF cannot be
+/// produced; a 3D view that cannot be rendered is reported on the page instead.
+pub fn build(a: &ProcedureAnalysis, meta: &ReportMeta<'_>) -> Result<(Vec<u8>, String), ReportError> {
+    let measured = a.measured.as_ref().ok_or(ReportError::NoKeyframe)?;
+    let (Some(fa), Some((keyframe, source))) = (measured.frame.as_ref(), measured.keyframe) else {
+        return Err(ReportError::NoKeyframe);
+    };
+    let seg = &fa.segmentation;
     let drawn = overlay::draw(
         &fa.frame,
-        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), track: None, darkest: seg.darkest, fov: Some(r.fov) },
+        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), track: None, darkest: seg.darkest, fov: Some(&a.fov) },
     );
     let rgb = image::RgbImage::from_raw(drawn.width as u32, drawn.height as u32, drawn.data).ok_or_else(|| ReportError::Image("bad frame buffer".into()))?;
     let keyframe_png = png(image::DynamicImage::ImageRgb8(rgb))?;
     let m = fa.measurement.as_ref().ok();
-    let camera = r.calibration.camera.for_size(fa.frame.width, fa.frame.height).ok();
-    let sc = scene::build(&fa.cloud, &fa.frame, m, false, camera.as_ref());
+    let calibration = a.calibration.as_ref().map(|c| &c.1);
+    let sc = scene::build(&fa.cloud, &fa.frame, m, false, calibration.map(|c| &c.camera));
     let model_png = match crate::render::offscreen::render(&sc, 640, 480) {
         Ok(rgba) => {
             let img = image::RgbaImage::from_raw(640, 480, rgba).ok_or_else(|| ReportError::Image("bad render buffer".into()))?;
@@ -79,16 +76,16 @@ pub fn build(fa: &FrameAnalysis, r: &ReportRequest<'_>) -> Result<(Vec<u8>, Stri
     };
     let date = pdf::today();
     let content = pdf::ReportContent {
-        label: r.label.to_string(),
-        operator: r.operator.to_string(),
+        label: meta.label.to_string(),
+        operator: meta.operator.to_string(),
         date: date.clone(),
         version: env!("CARGO_PKG_VERSION").to_string(),
-        calibration: calibration_summary(r.calibration),
-        keyframe: Some(r.keyframe),
-        keyframe_source: r.keyframe_source.to_string(),
-        depth_model: r.depth_model.to_string(),
+        calibration: calibration.map_or_else(|| "none".to_string(), calibration_summary),
+        keyframe: Some(keyframe),
+        keyframe_source: source.name().to_string(),
+        depth_model: measured.depth_model.clone(),
         result: fa.measurement.as_ref().map(|m| (m.psa, m.psd, m.myer_cotton.label().to_string())).map_err(|e| e.to_string()),
-        band: r.band.map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
+        band: measured.band.as_ref().map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
         profile: m.map(|m| m.area_profile.clone()).unwrap_or_default(),
         stenosis_depth: m.map(|m| m.stenosis.depth),
         reference_depth: m.map(|m| m.reference.depth),

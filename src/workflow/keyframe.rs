@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::io::{FrameSource, SourceError};
 use crate::pipeline::fov::{FovError, FovMask, FovSpec};
-use crate::pipeline::frame::BoxXywh;
+use crate::pipeline::frame::{BoxXywh, RgbFrame};
 use crate::pipeline::segment::{self, SegmentError, SegmentParams};
 use crate::pipeline::slic::{self, SlicParams};
 use crate::pipeline::track::{KeyframeSelector, TrackParams};
@@ -20,7 +20,7 @@ use crate::pipeline::track::{KeyframeSelector, TrackParams};
 /// Everything step 1 is configured by.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 #[serde(default)]
-pub struct Step1Params {
+pub struct KeyframeParams {
     pub segment: SegmentParams,
     pub track: TrackParams,
 }
@@ -37,7 +37,7 @@ pub enum Segmenter {
 
 /// How to run step 1.
 #[derive(Clone, Copy, Debug)]
-pub struct Step1Options {
+pub struct KeyframeOptions {
     /// The tracking-start frame (the paper's "pedal press"); 0 by default.
     pub start: usize,
     /// Stop decoding once the keyframe is known.
@@ -48,7 +48,7 @@ pub struct Step1Options {
     pub segmenter: Segmenter,
 }
 
-impl Default for Step1Options {
+impl Default for KeyframeOptions {
     fn default() -> Self {
         Self { start: 0, stop_at_keyframe: true, threads: 0, fov: FovSpec::Auto, segmenter: Segmenter::Intensity }
     }
@@ -94,7 +94,7 @@ pub struct FrameRecord {
 
 /// The outcome of step 1.
 #[derive(Clone, Debug)]
-pub struct Step1Result {
+pub struct KeyframeResult {
     pub fov: FovMask,
     pub keyframe: Option<usize>,
     /// Frames from the tracking start up to the keyframe (or the end).
@@ -103,7 +103,7 @@ pub struct Step1Result {
 }
 
 #[derive(Debug, thiserror::Error)]
-pub enum Step1Error {
+pub enum KeyframeError {
     #[error(transparent)]
     Source(#[from] SourceError),
     #[error("{path}: {source}")]
@@ -112,6 +112,8 @@ pub enum Step1Error {
     Segment { path: std::path::PathBuf, source: SegmentError },
     #[error("{path}: tracking start {start} is out of range (the video has {frames} frames, indexed from 0)")]
     StartOutOfRange { path: std::path::PathBuf, start: usize, frames: usize },
+    #[error("{path}: {reason}")]
+    Prompted { path: std::path::PathBuf, reason: String },
     #[error("cancelled")]
     Cancelled,
 }
@@ -121,9 +123,9 @@ pub enum Step1Error {
 ///
 /// # Errors
 /// Decoding or FOV errors, naming the file.
-pub fn field_of_view(source: &mut dyn FrameSource, spec: FovSpec, start: usize) -> Result<FovMask, Step1Error> {
+pub fn field_of_view(source: &mut dyn FrameSource, spec: FovSpec, start: usize) -> Result<FovMask, KeyframeError> {
     let info = source.info().clone();
-    let fov_err = |source| Step1Error::Fov { path: info.path.clone(), source };
+    let fov_err = |source| KeyframeError::Fov { path: info.path.clone(), source };
     if spec != FovSpec::Auto {
         return FovMask::from_spec(spec, info.width, info.height, &[]).map_err(fov_err);
     }
@@ -146,27 +148,27 @@ pub fn field_of_view(source: &mut dyn FrameSource, spec: FovSpec, start: usize) 
 
 /// One segmented frame: its boxes and darkest pixel.
 type Segmented = (Vec<BoxXywh>, Option<(i64, i64)>);
-type WorkerMsg = Result<(usize, Vec<BoxXywh>, Option<(i64, i64)>), Step1Error>;
+type WorkerMsg = Result<(usize, Vec<BoxXywh>, Option<(i64, i64)>), KeyframeError>;
 
 /// Runs step 1: segments every frame from `opts.start`, tracks, and finds the keyframe.
 ///
 /// # Arguments
 /// * `progress` - called with (frames done, frames to do) as frames are tracked.
-/// * `cancel` - set to stop early; the run then returns [`Step1Error::Cancelled`].
+/// * `cancel` - set to stop early; the run then returns [`KeyframeError::Cancelled`].
 ///
 /// # Errors
 /// Source, FOV or segmentation errors, each naming the file.
 pub fn run(
     source: &mut dyn FrameSource,
-    params: &Step1Params,
-    opts: &Step1Options,
+    params: &KeyframeParams,
+    opts: &KeyframeOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
-) -> Result<Step1Result, Step1Error> {
+) -> Result<KeyframeResult, KeyframeError> {
     let t0 = std::time::Instant::now();
     let info = source.info().clone();
     if opts.start >= info.frames {
-        return Err(Step1Error::StartOutOfRange { path: info.path.clone(), start: opts.start, frames: info.frames });
+        return Err(KeyframeError::StartOutOfRange { path: info.path.clone(), start: opts.start, frames: info.frames });
     }
     let fov = field_of_view(source, opts.fov, opts.start)?;
     // Chunks [a, b) covering start..frames.
@@ -185,7 +187,7 @@ pub fn run(
     let stop = AtomicBool::new(false);
     let mut selector = KeyframeSelector::new(params.track);
     let mut per_frame = Vec::new();
-    let mut outcome: Result<(), Step1Error> = Ok(());
+    let mut outcome: Result<(), KeyframeError> = Ok(());
 
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::sync_channel::<WorkerMsg>(256);
@@ -214,11 +216,11 @@ pub fn run(
                         if stop.load(Ordering::Relaxed) {
                             return;
                         }
-                        let msg = src.frame_into(f, &mut frame).map_err(Step1Error::from).and_then(|()| {
+                        let msg = src.frame_into(f, &mut frame).map_err(KeyframeError::from).and_then(|()| {
                             segment::gray_into(&frame, &mut gray);
                             detect(&frame, &gray, fov, seg, segmenter)
                                 .map(|(d, k)| (f, d, k))
-                                .map_err(|source| Step1Error::Segment { path: path.clone(), source })
+                                .map_err(|source| KeyframeError::Segment { path: path.clone(), source })
                         });
                         let failed = msg.is_err();
                         if tx.send(msg).is_err() || failed {
@@ -236,7 +238,7 @@ pub fn run(
         let mut next = opts.start;
         while outcome.is_ok() && next < info.frames {
             if cancel.load(Ordering::Relaxed) {
-                outcome = Err(Step1Error::Cancelled);
+                outcome = Err(KeyframeError::Cancelled);
                 break;
             }
             let Ok(msg) = rx.recv() else { break };
@@ -284,10 +286,48 @@ pub fn run(
         let frame = opts.start + per_frame.len();
         return Err(SourceError::Decode { path: info.path, frame, reason: "decoding stopped".into() }.into());
     }
-    Ok(Step1Result {
+    Ok(KeyframeResult {
         fov,
         keyframe: selector.keyframe(),
         per_frame,
         elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
     })
+}
+
+/// A prompted segmenter's boxes for a frame, given the darkest pixel (x, y).
+pub type PromptedBoxes<'a> = dyn FnMut(&RgbFrame, (i64, i64)) -> Result<Vec<BoxXywh>, String> + 'a;
+
+/// The keyframe with a prompted segmenter (a baseline such as SAM, paper §4.2)
+/// in place of the threshold: sequential from `start`, the segmenter runs on
+/// every `stride`-th frame prompted with the darkest pixel, and frames between
+/// repeat its boxes; tracking is the paper's.
+///
+/// # Errors
+/// Decoding, segmentation or segmenter errors, naming the file.
+pub fn run_prompted(
+    source: &mut dyn FrameSource,
+    fov: &FovMask,
+    params: &KeyframeParams,
+    start: usize,
+    stride: usize,
+    boxes: &mut PromptedBoxes<'_>,
+) -> Result<Option<usize>, KeyframeError> {
+    let path = source.info().path.clone();
+    let mut selector = KeyframeSelector::new(params.track);
+    let mut last = Vec::new();
+    let stride = stride.max(1);
+    for f in start..source.info().frames {
+        if (f - start).is_multiple_of(stride) {
+            let frame = source.frame(f)?;
+            let s = segment::lumen(&frame, fov, &params.segment).map_err(|e| KeyframeError::Segment { path: path.clone(), source: e })?;
+            last = match s.darkest {
+                Some(d) => boxes(&frame, d).map_err(|reason| KeyframeError::Prompted { path: path.clone(), reason })?,
+                None => Vec::new(),
+            };
+        }
+        if selector.push(f, &last).is_keyframe {
+            return Ok(Some(f));
+        }
+    }
+    Ok(None)
 }

@@ -1,7 +1,7 @@
-//! Step 2 at a keyframe: depth, 3D model, sections, PSA/PSD and grade, plus the
-//! repeatability band over neighbouring frames.
+//! Measuring at a frame (paper step 2): depth, 3D model, sections, PSA/PSD and
+//! grade, plus the repeatability band over neighbouring frames.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -12,22 +12,24 @@ use crate::pipeline::cloud::Cloud;
 use crate::pipeline::depth::{DepthError, DepthEstimator, DepthMap};
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::frame::RgbFrame;
-use crate::pipeline::segment::{self, SegmentError, SegmentParams};
+use crate::pipeline::segment::{self, SegmentError, SegmentParams, Segmentation};
 use crate::pipeline::stenosis::{self, DarkRegion, MeasureError, MeasureParams, Measurement};
 
 #[derive(Debug, thiserror::Error)]
-pub enum Step2Error {
+pub enum FrameError {
     #[error(transparent)]
     Source(#[from] SourceError),
     #[error("{path}: {source}")]
     Segment { path: std::path::PathBuf, source: SegmentError },
     #[error("{path}: frame {frame}: {source}")]
     Depth { path: std::path::PathBuf, frame: usize, source: DepthError },
+    #[error("cancelled")]
+    Cancelled,
 }
 
 /// Stage timings of one measurement, milliseconds.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct Step2Timings {
+pub struct MeasureTimings {
     pub decode: f64,
     pub segment: f64,
     pub depth: f64,
@@ -35,21 +37,34 @@ pub struct Step2Timings {
     pub measure: f64,
 }
 
-impl Step2Timings {
+impl MeasureTimings {
     pub fn total(&self) -> f64 {
         self.decode + self.segment + self.depth + self.cloud + self.measure
     }
+}
+
+/// What measuring a frame needs besides the frame and the depth estimator.
+#[derive(Clone, Copy, Debug)]
+pub struct MeasureContext<'a> {
+    /// Intrinsics at the video's size.
+    pub camera: &'a Camera,
+    pub fov: &'a FovMask,
+    /// Step-1 thresholds: the dark region is segmented as step 1 segments it.
+    pub segment: &'a SegmentParams,
+    pub measure: &'a MeasureParams,
 }
 
 /// Everything measured at one frame.
 #[derive(Clone, Debug)]
 pub struct FrameAnalysis {
     pub frame: RgbFrame,
+    /// The frame's step-1 segmentation (lumen, detections, darkest pixel).
+    pub segmentation: Segmentation,
     pub depth: DepthMap,
     pub cloud: Cloud,
     /// The measurement, or why this frame is not measurable.
     pub measurement: Result<Measurement, MeasureError>,
-    pub timings: Step2Timings,
+    pub timings: MeasureTimings,
 }
 
 /// The darkest pixel's component serves as the lumen when it covers at least this share of the FOV.
@@ -64,26 +79,23 @@ fn ms(t: Instant) -> f64 {
 /// # Errors
 /// Decoding, segmentation or depth-model errors; an unmeasurable frame is not an
 /// error but a [`MeasureError`] in the result.
-#[allow(clippy::too_many_arguments)]
-pub fn analyze_frame(
+pub fn measure_frame(
     source: &mut dyn FrameSource,
     index: usize,
-    camera: &Camera,
-    fov: &FovMask,
-    seg: &SegmentParams,
+    ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
-    mp: &MeasureParams,
-) -> Result<FrameAnalysis, Step2Error> {
+) -> Result<FrameAnalysis, FrameError> {
+    let MeasureContext { camera, fov, segment: seg, measure: mp } = *ctx;
     let path = source.info().path.clone();
-    let mut t = Step2Timings::default();
+    let mut t = MeasureTimings::default();
     let t0 = Instant::now();
     let frame = source.frame(index)?;
     t.decode = ms(t0);
     let t0 = Instant::now();
-    let s = segment::lumen(&frame, fov, seg).map_err(|e| Step2Error::Segment { path: path.clone(), source: e })?;
+    let s = segment::lumen(&frame, fov, seg).map_err(|e| FrameError::Segment { path: path.clone(), source: e })?;
     t.segment = ms(t0);
     let t0 = Instant::now();
-    let d = depth.estimate(&frame, camera, fov).map_err(|e| Step2Error::Depth { path: path.clone(), frame: index, source: e })?;
+    let d = depth.estimate(&frame, camera, fov).map_err(|e| FrameError::Depth { path: path.clone(), frame: index, source: e })?;
     t.depth = ms(t0);
     let t0 = Instant::now();
     let cloud = Cloud::from_depth(&d, camera);
@@ -94,9 +106,9 @@ pub fn analyze_frame(
     let min_px = (fov.area_px() as f64 * MIN_DARK_FRACTION) as u64;
     let darkest_px: u64 = s.darkest_runs.iter().map(|r| u64::from(r.x1 - r.x0)).sum();
     let runs = if !s.lumen_runs.is_empty() {
-        Some(s.lumen_runs)
+        Some(s.lumen_runs.clone())
     } else if darkest_px >= min_px.max(1) {
-        Some(s.darkest_runs)
+        Some(s.darkest_runs.clone())
     } else {
         None
     };
@@ -105,7 +117,7 @@ pub fn analyze_frame(
         None => Err(MeasureError::NoDarkRegion),
     };
     t.measure = ms(t0);
-    Ok(FrameAnalysis { frame, depth: d, cloud, measurement, timings: t })
+    Ok(FrameAnalysis { frame, segmentation: s, depth: d, cloud, measurement, timings: t })
 }
 
 /// PSA and PSD over the frames around the keyframe: [min, median, max].
@@ -128,22 +140,19 @@ fn min_med_max(v: &mut [f64]) -> [f64; 3] {
 /// Measures frames keyframe − half … keyframe + half (clipped to the video),
 /// spread over the available cores when the source reopens and the estimator
 /// forks (each thread then has its own decoder and estimator); progress is
-/// reported from the calling thread.
+/// reported from the calling thread, and `cancel` stops every thread between frames.
 ///
 /// # Errors
-/// As [`analyze_frame`].
-#[allow(clippy::too_many_arguments)]
+/// As [`measure_frame`]; [`FrameError::Cancelled`] when cancelled.
 pub fn band(
     source: &mut dyn FrameSource,
     keyframe: usize,
     half: usize,
-    camera: &Camera,
-    fov: &FovMask,
-    seg: &SegmentParams,
+    ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
-    mp: &MeasureParams,
     progress: &dyn Fn(usize, usize),
-) -> Result<Option<Band>, Step2Error> {
+    cancel: &AtomicBool,
+) -> Result<Option<Band>, FrameError> {
     let n = source.info().frames;
     let (a, b) = (keyframe.saturating_sub(half), (keyframe + half).min(n.saturating_sub(1)));
     let total = (b + 1).saturating_sub(a);
@@ -159,10 +168,13 @@ pub fn band(
     let stride = helpers.len() + 1;
     let done = AtomicUsize::new(0);
     // Frame k·stride + t goes to thread t; each returns its (psa, psd) pairs.
-    let run = |t: usize, src: &mut dyn FrameSource, est: &mut dyn DepthEstimator, report: &dyn Fn()| -> Result<Vec<(f64, f64)>, Step2Error> {
+    let run = |t: usize, src: &mut dyn FrameSource, est: &mut dyn DepthEstimator, report: &dyn Fn()| -> Result<Vec<(f64, f64)>, FrameError> {
         let mut out = Vec::new();
         for f in (a..=b).skip(t).step_by(stride) {
-            let r = analyze_frame(src, f, camera, fov, seg, est, mp)?;
+            if cancel.load(Ordering::Relaxed) {
+                return Err(FrameError::Cancelled);
+            }
+            let r = measure_frame(src, f, ctx, est)?;
             if let Ok(m) = r.measurement {
                 out.push((m.psa, m.psd));
             }
@@ -171,7 +183,7 @@ pub fn band(
         }
         Ok(out)
     };
-    let results: Vec<Result<Vec<(f64, f64)>, Step2Error>> = std::thread::scope(|s| {
+    let results: Vec<Result<Vec<(f64, f64)>, FrameError>> = std::thread::scope(|s| {
         let handles: Vec<_> = helpers
             .iter_mut()
             .enumerate()

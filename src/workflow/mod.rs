@@ -1,5 +1,10 @@
 //! Runs pipeline stages over frame sources: threads, progress and cancellation
-//! live here so that the stages stay pure.
+//! live here so that the stages stay pure. [`analyze()`] is the one entry point
+//! every consumer calls.
 
-pub mod step1;
-pub mod step2;
+pub mod analysis_json;
+pub mod analyze;
+pub mod keyframe;
+pub mod measure;
+
+pub use analyze::{AnalysisError, ProcedureAnalysis, Request, analyze};

@@ -1,0 +1,258 @@
+//! The whole state of the review app, egui-free: what eframe persists (the
+//! settings, the overlay toggles, the recent files, the report fields) and,
+//! skipped by serde, the open procedure with its review, its frame server and
+//! its background jobs. The window only draws this and calls its methods, so
+//! tests drive the app through it without a window.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use super::frames::{FrameRequest, FrameServer, OverlaySpec, Shown};
+use super::jobs::{self, Job, JobError, JobOptions, Opened, Saver};
+use super::sidecar::SidecarError;
+use super::state::{Analysed, OverlayToggles, Review};
+use crate::render::offscreen::View;
+use crate::workflow::keyframe::KeyframeParams;
+
+/// The open procedure: its review, frames and jobs.
+pub struct OpenProcedure {
+    pub review: Review,
+    pub frames: FrameServer,
+    /// The running analysis.
+    pub job: Option<Job<Analysed>>,
+    /// A running export (report or annotations): it answers with the file written.
+    pub export: Option<Job<PathBuf>>,
+    /// A calibration being checked before it is kept for this video.
+    pub calibration_check: Option<Job<PathBuf>>,
+    /// Writes the annotation sidecar off the UI thread.
+    pub saver: Saver,
+}
+
+/// Everything the app knows.
+#[derive(Serialize, Deserialize)]
+#[serde(default)]
+pub struct AppState {
+    pub overlay: OverlayToggles,
+    pub recent: Vec<PathBuf>,
+    pub depth_model: Option<PathBuf>,
+    pub color_by_depth: bool,
+    pub params: KeyframeParams,
+    /// The calibration chosen for each video (also kept in the video's sidecar).
+    pub calibrations: BTreeMap<PathBuf, PathBuf>,
+    /// Report fields, as the clinician types them.
+    pub label: String,
+    pub operator: String,
+    #[serde(skip)]
+    pub open: Option<OpenProcedure>,
+    /// A procedure being opened.
+    #[serde(skip)]
+    pub opening: Option<Job<Opened>>,
+    /// The last error opening a file.
+    #[serde(skip)]
+    pub error: Option<String>,
+    /// The last export written, to confirm it.
+    #[serde(skip)]
+    pub notice: Option<String>,
+    #[serde(skip)]
+    pub playing: bool,
+    /// Which section a click on the area profile sets.
+    #[serde(skip)]
+    pub pick_reference: bool,
+    /// The 3D view's orbit, zoom and pan.
+    #[serde(skip)]
+    pub view: View,
+}
+
+impl Default for AppState {
+    fn default() -> Self {
+        Self {
+            overlay: OverlayToggles::default(),
+            recent: Vec::new(),
+            depth_model: None,
+            color_by_depth: false,
+            params: KeyframeParams::default(),
+            calibrations: BTreeMap::new(),
+            label: "unlabelled".into(),
+            operator: "unlabelled".into(),
+            open: None,
+            opening: None,
+            error: None,
+            notice: None,
+            playing: false,
+            pick_reference: false,
+            view: View::default(),
+        }
+    }
+}
+
+impl AppState {
+    pub fn job_options(&self) -> JobOptions {
+        JobOptions { params: self.params, depth_model: self.depth_model.clone() }
+    }
+
+    /// Starts opening a procedure (the embedded demo when `None`); once open it
+    /// is analysed. On failure the previous one stays open and the error is shown.
+    pub fn open_file(&mut self, path: Option<&Path>) {
+        self.opening = Some(jobs::open(path.map(Path::to_path_buf)));
+    }
+
+    fn opened(&mut self, opened: Opened) {
+        let Opened { path, source, mut review } = opened;
+        review.overlay = self.overlay;
+        review.deferred_save = true;
+        if review.annotations.calibration.is_none()
+            && let Some(c) = self.calibrations.get(&path)
+        {
+            review.annotations.calibration = Some(c.clone());
+        }
+        let job = Some(jobs::analyse(path.clone(), review.annotations.clone(), self.job_options()));
+        // Dropping the previous procedure cancels its jobs and finishes its writes.
+        self.open = Some(OpenProcedure { review, frames: FrameServer::start(source), job, export: None, calibration_check: None, saver: Saver::start() });
+        self.error = None;
+        self.recent.retain(|p| p != &path);
+        self.recent.insert(0, path);
+        self.recent.truncate(8);
+    }
+
+    /// Analyses the open procedure again (annotations or settings changed).
+    pub fn reanalyse(&mut self) {
+        let options = self.job_options();
+        if let Some(o) = self.open.as_mut()
+            && let Some(v) = o.review.video.clone()
+        {
+            o.job = Some(jobs::analyse(v, o.review.annotations.clone(), options));
+        }
+    }
+
+    /// Applies an annotation edit: queues the sidecar write and analyses again,
+    /// or shows its error.
+    pub fn edited(&mut self, r: Result<(), SidecarError>) {
+        match r {
+            Ok(()) => {
+                if let Some(o) = self.open.as_mut()
+                    && let Some((video, a)) = o.review.take_unsaved()
+                {
+                    o.saver.save(video, a);
+                }
+                self.reanalyse();
+            }
+            Err(e) => self.show_review_error(e.to_string()),
+        }
+    }
+
+    fn show_review_error(&mut self, e: String) {
+        if let Some(o) = self.open.as_mut() {
+            o.review.error = Some(e);
+        }
+    }
+
+    /// Collects finished jobs; true while work is still running.
+    pub fn poll(&mut self) -> bool {
+        if let Some(r) = self.opening.as_mut().and_then(Job::take) {
+            self.opening = None;
+            match r {
+                Ok(opened) => self.opened(opened),
+                Err(e) => self.error = Some(e.to_string()),
+            }
+        }
+        let Some(o) = self.open.as_mut() else { return self.busy() };
+        if let Some(e) = o.saver.error() {
+            o.review.error = Some(e.to_string());
+        }
+        if let Some(r) = o.job.as_mut().and_then(Job::take) {
+            o.job = None;
+            match r {
+                Ok(a) => o.review.set_analysis(a),
+                Err(e) => o.review.error = Some(e.to_string()),
+            }
+        }
+        if let Some(r) = o.export.as_mut().and_then(Job::take) {
+            o.export = None;
+            match r {
+                Ok(p) => self.notice = Some(format!("written: {}", p.display())),
+                Err(e) => o.review.error = Some(e.to_string()),
+            }
+        }
+        if let Some(r) = o.calibration_check.as_mut().and_then(Job::take) {
+            o.calibration_check = None;
+            match r {
+                Ok(p) => {
+                    if let Some(v) = o.review.video.clone() {
+                        self.calibrations.insert(v, p.clone());
+                    }
+                    let saved = o.review.set_calibration(Some(p));
+                    self.edited(saved);
+                }
+                Err(e) => o.review.error = Some(e.to_string()),
+            }
+        }
+        self.busy()
+    }
+
+    /// True while an analysis, an export or a frame is on its way.
+    pub fn busy(&self) -> bool {
+        self.opening.is_some()
+            || self.open.as_ref().is_some_and(|o| o.job.is_some() || o.export.is_some() || o.calibration_check.is_some() || o.frames.busy() || o.saver.busy())
+    }
+
+    /// Asks the frame server for the frame at the playhead, with the overlay
+    /// of the latest analysis (its FOV and thresholds); returns a drawn frame
+    /// when one arrived.
+    pub fn frame(&mut self) -> Option<Shown> {
+        let o = self.open.as_mut()?;
+        let r = &o.review;
+        let overlay = r.analysis.as_ref().map(|a| OverlaySpec {
+            fov: std::sync::Arc::new(a.fov.clone()),
+            segment: a.params.segment,
+            toggles: r.overlay,
+            generation: r.generation,
+        });
+        let track = r.analysis.as_ref().and_then(|a| a.per_frame.iter().find(|f| f.frame == r.current)).and_then(|f| f.track);
+        o.frames.request(FrameRequest { index: r.current, track, overlay });
+        o.frames.poll()
+    }
+
+    /// Starts writing the PDF report of the current analysis to `path`.
+    pub fn export_report(&mut self, path: PathBuf) {
+        let (label, operator) = (self.label.clone(), self.operator.clone());
+        let Some(o) = self.open.as_mut() else { return };
+        match o.review.analysis.clone() {
+            Some(a) => o.export = Some(jobs::export_report(a, label, operator, path)),
+            None => o.review.error = Some("no analysis yet".into()),
+        }
+    }
+
+    /// Writes the PDF report now (tests and headless use).
+    ///
+    /// # Errors
+    /// [`JobError`] saying why no report could be written.
+    pub fn export_report_to(&self, path: &Path) -> Result<(), JobError> {
+        let a = self.open.as_ref().and_then(|o| o.review.analysis.as_ref()).ok_or(JobError::Export("no analysis yet".into()))?;
+        jobs::write_report(a, &crate::report::ReportMeta { label: &self.label, operator: &self.operator }, path)
+    }
+
+    /// Starts writing the annotations as a dataset `gt.json` to `path`.
+    pub fn export_gt(&mut self, path: PathBuf) {
+        if let Some(o) = self.open.as_mut() {
+            o.export = Some(jobs::export_json(o.review.export_gt(None), path));
+        }
+    }
+
+    /// Starts checking `path` as this video's calibration; it is kept and the
+    /// procedure analysed again when it loads.
+    pub fn choose_calibration(&mut self, path: PathBuf) {
+        if let Some(o) = self.open.as_mut() {
+            o.calibration_check = Some(jobs::check_calibration(path));
+        }
+    }
+
+    /// Moves the playhead one frame while playing; false at the end.
+    pub fn advance(&mut self) -> bool {
+        let Some(o) = self.open.as_mut() else { return false };
+        let before = o.review.current;
+        o.review.step(1);
+        o.review.current != before
+    }
+}

@@ -1,0 +1,55 @@
+//! Keyframe work: jump to the auto keyframe, override it, set the tracking
+//! start, annotate the optimal interval, undo, and export the annotations.
+
+use eframe::egui;
+
+use super::super::app_state::AppState;
+
+pub fn keyframe_ui(ui: &mut egui::Ui, state: &mut AppState) {
+    let Some(o) = state.open.as_mut() else { return };
+    ui.heading("Keyframe");
+    if let Some(auto) = o.review.analysis.as_ref().and_then(|a| a.auto_keyframe)
+        && ui.button(format!("Jump to auto keyframe ({auto})")).clicked()
+    {
+        o.review.seek(auto);
+    }
+    let r = &mut o.review;
+    let mut edit = None;
+    if ui.button("Set keyframe here").clicked() {
+        edit = Some(r.override_keyframe_here());
+    }
+    if ui.button("Use auto keyframe").clicked() {
+        edit = Some(r.clear_keyframe_override());
+    }
+    if ui.button("Set tracking start here").clicked() {
+        edit = Some(r.set_tracking_start_here());
+    }
+    ui.horizontal(|ui| {
+        if ui.button("Interval start here").clicked() {
+            edit = Some(r.interval_start_here());
+        }
+        if ui.button("Interval end here").clicked() {
+            edit = Some(r.interval_end_here());
+        }
+    });
+    if ui.button("Undo").clicked() {
+        edit = match r.undo() {
+            Ok(true) => Some(Ok(())),
+            Ok(false) => None,
+            Err(e) => Some(Err(e)),
+        };
+    }
+    let a = &r.annotations;
+    ui.label(format!(
+        "Tracking start: {}   Interval: {}",
+        a.tracking_start.map_or("0".into(), |v| v.to_string()),
+        a.optimal_interval.map_or("—".into(), |[x, y]| format!("{x}–{y}"))
+    ));
+    let export = ui.button("Export annotations as gt.json…").clicked();
+    if let Some(result) = edit {
+        state.edited(result);
+    }
+    if export && let Some(p) = rfd::FileDialog::new().set_file_name("gt.json").save_file() {
+        state.export_gt(p);
+    }
+}

@@ -1,0 +1,40 @@
+//! The menu bar: File → Open, recent files, the research-use notice and the open file's name.
+
+use eframe::egui;
+
+use super::super::ui::ReviewApp;
+use crate::report::pdf;
+
+pub fn menu_ui(ui: &mut egui::Ui, app: &mut ReviewApp) {
+    let mut open = None;
+    ui.horizontal(|ui| {
+        ui.menu_button("File", |ui| {
+            if ui.button("Open…").clicked() {
+                open = rfd::FileDialog::new().pick_file();
+                ui.close();
+            }
+            if ui.button("Open folder of frames…").clicked() {
+                open = rfd::FileDialog::new().pick_folder();
+                ui.close();
+            }
+            ui.separator();
+            for p in &app.state.recent {
+                if ui.button(p.display().to_string()).clicked() {
+                    open = Some(p.clone());
+                    ui.close();
+                }
+            }
+        });
+        ui.separator();
+        ui.colored_label(egui::Color32::from_rgb(220, 60, 60), pdf::NOTICE);
+        if let Some(name) = app.review().and_then(|r| r.video.as_ref()).and_then(|v| v.file_name()) {
+            ui.label(name.to_string_lossy());
+        }
+    });
+    if let Some(e) = app.error() {
+        ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Could not open: {e}"));
+    }
+    if let Some(p) = open {
+        app.open_file(&p);
+    }
+}

@@ -1,0 +1,67 @@
+//! The right-hand side: the results, then the keyframe work, the report and the settings.
+
+use eframe::egui;
+
+use super::super::app_state::AppState;
+use super::super::state::KeyframeSource;
+use crate::report::pdf;
+
+const RED: egui::Color32 = egui::Color32::from_rgb(230, 80, 80);
+
+/// The whole side panel.
+pub fn side_ui(ui: &mut egui::Ui, state: &mut AppState) {
+    if state.open.is_none() {
+        ui.label("Open a procedure (File → Open, or drop a file here).");
+        return;
+    }
+    results_ui(ui, state);
+    ui.separator();
+    super::keyframe::keyframe_ui(ui, state);
+    ui.separator();
+    super::report::report_ui(ui, state);
+    ui.separator();
+    super::report::settings_ui(ui, state);
+    ui.label(egui::RichText::new(pdf::CAVEAT).small());
+}
+
+/// PSA, PSD, grade, band, the depth model and the keyframe measured.
+fn results_ui(ui: &mut egui::Ui, state: &AppState) {
+    let Some(o) = state.open.as_ref() else { return };
+    ui.heading("Results");
+    for job in [o.job.as_ref().map(|j| j.progress()), o.export.as_ref().map(|j| j.progress())].into_iter().flatten() {
+        let (what, d, t) = job;
+        let share = if t > 0 { d as f32 / t as f32 } else { 0.0 };
+        ui.add(egui::ProgressBar::new(share).text(format!("{what} {d}/{t}")));
+    }
+    if let Some(e) = &o.review.error {
+        ui.colored_label(RED, e);
+    }
+    if let Some(a) = &o.review.analysis {
+        match a.measurement() {
+            Ok(m) => {
+                ui.label(egui::RichText::new(format!("PSA {:.1} %", m.psa)).size(22.0));
+                ui.label(egui::RichText::new(format!("PSD {:.1} %", m.psd)).size(18.0));
+                ui.label(format!("Myer-Cotton grade {}", m.myer_cotton.label()));
+                if let Some(b) = a.measured.as_ref().and_then(|m| m.band.as_ref()) {
+                    ui.label(format!("Repeatability (frames {}–{}): PSA {:.1}–{:.1} %, median {:.1}", b.frames[0], b.frames[1], b.psa[0], b.psa[2], b.psa[1]));
+                    ui.label(format!("PSD {:.1}–{:.1} %, median {:.1}", b.psd[0], b.psd[2], b.psd[1]));
+                }
+            }
+            Err(e) => {
+                ui.colored_label(RED, format!("Not measurable: {e}"));
+            }
+        }
+        if let Some(m) = &a.measured {
+            ui.label(format!("Depth model: {}", m.depth_model));
+        }
+        ui.label("Areas are in relative units (depth up to scale).");
+    }
+    match o.review.keyframe() {
+        Some((k, KeyframeSource::Auto)) => ui.label(format!("Keyframe {k} (auto)")),
+        Some((k, KeyframeSource::Manual)) => ui.label(format!("Keyframe {k} (manual)")),
+        None => ui.label("No keyframe yet"),
+    };
+    if let Some(n) = &state.notice {
+        ui.label(n);
+    }
+}

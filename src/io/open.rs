@@ -1,0 +1,81 @@
+//! The opener: picks the frame source for a path (a folder of frames, an H.264
+//! MP4 through openh264, or the ffmpeg command line) and the decoder for a pass.
+//! It sits above the sources, so no source imports it.
+
+use std::path::Path;
+
+use super::ffmpeg::{self, FfmpegSource};
+use super::folder::FolderSource;
+use super::mp4::{self, Mp4Source};
+use super::source::{FrameSource, SourceError};
+
+/// Which decoder reads a video file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Decoder {
+    /// For a pass over the whole video: the ffmpeg CLI when it is installed
+    /// (the decoder and colour conversion OpenCV uses, so step 1 matches an
+    /// OpenCV implementation pixel for pixel), openh264 otherwise.
+    #[default]
+    Auto,
+    /// openh264 for H.264 MP4 (fast exact seeks), ffmpeg for other formats.
+    Openh264,
+    /// The ffmpeg CLI for every video file.
+    Ffmpeg,
+}
+
+/// Opens a procedure for a sequential pass, with the decoder chosen as `choice` says.
+/// Frame folders are read directly whatever the choice.
+///
+/// # Errors
+/// As [`open`]; [`SourceError::FfmpegMissing`] when ffmpeg is asked for and missing.
+pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, SourceError> {
+    let is_file = std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.len() > 0);
+    let use_ffmpeg = match choice {
+        Decoder::Openh264 => false,
+        Decoder::Ffmpeg => true,
+        Decoder::Auto => ffmpeg::available(),
+    };
+    if is_file && use_ffmpeg {
+        // Reject renamed non-MP4 files with the same message either way.
+        if mp4::looks_like_mp4(path)? {
+            // Our own MP4 checks first (truncation, damage), and the index gives
+            // the keyframes, so chunks decode in parallel.
+            let chunks = match Mp4Source::open(path) {
+                Ok(m) => m.chunk_starts(),
+                Err(SourceError::NoVideoTrack { .. }) => vec![0],
+                Err(e) => return Err(e),
+            };
+            return Ok(Box::new(FfmpegSource::open(path)?.with_chunks(chunks)));
+        }
+        return Ok(Box::new(FfmpegSource::open(path)?));
+    }
+    open(path)
+}
+
+/// Opens a procedure: a folder of frames, an H.264 MP4 through openh264, or
+/// anything else through the ffmpeg command line.
+///
+/// # Errors
+/// A [`SourceError`] naming the path and the problem.
+pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
+    let meta = std::fs::metadata(path).map_err(|e| match e.kind() {
+        std::io::ErrorKind::NotFound => SourceError::NotFound { path: path.to_path_buf() },
+        _ => SourceError::Io { path: path.to_path_buf(), source: e },
+    })?;
+    if meta.is_dir() {
+        return Ok(Box::new(FolderSource::open(path)?));
+    }
+    if meta.len() == 0 {
+        return Err(SourceError::Empty { path: path.to_path_buf() });
+    }
+    if mp4::looks_like_mp4(path)? {
+        match Mp4Source::open(path) {
+            Ok(s) => return Ok(Box::new(s)),
+            // An MP4 whose video is not H.264 (HEVC, MPEG-4 part 2, …) goes to ffmpeg.
+            Err(SourceError::NoVideoTrack { .. }) if ffmpeg::available() => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(Box::new(FfmpegSource::open(path)?))
+}

@@ -1,0 +1,181 @@
+//! The JSON of a [`ProcedureAnalysis`]: the documented fields of the `keyframe`
+//! and `analyze` commands (README), with the heavy arrays left out.
+
+use std::path::Path;
+
+use serde::{Serialize, Serializer};
+
+use super::analyze::{KeyframeSource, Measured, ProcedureAnalysis};
+use super::measure::{Band, MeasureTimings};
+use crate::pipeline::fov::FovReport;
+use crate::pipeline::section::Plane;
+use crate::pipeline::stenosis::{ChosenSection, MeasureParams, Reading};
+
+#[derive(Serialize)]
+struct Params {
+    threshold: u8,
+    min_area_fraction: f64,
+    iou_threshold: f64,
+    max_lost: u32,
+}
+
+#[derive(Serialize)]
+struct Wire<'a> {
+    version: &'static str,
+    params: Params,
+    input: &'a Path,
+    frames: usize,
+    fps: f64,
+    width: usize,
+    height: usize,
+    decoder: &'static str,
+    calibration: Option<&'a Path>,
+    tracking_start: usize,
+    fov: FovReport,
+    keyframe: Option<usize>,
+    #[serde(flatten)]
+    measured: Option<MeasuredWire<'a>>,
+}
+
+#[derive(Serialize)]
+struct Timings {
+    step1: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    step2: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    step2_stages: Option<MeasureTimings>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    band: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct MeasuredWire<'a> {
+    auto_keyframe: Option<usize>,
+    keyframe_source: &'static str,
+    depth_model: &'a str,
+    units: &'static str,
+    reading: Reading,
+    timings_ms: Timings,
+    measurable: bool,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    reason: Option<String>,
+    #[serde(flatten)]
+    result: Option<ResultWire<'a>>,
+}
+
+#[derive(Serialize)]
+struct Sections<'a> {
+    stenosis: &'a ChosenSection,
+    reference: &'a ChosenSection,
+    complete_coverage: f64,
+    incomplete: String,
+    diameter_fit: &'static str,
+}
+
+#[derive(Serialize)]
+struct BandWire {
+    psa: [f64; 3],
+    psd: [f64; 3],
+    frames: [usize; 2],
+    measured: usize,
+}
+
+#[derive(Serialize)]
+struct ResultWire<'a> {
+    psa: f64,
+    psd: f64,
+    band: Option<BandWire>,
+    myer_cotton: &'static str,
+    stenosis_area: f64,
+    reference_area: f64,
+    stenosis_depth: f64,
+    reference_depth: f64,
+    sections: Sections<'a>,
+    stenosis_plane: &'a Plane,
+    area_profile: Vec<(f64, Option<f64>, f64)>,
+}
+
+fn band_wire(b: &Band) -> BandWire {
+    BandWire { psa: b.psa, psd: b.psd, frames: b.frames, measured: b.measured }
+}
+
+fn incomplete_rule(mp: &MeasureParams) -> String {
+    format!(
+        "sections with coverage in [{}, {}) are completed with an ellipse fitted to the visible arc (direct least squares); below {} they are excluded",
+        mp.min_coverage, mp.complete_coverage, mp.min_coverage
+    )
+}
+
+fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<'a> {
+    let t = &a.timings;
+    let timings_ms = Timings {
+        step1: t.keyframe,
+        step2: t.measure.map(|s| s.total()),
+        step2_stages: t.measure,
+        band: t.measure.and(t.band),
+    };
+    let source = m.keyframe.map_or(KeyframeSource::Auto, |k| k.1);
+    let (measurable, reason, result) = match a.measurement() {
+        Ok(r) => {
+            let result = ResultWire {
+                psa: r.psa,
+                psd: r.psd,
+                band: m.band.as_ref().map(band_wire),
+                myer_cotton: r.myer_cotton.label(),
+                stenosis_area: r.stenosis.area,
+                reference_area: r.reference.area,
+                stenosis_depth: r.stenosis.depth,
+                reference_depth: r.reference.depth,
+                sections: Sections {
+                    stenosis: &r.stenosis,
+                    reference: &r.reference,
+                    complete_coverage: m.params.complete_coverage,
+                    incomplete: incomplete_rule(&m.params),
+                    diameter_fit: "geometric least-squares circle (Kåsa fit refined by Gauss-Newton) through the section's sector polygon",
+                },
+                stenosis_plane: &r.stenosis_plane,
+                area_profile: r.area_profile.iter().map(|e| (e.depth, e.area, e.coverage)).collect(),
+            };
+            (true, None, Some(result))
+        }
+        Err(reason) => (false, Some(reason), None),
+    };
+    MeasuredWire {
+        auto_keyframe: a.auto_keyframe,
+        keyframe_source: source.name(),
+        depth_model: &m.depth_model,
+        units: "relative",
+        reading: m.params.reading,
+        timings_ms,
+        measurable,
+        reason,
+        result,
+    }
+}
+
+impl Serialize for ProcedureAnalysis {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let p = &self.params;
+        Wire {
+            version: env!("CARGO_PKG_VERSION"),
+            params: Params {
+                threshold: p.segment.threshold,
+                min_area_fraction: p.segment.min_area_fraction,
+                iou_threshold: p.track.iou_threshold,
+                max_lost: p.track.max_lost,
+            },
+            input: &self.source.path,
+            frames: self.source.frames,
+            fps: self.source.fps,
+            width: self.source.width,
+            height: self.source.height,
+            decoder: self.source.backend,
+            calibration: self.calibration.as_ref().map(|c| c.0.as_path()),
+            tracking_start: self.tracking_start,
+            fov: self.fov.report(),
+            keyframe: self.keyframe(),
+            measured: self.measured.as_ref().map(|m| measured_wire(self, m)),
+        }
+        .serialize(s)
+    }
+}

@@ -1,0 +1,362 @@
+//! The one analysis service: every consumer (the CLI's `keyframe`, `analyze`
+//! and `report`, the review app, the dataset benchmark) describes what to
+//! measure in a [`Request`] and gets a [`ProcedureAnalysis`] back, which holds
+//! everything they draw, print or score. No consumer runs a stage itself.
+//!
+//! The order is the paper's: the keyframe pass over the procedure (step 1,
+//! §3.2), then the measurement at the keyframe (step 2, §3.3) and the
+//! repeatability band around it.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::keyframe::{self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter};
+use super::measure::{self, Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
+use crate::io::calib::{self, CalibError, Calibration};
+use crate::io::onnx_depth::{OnnxDepth, OnnxError};
+use crate::io::{self as fio, Decoder, FrameSource, SourceError, SourceInfo};
+use crate::pipeline::camera::CameraError;
+use crate::pipeline::depth::{DepthEstimator, Photometric};
+use crate::pipeline::fov::{FovMask, FovSpec};
+use crate::pipeline::stenosis::{self, MeasureParams, Measurement, Reading, SectionOverride};
+
+/// The depth estimator to use.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthChoice {
+    /// The training-free inversion of the light model (the default).
+    #[default]
+    Photometric,
+    /// An ONNX model file (see `io::onnx_depth` for the contract).
+    Onnx(PathBuf),
+}
+
+impl DepthChoice {
+    /// Reads `photometric` or a path to an `.onnx` file (the CLI's `--depth`).
+    ///
+    /// # Errors
+    /// A message naming the value when it is neither.
+    pub fn parse(spec: &str) -> Result<Self, String> {
+        if spec == "photometric" {
+            return Ok(Self::Photometric);
+        }
+        let path = Path::new(spec);
+        if path.extension().and_then(|e| e.to_str()) != Some("onnx") {
+            return Err(format!("--depth must be 'photometric' or a path to an .onnx model, got '{spec}'"));
+        }
+        Ok(Self::Onnx(path.to_path_buf()))
+    }
+}
+
+/// Builds the depth estimator for `choice` with the calibration's light model.
+///
+/// # Errors
+/// [`OnnxError`] naming the model file when it cannot be loaded.
+pub fn depth_estimator(choice: &DepthChoice, cal: &Calibration) -> Result<Box<dyn DepthEstimator>, OnnxError> {
+    Ok(match choice {
+        DepthChoice::Photometric => Box::new(Photometric::new(cal.light)),
+        DepthChoice::Onnx(path) => Box::new(OnnxDepth::load(path)?),
+    })
+}
+
+/// Where the measured keyframe came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum KeyframeSource {
+    Auto,
+    Manual,
+}
+
+impl KeyframeSource {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Manual => "manual",
+        }
+    }
+}
+
+/// What to analyse, and how.
+#[derive(Clone, Debug)]
+pub struct Request {
+    /// An MP4, a folder of frames, or any video ffmpeg reads.
+    pub input: PathBuf,
+    /// The calibration file; `None` looks for `calib.json` beside the input.
+    pub calibration: Option<PathBuf>,
+    /// Measure at the keyframe (step 2); `false` runs the keyframe pass only,
+    /// which needs no calibration.
+    pub measure: bool,
+    /// The decoder of the pass over the frames (random access uses openh264).
+    pub decoder: Decoder,
+    /// The field of view; `Auto` takes the calibration's circle when it has one.
+    pub fov: FovSpec,
+    /// The tracking start (the paper's pedal press).
+    pub start: usize,
+    /// Measure this frame instead of the automatic keyframe.
+    pub keyframe: Option<usize>,
+    /// Run the pass to the end of the video (per-frame records for every frame)
+    /// instead of stopping at the keyframe.
+    pub to_end: bool,
+    /// Worker threads of the pass; 0 picks the number of cores.
+    pub threads: usize,
+    pub params: KeyframeParams,
+    pub segmenter: Segmenter,
+    pub depth: DepthChoice,
+    pub reading: Reading,
+    /// The clinician's section choices.
+    pub sections: SectionOverride,
+    /// Half-width of the repeatability band, frames (0: none).
+    pub band: usize,
+}
+
+impl Request {
+    /// The defaults of the `analyze` command for `input`.
+    pub fn new(input: &Path) -> Self {
+        Self {
+            input: input.to_path_buf(),
+            calibration: None,
+            measure: true,
+            decoder: Decoder::Auto,
+            fov: FovSpec::Auto,
+            start: 0,
+            keyframe: None,
+            to_end: false,
+            threads: 0,
+            params: KeyframeParams::default(),
+            segmenter: Segmenter::Intensity,
+            depth: DepthChoice::Photometric,
+            reading: Reading::Profile,
+            sections: SectionOverride::default(),
+            band: 10,
+        }
+    }
+}
+
+/// The stages that report progress.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// The keyframe pass over the frames.
+    Keyframe,
+    /// The measurement at the keyframe.
+    Measure,
+    /// The repeatability band.
+    Band,
+}
+
+/// Progress: (stage, done, total), called from the analysing thread.
+pub type Progress<'a> = dyn Fn(Stage, usize, usize) + Sync + 'a;
+
+/// A keyframe chosen by another method than the intensity pass (a baseline of
+/// the benchmark); the pass still runs for the field of view and the records.
+pub trait ChooseKeyframe {
+    /// The keyframe, or `None` when the method finds none.
+    ///
+    /// # Errors
+    /// A message saying what failed.
+    fn choose(&mut self, source: &mut dyn FrameSource, fov: &FovMask, params: &KeyframeParams, start: usize) -> Result<Option<usize>, String>;
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum AnalysisError {
+    #[error("{}: no calibration: pass --calib FILE (calib.json or vicalib XML)", .input.display())]
+    NoCalibration { input: PathBuf },
+    #[error(transparent)]
+    Calibration(#[from] CalibError),
+    #[error("calibration {} does not fit the video: {source}", .path.display())]
+    CalibrationFit { path: PathBuf, source: CameraError },
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    #[error(transparent)]
+    Keyframe(#[from] KeyframeError),
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    #[error(transparent)]
+    DepthModel(#[from] OnnxError),
+    #[error("{}: --keyframe {keyframe} is out of range (the video has {frames} frames, indexed from 0)", .path.display())]
+    KeyframeOutOfRange { path: PathBuf, keyframe: usize, frames: usize },
+    #[error("{}: keyframe method: {reason}", .path.display())]
+    Method { path: PathBuf, reason: String },
+    #[error("cancelled")]
+    Cancelled,
+}
+
+/// Wall time of the stages, milliseconds.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Timings {
+    pub keyframe: f64,
+    /// The measurement's stages, when a frame was measured.
+    pub measure: Option<MeasureTimings>,
+    pub band: Option<f64>,
+}
+
+/// The measurement at the keyframe, and what it was measured with.
+#[derive(Clone, Debug)]
+pub struct Measured {
+    /// The measured frame and where it came from; `None` when the track never ended.
+    pub keyframe: Option<(usize, KeyframeSource)>,
+    pub depth_model: String,
+    pub params: MeasureParams,
+    /// The frame, its segmentation, depth, 3D model and measurement.
+    pub frame: Option<FrameAnalysis>,
+    /// PSA and PSD over keyframe ± the band's half-width.
+    pub band: Option<Band>,
+}
+
+/// Everything one analysis found: the keyframe pass, the field of view, and
+/// the measurement with its frame, depth, 3D model, sections and band.
+/// Serialised, it is the JSON of `keyframe` (without `measured`) and `analyze`;
+/// the heavy arrays (frame, depth map, mesh, per-frame records) are left out.
+#[derive(Clone, Debug)]
+pub struct ProcedureAnalysis {
+    pub source: SourceInfo,
+    pub params: KeyframeParams,
+    /// The calibration file and the calibration at the video's size.
+    pub calibration: Option<(PathBuf, Calibration)>,
+    pub tracking_start: usize,
+    pub fov: FovMask,
+    /// The keyframe of the intensity pass (step 1).
+    pub auto_keyframe: Option<usize>,
+    /// Frames from the tracking start to the keyframe (or the end).
+    pub per_frame: Vec<FrameRecord>,
+    /// `None` when only the keyframe pass was asked for.
+    pub measured: Option<Measured>,
+    pub timings: Timings,
+}
+
+impl ProcedureAnalysis {
+    /// The measured keyframe (the override, else the automatic one).
+    pub fn keyframe(&self) -> Option<usize> {
+        match &self.measured {
+            Some(m) => m.keyframe.map(|k| k.0),
+            None => self.auto_keyframe,
+        }
+    }
+
+    /// The measurement, or why there is none.
+    ///
+    /// # Errors
+    /// The reason, as a sentence for the user.
+    pub fn measurement(&self) -> Result<&Measurement, String> {
+        let Some(m) = &self.measured else { return Err("not measured".into()) };
+        let Some(f) = &m.frame else {
+            return Err("no keyframe: the track never ended; set one by hand (--keyframe N)".into());
+        };
+        f.measurement.as_ref().map_err(ToString::to_string)
+    }
+}
+
+/// The calibration for `req`, at the video's size: `None` only when none is
+/// needed and none was found.
+fn calibration_for(req: &Request, info: &SourceInfo) -> Result<Option<(PathBuf, Calibration)>, AnalysisError> {
+    let path = if req.measure {
+        Some(calib::find_for(&req.input, req.calibration.as_deref()).ok_or_else(|| AnalysisError::NoCalibration { input: req.input.clone() })?)
+    } else {
+        req.calibration.clone()
+    };
+    let Some(path) = path else { return Ok(None) };
+    let cal = calib::load(&path)?;
+    let camera = cal.camera.for_size(info.width, info.height).map_err(|source| AnalysisError::CalibrationFit { path: path.clone(), source })?;
+    Ok(Some((path, Calibration { camera, ..cal })))
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+/// Analyses a procedure as `req` says: the keyframe pass, then (when asked)
+/// the measurement at the keyframe and the band.
+///
+/// # Errors
+/// [`AnalysisError`] naming the file and the problem; an unmeasurable keyframe
+/// is not an error but a reason in the result.
+pub fn analyze(req: &Request, progress: &Progress<'_>, cancel: &AtomicBool) -> Result<ProcedureAnalysis, AnalysisError> {
+    analyze_with(req, None, progress, cancel)
+}
+
+/// As [`analyze`], with the keyframe chosen by `method` when given.
+///
+/// # Errors
+/// As [`analyze`].
+pub fn analyze_with(req: &Request, method: Option<&mut dyn ChooseKeyframe>, progress: &Progress<'_>, cancel: &AtomicBool) -> Result<ProcedureAnalysis, AnalysisError> {
+    let mut source = fio::open_with(&req.input, req.decoder)?;
+    let info = source.info().clone();
+    let calibration = calibration_for(req, &info)?;
+    let fov = match (req.fov, &calibration) {
+        (FovSpec::Auto, Some((_, cal))) => cal.fov_spec(info.width),
+        (spec, _) => spec,
+    };
+    // The depth model loads before the long pass, so a bad model fails at once.
+    let mut depth = match (&calibration, req.measure) {
+        (Some((_, cal)), true) => Some(depth_estimator(&req.depth, cal)?),
+        _ => None,
+    };
+    if let Some(k) = req.keyframe
+        && k >= info.frames
+    {
+        return Err(AnalysisError::KeyframeOutOfRange { path: info.path.clone(), keyframe: k, frames: info.frames });
+    }
+    let opts = KeyframeOptions { start: req.start, stop_at_keyframe: !req.to_end, threads: req.threads, fov, segmenter: req.segmenter };
+    let t0 = Instant::now();
+    let pass = keyframe::run(source.as_mut(), &req.params, &opts, &|d, t| progress(Stage::Keyframe, d, t), cancel).map_err(|e| match e {
+        KeyframeError::Cancelled => AnalysisError::Cancelled,
+        e => e.into(),
+    })?;
+    let mut timings = Timings { keyframe: ms(t0), ..Timings::default() };
+    let mut out = ProcedureAnalysis {
+        source: info,
+        params: req.params,
+        calibration,
+        tracking_start: req.start,
+        fov: pass.fov,
+        auto_keyframe: pass.keyframe,
+        per_frame: pass.per_frame,
+        measured: None,
+        timings,
+    };
+    let (Some(depth), Some((_, cal))) = (depth.as_mut(), out.calibration.as_ref()) else { return Ok(out) };
+    let camera = cal.camera;
+    // Random access: the pass may have streamed through ffmpeg.
+    let mut frames = fio::open(&req.input)?;
+    let chosen = match method {
+        Some(m) => m
+            .choose(frames.as_mut(), &out.fov, &req.params, req.start)
+            .map_err(|reason| AnalysisError::Method { path: req.input.clone(), reason })?,
+        None => out.auto_keyframe,
+    };
+    let keyframe = match req.keyframe {
+        Some(k) => Some((k, KeyframeSource::Manual)),
+        None => chosen.map(|k| (k, KeyframeSource::Auto)),
+    };
+    let params = MeasureParams { reading: req.reading, ..MeasureParams::default() };
+    let mut measured = Measured { keyframe, depth_model: depth.name(), params, frame: None, band: None };
+    if let Some((k, _)) = keyframe {
+        let ctx = MeasureContext { camera: &camera, fov: &out.fov, segment: &req.params.segment, measure: &params };
+        progress(Stage::Measure, 0, 1);
+        let mut fa = measure::measure_frame(frames.as_mut(), k, &ctx, depth.as_mut())?;
+        progress(Stage::Measure, 1, 1);
+        if let Ok(m) = &fa.measurement
+            && !req.sections.is_empty()
+        {
+            fa.measurement = stenosis::with_overrides(m, req.sections.stenosis_depth, req.sections.reference_depth, &params);
+        }
+        timings.measure = Some(fa.timings);
+        if req.band > 0 && fa.measurement.is_ok() {
+            let t2 = Instant::now();
+            let report = |d, t| progress(Stage::Band, d, t);
+            measured.band = measure::band(frames.as_mut(), k, req.band, &ctx, depth.as_mut(), &report, cancel).map_err(|e| match e {
+                FrameError::Cancelled => AnalysisError::Cancelled,
+                e => e.into(),
+            })?;
+            timings.band = Some(ms(t2));
+        } else {
+            timings.band = Some(0.0);
+        }
+        measured.frame = Some(fa);
+    }
+    out.timings = timings;
+    out.measured = Some(measured);
+    Ok(out)
+}

@@ -5,7 +5,11 @@
 
 use std::f32::consts::TAU;
 
-use stenoscope::render::offscreen::{RenderError, Ring, Scene, render};
+use std::sync::Arc;
+
+use eframe::egui;
+use stenoscope::render::callback;
+use stenoscope::render::offscreen::{Headless, RenderError, Ring, Scene, View, render, render_view};
 
 const W: u32 = 320;
 const H: u32 = 240;
@@ -137,4 +141,133 @@ fn stenosis_plane_is_drawn_translucent() {
     }
     assert!(tinted > 500, "the plane changed {tinted} pixels");
     assert!(opaque * 10 < tinted, "{opaque} of {tinted} pixels are the plane's opaque colour");
+}
+
+/// Counts pixels of a green ring colour and of a blue ring colour in RGBA8 pixels.
+fn ring_pixels(pixels: &[u8]) -> (usize, usize) {
+    let (mut green, mut blue) = (0, 0);
+    for p in pixels.chunks_exact(4) {
+        let (r, g, b) = (p[0] as i32, p[1] as i32, p[2] as i32);
+        if g > 150 && g > r + 80 && g > b + 80 {
+            green += 1;
+        }
+        if b > 150 && b > r + 80 && b > g + 60 {
+            blue += 1;
+        }
+    }
+    (green, blue)
+}
+
+fn is_background(p: &[u8]) -> bool {
+    p[0] < 40 && p[1] < 40 && p[2] < 40 && p[3] == 255
+}
+
+fn headless_or_fail() -> Headless {
+    match Headless::new() {
+        Ok(h) => h,
+        Err(e) => panic!("no headless context (install mesa-vulkan-drivers for lavapipe): {e}"),
+    }
+}
+
+/// One context (device + renderer built once) renders two scenes from two views each, the
+/// second view without uploading the scene again, and every picture equals the one a fresh
+/// context makes for the same scene and view: nothing depends on what was drawn before.
+#[test]
+fn one_renderer_serves_two_views_and_two_scenes() {
+    let mut rings_scene = tube();
+    rings_scene.rings.push(ring(5.0, 0.5, [40, 230, 60]));
+    rings_scene.rings.push(ring(2.0, 1.0, [50, 110, 255]));
+    let mut blue_only = tube();
+    blue_only.rings.push(ring(3.0, 0.9, [50, 110, 255]));
+    let views =
+        [View::default(), View { yaw_deg: -30.0, pitch_deg: 20.0, zoom: 0.8, pan: [0.05, 0.0] }];
+
+    let mut shared = headless_or_fail();
+    let mut reused = Vec::new();
+    for scene in [&rings_scene, &blue_only] {
+        shared.set_scene(scene).unwrap();
+        for view in &views {
+            reused.push(shared.render_uploaded(W, H, view).unwrap());
+        }
+    }
+    let mut k = 0;
+    for scene in [&rings_scene, &blue_only] {
+        for view in &views {
+            let fresh = headless_or_fail().render(scene, W, H, view).unwrap();
+            assert!(fresh == reused[k], "picture {k} differs between a reused and a fresh context");
+            k += 1;
+        }
+    }
+    // The process-wide context behind `render_view` agrees too.
+    assert!(render_view(&blue_only, W, H, &views[1]).unwrap() == reused[3]);
+
+    assert!(reused[0] != reused[1], "the two views gave the same picture");
+    let (green, blue) = ring_pixels(&reused[0]);
+    assert!(green > 100 && blue > 150, "scene 1: green {green}, blue {blue} ring pixels");
+    let (green, blue) = ring_pixels(&reused[3]);
+    assert!(green == 0 && blue > 100, "scene 2, view 2: green {green}, blue {blue} ring pixels");
+    for pixels in &reused {
+        let corners = [0, W - 1, W * (H - 1), W * H - 1].map(|i| i as usize * 4);
+        assert!(corners.iter().all(|&i| is_background(&pixels[i..i + 4])), "corner not background");
+    }
+}
+
+/// A window of one 3D view, drawn through the paint callback on the harness's device.
+struct ViewApp {
+    scene: Arc<Scene>,
+    scene_id: u64,
+    view: View,
+}
+
+impl eframe::App for ViewApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let rect = egui::Rect::from_min_size(egui::pos2(40.0, 30.0), egui::vec2(240.0, 180.0));
+        let cb = callback::paint_callback(rect, self.scene.clone(), self.scene_id, self.view);
+        ui.painter().add(cb);
+    }
+}
+
+/// The callback path draws the same picture inside its rect of the egui window, on egui's own
+/// device and format (Rgba8Unorm in kittest), and nothing outside it.
+#[test]
+fn paint_callback_draws_the_scene_in_its_rect() {
+    let mut scene = tube();
+    scene.rings.push(ring(5.0, 0.5, [40, 230, 60]));
+    scene.rings.push(ring(2.0, 1.0, [50, 110, 255]));
+    let scene = Arc::new(scene);
+    let mut harness = egui_kittest::Harness::builder()
+        .with_size([320.0, 240.0])
+        .with_pixels_per_point(1.0)
+        .with_render_cursor(false)
+        .wgpu()
+        .build_eframe(|cc| {
+            callback::register(cc.wgpu_render_state.as_ref().unwrap());
+            ViewApp { scene: scene.clone(), scene_id: 1, view: View::default() }
+        });
+    harness.run();
+    let first = harness.render().unwrap();
+    let inside = |img: &image::RgbaImage| {
+        let mut px = Vec::new();
+        for y in 30..210 {
+            for x in 40..280 {
+                px.extend_from_slice(&img.get_pixel(x, y).0);
+            }
+        }
+        px
+    };
+    let (green, blue) = ring_pixels(&inside(&first));
+    assert!(green > 50 && blue > 80, "callback picture: green {green}, blue {blue} ring pixels");
+    let (green_all, blue_all) = ring_pixels(first.as_raw());
+    assert_eq!((green_all, blue_all), (green, blue), "ring colour outside the callback rect");
+    // The same scene and view as the offscreen path at the rect's size.
+    let offscreen = render(&scene, 240, 180).unwrap();
+    assert!(inside(&first) == offscreen, "the callback picture differs from the offscreen one");
+
+    // A drag: a new view, same scene id; the picture changes and the rings stay visible.
+    harness.state_mut().view = View { yaw_deg: -20.0, ..View::default() };
+    harness.run();
+    let dragged = harness.render().unwrap();
+    assert!(inside(&dragged) != inside(&first), "the new view drew the same picture");
+    let (green, blue) = ring_pixels(&inside(&dragged));
+    assert!(green > 50 && blue > 80, "dragged picture: green {green}, blue {blue} ring pixels");
 }

@@ -21,7 +21,8 @@ fn clip(w: usize, h: usize) -> PathBuf {
         let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
         for y in 0..h {
             for x in 0..w {
-                let v = (((x + 3 * i) as f64 * 0.05).sin() * ((y + i) as f64 * 0.04).cos() * 100.0 + 120.0) as u8;
+                let v = (((x + 3 * i) as f64 * 0.05).sin() * ((y + i) as f64 * 0.04).cos() * 100.0
+                    + 120.0) as u8;
                 f.set(x, y, [v, v / 2, v / 3]);
             }
         }
@@ -37,14 +38,18 @@ fn bench(c: &mut Criterion) {
     for (w, h) in [(640usize, 512usize), (1280, 1024)] {
         let path = clip(w, h);
         g.throughput(Throughput::Elements(FRAMES as u64));
-        g.bench_with_input(BenchmarkId::new("openh264_sequential", format!("{w}x{h}")), &path, |b, path| {
-            b.iter(|| {
-                let mut s = stenoscope::io::open(path).unwrap_or_else(|e| panic!("{e}"));
-                for i in 0..FRAMES {
-                    std::hint::black_box(s.frame(i).unwrap_or_else(|e| panic!("{e}")));
-                }
-            })
-        });
+        g.bench_with_input(
+            BenchmarkId::new("openh264_sequential", format!("{w}x{h}")),
+            &path,
+            |b, path| {
+                b.iter(|| {
+                    let mut s = stenoscope::io::open(path).unwrap_or_else(|e| panic!("{e}"));
+                    for i in 0..FRAMES {
+                        std::hint::black_box(s.frame(i).unwrap_or_else(|e| panic!("{e}")));
+                    }
+                })
+            },
+        );
     }
     g.finish();
 }

@@ -17,7 +17,8 @@ fn frame(w: usize, h: usize) -> RgbFrame {
         for x in 0..w {
             let (xf, yf) = (x as f64, y as f64);
             let r = (xf - cx).hypot(yf - cy) / (w as f64 * 0.12);
-            let lit = (1.0 - (-r * r).exp()) * (1.0 - 0.4 * ((xf - w as f64 / 2.0).hypot(yf - h as f64 / 2.0) / w as f64));
+            let lit = (1.0 - (-r * r).exp())
+                * (1.0 - 0.4 * ((xf - w as f64 / 2.0).hypot(yf - h as f64 / 2.0) / w as f64));
             let tex = 0.85 + 0.15 * ((xf * 0.05).sin() * (yf * 0.07).cos());
             let v = (230.0 * lit * tex) as u8;
             f.set(x, y, [v, (f64::from(v) * 0.55) as u8, (f64::from(v) * 0.45) as u8]);
@@ -36,10 +37,16 @@ fn bench(c: &mut Criterion) {
         let mut sel = KeyframeSelector::new(TrackParams::default());
         let mut i = 0usize;
         let mut gray2 = GrayPlane { width: 0, height: 0, data: Vec::with_capacity(w * h) };
-        g.bench_with_input(BenchmarkId::new("gray", format!("{w}x{h}")), &f, |b, f| b.iter(|| gray_into(black_box(f), &mut gray2)));
-        g.bench_with_input(BenchmarkId::new("lumen_on_gray", format!("{w}x{h}")), &gray2, |b, g| {
-            b.iter(|| black_box(lumen_gray(black_box(g), &fov, &params).unwrap_or_default()))
+        g.bench_with_input(BenchmarkId::new("gray", format!("{w}x{h}")), &f, |b, f| {
+            b.iter(|| gray_into(black_box(f), &mut gray2))
         });
+        g.bench_with_input(
+            BenchmarkId::new("lumen_on_gray", format!("{w}x{h}")),
+            &gray2,
+            |b, g| {
+                b.iter(|| black_box(lumen_gray(black_box(g), &fov, &params).unwrap_or_default()))
+            },
+        );
         g.bench_with_input(BenchmarkId::new("segment_track", format!("{w}x{h}")), &f, |b, f| {
             b.iter(|| {
                 gray_into(black_box(f), &mut gray);

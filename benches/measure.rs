@@ -21,7 +21,8 @@ fn bench(c: &mut Criterion) {
     let fov = FovMask::full(640, 512);
     let seg = SegmentParams::default();
     let mp = MeasureParams::default();
-    let model = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx");
+    let model =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx");
     let mut estimators: Vec<(&str, Box<dyn DepthEstimator>)> = vec![
         ("photometric", Box::new(Photometric::new(ph.optics.light))),
         ("photometric_closed_form", Box::new(Photometric::closed_form(ph.optics.light))),
@@ -38,7 +39,10 @@ fn bench(c: &mut Criterion) {
                 let s = segment::lumen(&frame, &fov, &seg).unwrap_or_default();
                 let d = est.estimate(&frame, &ph.camera, &fov).unwrap_or_else(|e| panic!("{e}"));
                 let cloud = Cloud::from_depth(&d, &ph.camera);
-                std::hint::black_box(stenosis::measure(&cloud, &DarkRegion { runs: s.lumen_runs }, &ph.camera, &mp).ok())
+                std::hint::black_box(
+                    stenosis::measure(&cloud, &DarkRegion { runs: s.lumen_runs }, &ph.camera, &mp)
+                        .ok(),
+                )
             })
         });
     }

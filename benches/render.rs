@@ -26,9 +26,7 @@ fn scene(around: u32, along: u32) -> Scene {
         let radius = 1.0 - 0.4 * (-((s - 0.5) / 0.15).powi(2)).exp();
         for i in 0..around {
             let t = TAU * i as f32 / around as f32;
-            scene
-                .positions
-                .push([radius * t.cos(), radius * t.sin(), 1.0 + 5.0 * s]);
+            scene.positions.push([radius * t.cos(), radius * t.sin(), 1.0 + 5.0 * s]);
             scene.colors.push([232, 140, 150]);
         }
     }
@@ -56,10 +54,7 @@ fn scene(around: u32, along: u32) -> Scene {
 
 /// The k-th view of a drag: the yaw sweeps back and forth.
 fn drag(k: u32) -> View {
-    View {
-        yaw_deg: 25.0 + (k % 40) as f32 - 20.0,
-        ..View::default()
-    }
+    View { yaw_deg: 25.0 + (k % 40) as f32 - 20.0, ..View::default() }
 }
 
 fn bench(c: &mut Criterion) {
@@ -76,16 +71,12 @@ fn bench(c: &mut Criterion) {
     });
     let mut headless = Headless::new().unwrap_or_else(|e| panic!("{e}"));
     headless.set_scene(&scene).unwrap_or_else(|e| panic!("{e}"));
-    headless
-        .draw(W, H, &View::default())
-        .unwrap_or_else(|e| panic!("{e}"));
+    headless.draw(W, H, &View::default()).unwrap_or_else(|e| panic!("{e}"));
     let mut k = 0;
     g.bench_function(BenchmarkId::new("view_change", &size), |b| {
         b.iter(|| {
             k += 1;
-            headless
-                .draw(W, H, &drag(k))
-                .unwrap_or_else(|e| panic!("{e}"))
+            headless.draw(W, H, &drag(k)).unwrap_or_else(|e| panic!("{e}"))
         })
     });
     g.bench_function(BenchmarkId::new("view_change_readback", &size), |b| {

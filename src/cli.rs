@@ -20,7 +20,12 @@ use stenoscope::workflow::keyframe::KeyframeParams;
 use stenoscope::workflow::{ProcedureAnalysis, Request};
 
 #[derive(Parser)]
-#[command(name = "stenoscope", version, about = "Measure subglottic stenosis from bronchoscopy video", args_conflicts_with_subcommands = true)]
+#[command(
+    name = "stenoscope",
+    version,
+    about = "Measure subglottic stenosis from bronchoscopy video",
+    args_conflicts_with_subcommands = true
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -244,7 +249,10 @@ impl Step1Args {
             anyhow::bail!("--area-fraction must be in [0, 1), got {}", self.area_fraction);
         }
         Ok(KeyframeParams {
-            segment: SegmentParams { threshold: self.threshold, min_area_fraction: self.area_fraction },
+            segment: SegmentParams {
+                threshold: self.threshold,
+                min_area_fraction: self.area_fraction,
+            },
             track: TrackParams { iou_threshold: self.iou, max_lost: self.max_lost },
         })
     }
@@ -286,9 +294,11 @@ fn progress_bar(len: u64, what: &str) -> indicatif::ProgressBar {
         return indicatif::ProgressBar::hidden();
     }
     let bar = indicatif::ProgressBar::new(len);
-    let style = indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})")
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> ");
+    let style = indicatif::ProgressStyle::with_template(
+        "{msg} [{bar:40}] {pos}/{len} frames ({per_sec}, eta {eta})",
+    )
+    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+    .progress_chars("=> ");
     bar.set_style(style);
     bar.set_message(what.to_string());
     bar
@@ -328,7 +338,11 @@ impl StageBars {
 /// Runs the analysis service with progress bars on stderr.
 fn run(req: &Request) -> anyhow::Result<ProcedureAnalysis> {
     let bars = StageBars::default();
-    let a = stenoscope::workflow::analyze(req, &|s, d, t| bars.update(s, d, t), &AtomicBool::new(false));
+    let a = stenoscope::workflow::analyze(
+        req,
+        &|s, d, t| bars.update(s, d, t),
+        &AtomicBool::new(false),
+    );
     bars.finish();
     Ok(a?)
 }
@@ -337,7 +351,8 @@ fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<(
     let text = serde_json::to_string_pretty(value)?;
     println!("{text}");
     if let Some(path) = out {
-        std::fs::write(path, format!("{text}\n")).with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(path, format!("{text}\n"))
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }
@@ -346,7 +361,8 @@ fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<(
 fn analysis(args: &AnalyzeArgs) -> anyhow::Result<(ProcedureAnalysis, serde_json::Value)> {
     let a = run(&args.request()?)?;
     let mut json = serde_json::to_value(&a)?;
-    if let (Some(mesh), Some(fa)) = (&args.mesh, a.measured.as_ref().and_then(|m| m.frame.as_ref())) {
+    if let (Some(mesh), Some(fa)) = (&args.mesh, a.measured.as_ref().and_then(|m| m.frame.as_ref()))
+    {
         stenoscope::io::ply::write(mesh, &fa.cloud, &fa.frame)?;
         json["mesh"] = json!(mesh);
     }
@@ -362,14 +378,34 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
     let (a, mut json) = analysis(&args.analysis)?;
     let meta = stenoscope::report::ReportMeta { label: &args.label, operator: &args.operator };
     let (bytes, date) = stenoscope::report::build(&a, &meta)?;
-    std::fs::write(&args.out, bytes).with_context(|| format!("cannot write {}", args.out.display()))?;
-    json["report"] = json!({"pdf": args.out, "label": args.label, "operator": args.operator, "date": date});
+    std::fs::write(&args.out, bytes)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    json["report"] =
+        json!({"pdf": args.out, "label": args.label, "operator": args.operator, "date": date});
     write_json(&json, args.analysis.json.as_deref())?;
     if let Some(csv_path) = &args.csv {
-        let mut w = csv::Writer::from_path(csv_path).with_context(|| format!("cannot write {}", csv_path.display()))?;
+        let mut w = csv::Writer::from_path(csv_path)
+            .with_context(|| format!("cannot write {}", csv_path.display()))?;
         let num = |k: &str| json[k].as_f64().map_or(String::new(), |v| format!("{v:.4}"));
-        let band = |k: &str, i: usize| json["band"][k][i].as_f64().map_or(String::new(), |v| format!("{v:.4}"));
-        w.write_record(["label", "operator", "date", "input", "keyframe", "keyframe_source", "psa", "psd", "psa_band_min", "psa_band_median", "psa_band_max", "myer_cotton", "depth_model", "measurable"])?;
+        let band = |k: &str, i: usize| {
+            json["band"][k][i].as_f64().map_or(String::new(), |v| format!("{v:.4}"))
+        };
+        w.write_record([
+            "label",
+            "operator",
+            "date",
+            "input",
+            "keyframe",
+            "keyframe_source",
+            "psa",
+            "psd",
+            "psa_band_min",
+            "psa_band_median",
+            "psa_band_max",
+            "myer_cotton",
+            "depth_model",
+            "measurable",
+        ])?;
         w.write_record([
             args.label.clone(),
             args.operator.clone(),
@@ -402,12 +438,16 @@ fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             "manual" => methods.push(Method::Manual),
             "sam" => {
                 if args.sam_encoder.is_none() || args.sam_decoder.is_none() {
-                    eprintln!("sam: skipped: it needs --sam-encoder and --sam-decoder (ONNX exports of SAM or MobileSAM)");
+                    eprintln!(
+                        "sam: skipped: it needs --sam-encoder and --sam-decoder (ONNX exports of SAM or MobileSAM)"
+                    );
                 } else {
                     methods.push(Method::Sam);
                 }
             }
-            other => anyhow::bail!("unknown method '{other}' in --methods: expected intensity, slic, sam or manual"),
+            other => anyhow::bail!(
+                "unknown method '{other}' in --methods: expected intensity, slic, sam or manual"
+            ),
         }
     }
     let mut sam = match (&args.sam_encoder, &args.sam_decoder) {
@@ -449,8 +489,12 @@ fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
 }
 
 fn parse_size(s: &str) -> anyhow::Result<(usize, usize)> {
-    let (w, h) = s.split_once(['x', 'X']).with_context(|| format!("--size must be WxH, got '{s}'"))?;
-    Ok((w.trim().parse().with_context(|| format!("bad width in --size '{s}'"))?, h.trim().parse().with_context(|| format!("bad height in --size '{s}'"))?))
+    let (w, h) =
+        s.split_once(['x', 'X']).with_context(|| format!("--size must be WxH, got '{s}'"))?;
+    Ok((
+        w.trim().parse().with_context(|| format!("bad width in --size '{s}'"))?,
+        h.trim().parse().with_context(|| format!("bad height in --size '{s}'"))?,
+    ))
 }
 
 fn synth(args: &SynthArgs) -> anyhow::Result<()> {
@@ -487,16 +531,21 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
         let bar = progress_bar((plan.len() * args.frames) as u64, "rendering dataset");
         let mut rows = Vec::new();
         for (k, (name, p)) in plan.iter().enumerate() {
-            let w = stenoscope::synth::output::write(&args.out.join(name), p, args.max_qp, &|done, _| {
-                bar.set_position((k * args.frames + done) as u64)
-            })?;
+            let w = stenoscope::synth::output::write(
+                &args.out.join(name),
+                p,
+                args.max_qp,
+                &|done, _| bar.set_position((k * args.frames + done) as u64),
+            )?;
             rows.push(json!({"sequence": name, "patient": p.patient, "psa": w.psa, "keyframe_interval": w.interval.map(|(a, b)| [a, b])}));
         }
         bar.finish_and_clear();
         return write_json(&json!({"out": args.out, "sequences": rows}), None);
     }
     let bar = progress_bar(args.frames as u64, "rendering");
-    let written = stenoscope::synth::output::write(&args.out, &params, args.max_qp, &|done, _| bar.set_position(done as u64))?;
+    let written = stenoscope::synth::output::write(&args.out, &params, args.max_qp, &|done, _| {
+        bar.set_position(done as u64)
+    })?;
     bar.finish_and_clear();
     let out = json!({
         "out": written.dir,
@@ -509,12 +558,18 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
 
 fn review(file: Option<PathBuf>) -> anyhow::Result<()> {
     let options = eframe::NativeOptions {
-        viewport: eframe::egui::ViewportBuilder::default().with_inner_size([1280.0, 800.0]).with_title("Stenoscope"),
+        viewport: eframe::egui::ViewportBuilder::default()
+            .with_inner_size([1280.0, 800.0])
+            .with_title("Stenoscope"),
         renderer: eframe::Renderer::Wgpu,
         ..Default::default()
     };
-    eframe::run_native("Stenoscope", options, Box::new(move |cc| Ok(Box::new(stenoscope::app::ui::ReviewApp::new(cc, file)))))
-        .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+    eframe::run_native(
+        "Stenoscope",
+        options,
+        Box::new(move |cc| Ok(Box::new(stenoscope::app::ui::ReviewApp::new(cc, file)))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }
 
 pub fn main() -> ExitCode {

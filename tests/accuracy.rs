@@ -62,23 +62,44 @@ fn run_cases() -> Vec<Case> {
         let dir = common::phantom(name, &params);
         let gt = common::gt(&dir);
         let cal = calib::load(&dir.join("calib.json")).unwrap();
-        let fov_spec = cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx, cy, r });
+        let fov_spec =
+            cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx, cy, r });
         let mut src = io::open(&dir.join("video.mp4")).unwrap();
         let opts = KeyframeOptions { fov: fov_spec, ..KeyframeOptions::default() };
-        let s1 = keyframe::run(src.as_mut(), &KeyframeParams::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
+        let s1 = keyframe::run(
+            src.as_mut(),
+            &KeyframeParams::default(),
+            &opts,
+            &|_, _| {},
+            &AtomicBool::new(false),
+        )
+        .unwrap();
         let (a, _) = common::interval(&gt);
         let mp = MeasureParams::default();
         let seg = SegmentParams::default();
         let mut photo = Photometric::new(cal.light);
         let ctx = MeasureContext { camera: &cal.camera, fov: &s1.fov, segment: &seg, measure: &mp };
-        let mut at = |k: usize, est: &mut dyn DepthEstimator| measure::measure_frame(src.as_mut(), k, &ctx, est).unwrap().measurement.ok().map(|m| m.psa);
+        let mut at = |k: usize, est: &mut dyn DepthEstimator| {
+            measure::measure_frame(src.as_mut(), k, &ctx, est)
+                .unwrap()
+                .measurement
+                .ok()
+                .map(|m| m.psa)
+        };
         let k = s1.keyframe.unwrap_or_else(|| panic!("{name}: no auto keyframe"));
         let auto = at(k, &mut photo);
         let manual = at(a, &mut photo);
         let ph = Phantom::plan(&params).unwrap();
         let exact_manual = at(a, &mut exact(exact_depth(&ph, a)));
         let exact_auto = at(k, &mut exact(exact_depth(&ph, k)));
-        out.push(Case { name, psa_gt: gt["psa"].as_f64().unwrap(), auto, manual, exact_manual, exact_auto });
+        out.push(Case {
+            name,
+            psa_gt: gt["psa"].as_f64().unwrap(),
+            auto,
+            manual,
+            exact_manual,
+            exact_auto,
+        });
     }
     out
 }
@@ -121,9 +142,20 @@ fn psa_within_five_points_on_every_phantom() {
     let (report, _, _) = report(&cases);
     eprintln!("{report}");
     for c in &cases {
-        for (what, v) in [("auto", c.auto), ("manual", c.manual), ("exact-depth auto", c.exact_auto), ("exact-depth manual", c.exact_manual)] {
-            let v = v.unwrap_or_else(|| panic!("{}: {what} keyframe not measurable\n{report}", c.name));
-            assert!((v - c.psa_gt).abs() <= 5.0, "{}: {what} PSA {v:.2} vs GT {:.2}\n{report}", c.name, c.psa_gt);
+        for (what, v) in [
+            ("auto", c.auto),
+            ("manual", c.manual),
+            ("exact-depth auto", c.exact_auto),
+            ("exact-depth manual", c.exact_manual),
+        ] {
+            let v =
+                v.unwrap_or_else(|| panic!("{}: {what} keyframe not measurable\n{report}", c.name));
+            assert!(
+                (v - c.psa_gt).abs() <= 5.0,
+                "{}: {what} PSA {v:.2} vs GT {:.2}\n{report}",
+                c.name,
+                c.psa_gt
+            );
         }
     }
 }
@@ -156,7 +188,11 @@ fn relative_error(est: &DepthMap, truth: &[f32]) -> (f64, Vec<(f64, f64, usize)>
     let mut bins = Vec::new();
     for b in 0..7 {
         let (lo, hi) = (5.0 + 5.0 * b as f64, 10.0 + 5.0 * b as f64);
-        let mut v: Vec<f64> = pairs.iter().filter(|(_, t)| *t >= lo && *t < hi).map(|(e, t)| (e * s - t).abs() / t).collect();
+        let mut v: Vec<f64> = pairs
+            .iter()
+            .filter(|(_, t)| *t >= lo && *t < hi)
+            .map(|(e, t)| (e * s - t).abs() / t)
+            .collect();
         v.sort_by(f64::total_cmp);
         if !v.is_empty() {
             bins.push((lo, v[v.len() / 2], v.len()));
@@ -179,18 +215,22 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
         let cal = calib::load(&dir.join("calib.json")).unwrap();
         let mut src = io::open(&dir.join("video.mp4")).unwrap();
         let fov = keyframe::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
-        for f in gt["depth_frames"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize) {
+        for f in gt["depth_frames"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize)
+        {
             let (_, _, truth) = npy::read_f32(&dir.join(format!("depth/{f:06}.npy"))).unwrap();
             let frame = src.frame(f).unwrap();
             let est = Photometric::new(cal.light).estimate(&frame, &cal.camera, &fov).unwrap();
-            let naive = Photometric::closed_form(cal.light).estimate(&frame, &cal.camera, &fov).unwrap();
+            let naive =
+                Photometric::closed_form(cal.light).estimate(&frame, &cal.camera, &fov).unwrap();
             let (e, bins) = relative_error(&est, &truth);
             let (en, _) = relative_error(&naive, &truth);
             worst = worst.max(e);
             sum += e;
             sum_naive += en;
             n += 1.0;
-            lines += &format!("{name} frame {f}: median rel. error {e:.3} (closed form {en:.3}); by depth {bins:.3?}\n");
+            lines += &format!(
+                "{name} frame {f}: median rel. error {e:.3} (closed form {en:.3}); by depth {bins:.3?}\n"
+            );
         }
     }
     let (mean, mean_naive) = (sum / n, sum_naive / n);
@@ -214,11 +254,16 @@ fn band_over_threads_matches_one_thread() {
     let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);
     let ctx = MeasureContext { camera: &cal.camera, fov: &fov, segment: &seg, measure: &mp };
     let no = AtomicBool::new(false);
-    let threaded = measure::band(src.as_mut(), 50, 6, &ctx, &mut Photometric::new(cal.light), &progress, &no).unwrap().unwrap();
+    let threaded =
+        measure::band(src.as_mut(), 50, 6, &ctx, &mut Photometric::new(cal.light), &progress, &no)
+            .unwrap()
+            .unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
     let mut photo = Photometric::new(cal.light);
     let mut one_thread = Using(move |f: &Frame, c: &Cam, v: &FovMask| photo.estimate(f, c, v));
-    let single = measure::band(src.as_mut(), 50, 6, &ctx, &mut one_thread, &|_, _| {}, &no).unwrap().unwrap();
+    let single = measure::band(src.as_mut(), 50, 6, &ctx, &mut one_thread, &|_, _| {}, &no)
+        .unwrap()
+        .unwrap();
     assert_eq!(threaded.psa, single.psa);
     assert_eq!(threaded.psd, single.psd);
     assert_eq!((threaded.frames, threaded.measured), ([44, 56], 13));

@@ -16,7 +16,8 @@ fn demo() -> PathBuf {
 }
 
 fn analyze(args: &[&str]) -> (bool, serde_json::Value, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_stenoscope")).arg("analyze").args(args).output().unwrap();
+    let out =
+        Command::new(env!("CARGO_BIN_EXE_stenoscope")).arg("analyze").args(args).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!stderr.contains("panicked"), "{stderr}");
     let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
@@ -28,23 +29,54 @@ fn demo_analysis_reports_every_field() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = dir.path().join("model.ply");
     let d = demo();
-    let (ok, j, err) = analyze(&[d.to_str().unwrap(), "--band", "2", "--mesh", mesh.to_str().unwrap()]);
+    let (ok, j, err) =
+        analyze(&[d.to_str().unwrap(), "--band", "2", "--mesh", mesh.to_str().unwrap()]);
     assert!(ok, "{err}");
     for key in [
-        "version", "params", "input", "frames", "fps", "width", "height", "tracking_start", "fov", "auto_keyframe", "keyframe",
-        "keyframe_source", "psa", "psd", "band", "myer_cotton", "units", "stenosis_area", "reference_area", "stenosis_depth",
-        "reference_depth", "area_profile", "sections", "stenosis_plane", "depth_model", "measurable", "timings_ms",
+        "version",
+        "params",
+        "input",
+        "frames",
+        "fps",
+        "width",
+        "height",
+        "tracking_start",
+        "fov",
+        "auto_keyframe",
+        "keyframe",
+        "keyframe_source",
+        "psa",
+        "psd",
+        "band",
+        "myer_cotton",
+        "units",
+        "stenosis_area",
+        "reference_area",
+        "stenosis_depth",
+        "reference_depth",
+        "area_profile",
+        "sections",
+        "stenosis_plane",
+        "depth_model",
+        "measurable",
+        "timings_ms",
     ] {
         assert!(!j[key].is_null(), "missing {key}: {j}");
     }
     assert_eq!(j["keyframe_source"], "auto");
     assert_eq!(j["units"], "relative");
     assert_eq!(j["measurable"], true);
-    let gt: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root().join("assets/demo/gt.json")).unwrap()).unwrap();
+    let gt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root().join("assets/demo/gt.json")).unwrap())
+            .unwrap();
     let (psa, psa_gt) = (j["psa"].as_f64().unwrap(), gt["psa"].as_f64().unwrap());
     assert!((psa - psa_gt).abs() < 10.0, "demo PSA {psa} vs GT {psa_gt}");
     let band = &j["band"];
-    let (lo, med, hi) = (band["psa"][0].as_f64().unwrap(), band["psa"][1].as_f64().unwrap(), band["psa"][2].as_f64().unwrap());
+    let (lo, med, hi) = (
+        band["psa"][0].as_f64().unwrap(),
+        band["psa"][1].as_f64().unwrap(),
+        band["psa"][2].as_f64().unwrap(),
+    );
     assert!(lo <= med && med <= hi);
     assert!(j["timings_ms"]["step2_stages"]["depth"].as_f64().unwrap() >= 0.0);
     let ply = std::fs::read(&mesh).unwrap();
@@ -79,7 +111,8 @@ fn mismatched_calibration_is_an_error_naming_both_sizes() {
 fn nan_depth_from_a_model_is_an_error() {
     let d = demo();
     let m = root().join("assets/models/nan_depth.onnx");
-    let (ok, _, err) = analyze(&[d.to_str().unwrap(), "--band", "0", "--depth", m.to_str().unwrap()]);
+    let (ok, _, err) =
+        analyze(&[d.to_str().unwrap(), "--band", "0", "--depth", m.to_str().unwrap()]);
     assert!(!ok && err.contains("NaN") && err.contains("nan_depth.onnx"), "{err}");
 }
 
@@ -95,7 +128,8 @@ fn wrong_output_shape_is_an_error() {
 fn onnx_test_model_runs_through_the_pipeline() {
     let d = demo();
     let m = root().join("assets/models/shorthand_depth.onnx");
-    let (ok, j, err) = analyze(&[d.to_str().unwrap(), "--band", "0", "--depth", m.to_str().unwrap()]);
+    let (ok, j, err) =
+        analyze(&[d.to_str().unwrap(), "--band", "0", "--depth", m.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(j["depth_model"].as_str().unwrap().contains("shorthand_depth.onnx"));
 }
@@ -114,13 +148,21 @@ fn no_dark_region_gives_measurable_false_with_a_reason() {
     let frames = dir.path().join("wall");
     std::fs::create_dir(&frames).unwrap();
     for i in 0..3 {
-        image::RgbImage::from_fn(64, 48, |x, y| image::Rgb([180 + ((x + y + i) % 3) as u8, 90, 80])).save(frames.join(format!("{i:06}.png"))).unwrap();
+        image::RgbImage::from_fn(64, 48, |x, y| {
+            image::Rgb([180 + ((x + y + i) % 3) as u8, 90, 80])
+        })
+        .save(frames.join(format!("{i:06}.png")))
+        .unwrap();
     }
     std::fs::write(frames.join("calib.json"), r#"{"model": "pinhole", "width": 64, "height": 48, "fx": 30, "fy": 30, "cx": 31.5, "cy": 23.5}"#).unwrap();
     let (ok, j, err) = analyze(&[frames.to_str().unwrap(), "--keyframe", "1", "--band", "0"]);
     assert!(ok, "{err}");
     assert_eq!(j["measurable"], false, "{j}");
-    assert!(j["reason"].as_str().unwrap().contains("dark region") || j["reason"].as_str().unwrap().contains("section"), "{j}");
+    assert!(
+        j["reason"].as_str().unwrap().contains("dark region")
+            || j["reason"].as_str().unwrap().contains("section"),
+        "{j}"
+    );
     assert!(j["psa"].is_null(), "no silent number: {j}");
 }
 

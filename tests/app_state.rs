@@ -7,7 +7,6 @@
 
 mod common;
 
-
 use std::path::PathBuf;
 
 use common::demo_copy;
@@ -15,14 +14,20 @@ use common::demo_copy;
 use stenoscope::app::jobs;
 use stenoscope::app::state::{KeyframeSource, Review};
 
-
 #[test]
 fn keyframe_override_changes_the_results_and_survives_reopening() {
     let (dir, video) = demo_copy();
-    let gt: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("gt.json")).unwrap()).unwrap();
-    let (a, b) = (gt["keyframe_interval"][0].as_u64().unwrap() as usize, gt["keyframe_interval"][1].as_u64().unwrap() as usize);
+    let gt: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("gt.json")).unwrap())
+            .unwrap();
+    let (a, b) = (
+        gt["keyframe_interval"][0].as_u64().unwrap() as usize,
+        gt["keyframe_interval"][1].as_u64().unwrap() as usize,
+    );
     let mut review = Review::open(&video, 120, 25.0).unwrap();
-    let first = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    let first = jobs::analyse(video.clone(), review.annotations.clone(), Default::default())
+        .wait()
+        .unwrap();
     let auto = first.analysis.auto_keyframe.unwrap();
     assert!(a <= auto && auto <= b, "auto keyframe {auto} outside [{a}, {b}]");
     assert_eq!(first.analysis.per_frame.len(), 120, "per-frame records for the timeline plot");
@@ -32,7 +37,9 @@ fn keyframe_override_changes_the_results_and_survives_reopening() {
     // The clinician moves to another frame of the interval and overrides the keyframe.
     review.seek(a);
     review.override_keyframe_here().unwrap();
-    let second = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    let second = jobs::analyse(video.clone(), review.annotations.clone(), Default::default())
+        .wait()
+        .unwrap();
     assert_eq!(second.analysis.keyframe(), Some(a));
     let psa_manual = second.analysis.measurement().unwrap().psa;
     assert!((psa_manual - psa_auto).abs() > 1e-6, "the results must change with the keyframe");
@@ -56,12 +63,16 @@ fn keyframe_override_changes_the_results_and_survives_reopening() {
 fn section_override_re_measures_with_the_chosen_depths() {
     let (_dir, video) = demo_copy();
     let mut review = Review::open(&video, 120, 25.0).unwrap();
-    let first = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    let first = jobs::analyse(video.clone(), review.annotations.clone(), Default::default())
+        .wait()
+        .unwrap();
     let m = first.analysis.measurement().unwrap().clone();
     // Pick the reference at the first measured section of the profile instead.
     let first_depth = m.area_profile.iter().find(|e| e.area.is_some()).unwrap().depth;
     review.override_section(None, Some(first_depth)).unwrap();
-    let again = jobs::analyse(video.clone(), review.annotations.clone(), Default::default()).wait().unwrap();
+    let again = jobs::analyse(video.clone(), review.annotations.clone(), Default::default())
+        .wait()
+        .unwrap();
     let m2 = again.analysis.measurement().unwrap().clone();
     assert!((m2.reference.depth - first_depth).abs() < 1e-9);
     assert!(m2.reference.rule.contains("clinician"));
@@ -83,7 +94,9 @@ fn a_job_reports_progress_and_can_be_cancelled() {
     if let Err(e) = &r {
         assert!(e.to_string().contains("cancelled"), "{e}");
     }
-    let bad = jobs::analyse(_dir.path().join("missing.mp4"), Default::default(), Default::default()).wait();
+    let bad =
+        jobs::analyse(_dir.path().join("missing.mp4"), Default::default(), Default::default())
+            .wait();
     assert!(bad.unwrap_err().to_string().contains("missing.mp4"));
 }
 
@@ -91,14 +104,24 @@ fn a_job_reports_progress_and_can_be_cancelled() {
 fn settings_reach_the_analysis() {
     use stenoscope::app::jobs::JobOptions;
     let (_dir, video) = demo_copy();
-    let default = jobs::analyse(video.clone(), Default::default(), Default::default()).wait().unwrap().analysis;
+    let default = jobs::analyse(video.clone(), Default::default(), Default::default())
+        .wait()
+        .unwrap()
+        .analysis;
     let mut options = JobOptions::default();
     options.params.track.max_lost = 5;
     let quick = jobs::analyse(video.clone(), Default::default(), options).wait().unwrap().analysis;
     // A track dies after 6 misses instead of 26: the keyframe comes earlier.
-    assert!(quick.auto_keyframe.unwrap() < default.auto_keyframe.unwrap(), "{:?} vs {:?}", quick.auto_keyframe, default.auto_keyframe);
+    assert!(
+        quick.auto_keyframe.unwrap() < default.auto_keyframe.unwrap(),
+        "{:?} vs {:?}",
+        quick.auto_keyframe,
+        default.auto_keyframe
+    );
     let onnx = JobOptions {
-        depth_model: Some(PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx")),
+        depth_model: Some(
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/models/shorthand_depth.onnx"),
+        ),
         ..JobOptions::default()
     };
     let a = jobs::analyse(video, Default::default(), onnx).wait().unwrap().analysis;
@@ -121,7 +144,10 @@ fn settings_round_trip_through_storage_format() {
     assert_eq!(back.params.track.max_lost, 12);
     assert!(!back.overlay.lumen);
     assert_eq!(back.depth_model, s.depth_model);
-    assert_eq!(back.calibrations.get(&PathBuf::from("/v/a.mp4")), Some(&PathBuf::from("/v/scope3.json")));
+    assert_eq!(
+        back.calibrations.get(&PathBuf::from("/v/a.mp4")),
+        Some(&PathBuf::from("/v/scope3.json"))
+    );
     // Older or partial settings still load, with defaults.
     let partial: Settings = serde_json::from_str(r#"{"color_by_depth": true}"#).unwrap();
     assert!(partial.color_by_depth && partial.params.segment.threshold == 50);

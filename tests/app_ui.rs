@@ -13,9 +13,15 @@ use common::demo_copy;
 
 use egui_kittest::kittest::Queryable;
 use egui_kittest::{Harness, SnapshotOptions};
+use std::sync::Arc;
+
+use eframe::egui;
+use stenoscope::app::jobs;
+use stenoscope::app::panels::views::ModelView;
 use stenoscope::app::state::KeyframeSource;
 use stenoscope::app::ui::ReviewApp;
-
+use stenoscope::render::{Scene, View};
+use stenoscope::report::scene::{REFERENCE_BLUE, STENOSIS_GREEN};
 
 fn harness(video: PathBuf) -> Harness<'static, ReviewApp> {
     Harness::builder()
@@ -66,7 +72,8 @@ fn a_changed_window_fails_the_snapshot() {
     if std::env::var_os("UPDATE_SNAPSHOTS").is_some() {
         panic!("update mode: nothing to compare against");
     }
-    let reference = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots/main_window.png");
+    let reference =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/snapshots/main_window.png");
     let probe = tempfile::tempdir().unwrap();
     std::fs::copy(&reference, probe.path().join("main_window.png")).unwrap();
     let (_dir, video) = demo_copy();
@@ -118,6 +125,8 @@ fn interval_annotation_is_saved_and_restored() {
     h.get_by_label("Interval end here").click();
     h.run_steps(2);
     settle(&mut h);
+    // The interval's markers on the timeline, the annotation in the side panel.
+    h.snapshot_options("interval_annotation", &tolerance());
     drop(h);
     let mut again = harness(video);
     settle(&mut again);
@@ -142,9 +151,64 @@ fn report_export_from_the_app_writes_a_pdf() {
     let (dir, video) = demo_copy();
     let mut h = harness(video);
     settle(&mut h);
-    let band = h.state().review().unwrap().analysis.as_ref().unwrap().measured.as_ref().unwrap().band.clone();
+    let band = h
+        .state()
+        .review()
+        .unwrap()
+        .analysis
+        .as_ref()
+        .unwrap()
+        .measured
+        .as_ref()
+        .unwrap()
+        .band
+        .clone();
     assert!(band.is_some(), "the repeatability band is computed in the background");
     let pdf = dir.path().join("from_app.pdf");
     h.state().export_report_to(&pdf).unwrap();
     assert!(std::fs::read(&pdf).unwrap().starts_with(b"%PDF-"));
+}
+
+/// The 3D view alone, as the app draws it (the renderer's paint callback on the
+/// harness' own wgpu device).
+struct ModelOnly {
+    model: ModelView,
+    scene: Arc<Scene>,
+    view: View,
+}
+
+impl eframe::App for ModelOnly {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        egui::CentralPanel::default()
+            .show(ui, |ui| self.model.show(ui, &self.scene, 1, &mut self.view));
+    }
+}
+
+#[test]
+fn the_3d_view_on_its_own_shows_both_sections() {
+    let (_dir, video) = demo_copy();
+    let a = jobs::analyse(video, Default::default(), Default::default()).wait().unwrap();
+    let scene = a.scenes.unwrap()[0].clone();
+    assert!(
+        scene.rings.iter().any(|r| r.color == STENOSIS_GREEN)
+            && scene.rings.iter().any(|r| r.color == REFERENCE_BLUE)
+    );
+    let mut h = Harness::builder()
+        .with_size([500.0, 380.0])
+        .with_pixels_per_point(1.0)
+        .with_render_cursor(false)
+        .wgpu()
+        .build_eframe(move |cc| ModelOnly {
+            model: ModelView::new(cc),
+            scene,
+            view: View::default(),
+        });
+    h.run_steps(2);
+    h.snapshot_options("model_view", &tolerance());
+    // A drag orbits the view: the picture changes, the scene is not rebuilt.
+    let before = h.render().unwrap();
+    h.state_mut().view.yaw_deg += 40.0;
+    h.run_steps(2);
+    let after = h.render().unwrap();
+    assert_ne!(before.as_raw(), after.as_raw(), "the view did not move");
 }

@@ -29,7 +29,8 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 /// The module path of a file: src/app/panels/views.rs → ["app", "panels", "views"].
 fn module_of(file: &Path) -> Vec<String> {
     let rel = file.strip_prefix(root().join("src")).unwrap();
-    let mut parts: Vec<String> = rel.iter().map(|c| c.to_string_lossy().trim_end_matches(".rs").to_string()).collect();
+    let mut parts: Vec<String> =
+        rel.iter().map(|c| c.to_string_lossy().trim_end_matches(".rs").to_string()).collect();
     if parts.last().is_some_and(|l| l == "mod" || l == "lib") {
         parts.pop();
     }
@@ -66,7 +67,10 @@ fn paths_after(code: &str, prefix: &str) -> Vec<Vec<String>> {
         let mut chain = Vec::new();
         let mut pos = 0;
         loop {
-            let id: String = rest[pos..].chars().take_while(|c| c.is_ascii_alphanumeric() || *c == '_').collect();
+            let id: String = rest[pos..]
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
             if id.is_empty() {
                 break;
             }
@@ -81,9 +85,18 @@ fn paths_after(code: &str, prefix: &str) -> Vec<Vec<String>> {
         if rest[pos..].starts_with('{') {
             let end = rest[pos..].find('}').map_or(rest.len(), |e| pos + e);
             for item in rest[pos + 1..end].split(',') {
-                let item: Vec<String> = item.trim().split("::").map(|s| s.trim().to_string()).filter(|s| !s.is_empty() && s != "self").collect();
+                let item: Vec<String> = item
+                    .trim()
+                    .split("::")
+                    .map(|s| s.trim().to_string())
+                    .filter(|s| !s.is_empty() && s != "self")
+                    .collect();
                 let mut c = chain.clone();
-                c.extend(item.into_iter().take_while(|s| s.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_')));
+                c.extend(
+                    item.into_iter().take_while(|s| {
+                        s.chars().all(|ch| ch.is_ascii_alphanumeric() || ch == '_')
+                    }),
+                );
                 out.push(c);
             }
         } else if !chain.is_empty() {
@@ -112,7 +125,11 @@ fn allowed() -> BTreeMap<String, BTreeSet<String>> {
                 continue;
             }
             let layer = cells[0].trim_matches('`').to_string();
-            let uses = cells[1].split(',').map(|s| s.trim().trim_matches('`').to_string()).filter(|s| !s.is_empty() && s != "—").collect();
+            let uses = cells[1]
+                .split(',')
+                .map(|s| s.trim().trim_matches('`').to_string())
+                .filter(|s| !s.is_empty() && s != "—")
+                .collect();
             rules.insert(layer, uses);
         }
     }
@@ -174,7 +191,10 @@ fn every_module_uses_only_the_layers_architecture_md_allows() {
     for (file, refs) in references() {
         let Some(layer) = layer_of(&file) else { continue };
         let Some(may) = rules.get(&layer) else {
-            broken.push(format!("{}: layer `{layer}` is not in ARCHITECTURE.md's table", file.display()));
+            broken.push(format!(
+                "{}: layer `{layer}` is not in ARCHITECTURE.md's table",
+                file.display()
+            ));
             continue;
         };
         for r in refs {
@@ -184,7 +204,11 @@ fn every_module_uses_only_the_layers_architecture_md_allows() {
             }
         }
     }
-    assert!(broken.is_empty(), "imports that ARCHITECTURE.md does not allow:\n{}", broken.join("\n"));
+    assert!(
+        broken.is_empty(),
+        "imports that ARCHITECTURE.md does not allow:\n{}",
+        broken.join("\n")
+    );
 }
 
 #[test]
@@ -202,8 +226,15 @@ fn app_files_that_draw_use_no_file_system_io_or_stage() {
             broken.push(format!("{}: draws with egui and uses std::fs", file.display()));
         }
         for r in refs {
-            if matches!(r.first().map(String::as_str), Some("io" | "pipeline" | "workflow" | "eval" | "synth")) {
-                broken.push(format!("{}: draws with egui and uses `{}`", file.display(), r.join("::")));
+            if matches!(
+                r.first().map(String::as_str),
+                Some("io" | "pipeline" | "workflow" | "eval" | "synth")
+            ) {
+                broken.push(format!(
+                    "{}: draws with egui and uses `{}`",
+                    file.display(),
+                    r.join("::")
+                ));
             }
         }
     }
@@ -229,7 +260,12 @@ fn no_import_cycle_between_files() {
         }
     }
     // Depth-first search for a back edge.
-    fn visit(n: &Vec<String>, edges: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>, state: &mut BTreeMap<Vec<String>, u8>, stack: &mut Vec<Vec<String>>) -> Option<Vec<Vec<String>>> {
+    fn visit(
+        n: &Vec<String>,
+        edges: &BTreeMap<Vec<String>, BTreeSet<Vec<String>>>,
+        state: &mut BTreeMap<Vec<String>, u8>,
+        stack: &mut Vec<Vec<String>>,
+    ) -> Option<Vec<Vec<String>>> {
         state.insert(n.clone(), 1);
         stack.push(n.clone());
         for m in edges.get(n).into_iter().flatten() {
@@ -266,11 +302,16 @@ fn no_import_cycle_between_files() {
 #[test]
 fn the_rules_catch_a_forbidden_import() {
     // The parser sees the forms the rules count.
-    let code = code_of("use crate::io::{self, calib::load};\nlet x = crate::pipeline::segment::lumen(a); // crate::app::x\n");
+    let code = code_of(
+        "use crate::io::{self, calib::load};\nlet x = crate::pipeline::segment::lumen(a); // crate::app::x\n",
+    );
     let paths = paths_after(&code, "crate::");
     assert!(paths.contains(&vec!["io".to_string()]), "{paths:?}");
     assert!(paths.contains(&vec!["io".into(), "calib".into(), "load".into()]), "{paths:?}");
-    assert!(paths.contains(&vec!["pipeline".into(), "segment".into(), "lumen".into()]), "{paths:?}");
+    assert!(
+        paths.contains(&vec!["pipeline".into(), "segment".into(), "lumen".into()]),
+        "{paths:?}"
+    );
     assert!(!paths.iter().any(|p| p[0] == "app"), "comments are not code: {paths:?}");
     assert!(!allowed()["pipeline"].contains("io"), "pipeline must not use io");
 }

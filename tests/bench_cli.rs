@@ -15,7 +15,8 @@ fn bin() -> Command {
 
 /// The first four sequences of the phantom dataset (patients A and B, B repeated), cached.
 fn dataset() -> PathBuf {
-    let args = ["synth", "--dataset", "--dataset-sequences", "4", "--frames", "120", "--size", "160x128"];
+    let args =
+        ["synth", "--dataset", "--dataset-sequences", "4", "--frames", "120", "--size", "160x128"];
     common::fixture("bench-dataset", &common::key(&args.join(" ")), |tmp| {
         let o = bin().args(args).arg(tmp).output().unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -26,7 +27,13 @@ fn dataset() -> PathBuf {
 fn bench_writes_tables_and_intensity_gets_every_keyframe() {
     let data = dataset();
     let out = tempfile::tempdir().unwrap();
-    let o = bin().arg("bench").arg(&data).args(["--methods", "intensity,manual,sam", "--out"]).arg(out.path()).output().unwrap();
+    let o = bin()
+        .arg("bench")
+        .arg(&data)
+        .args(["--methods", "intensity,manual,sam", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{stderr}");
     assert!(stderr.contains("sam: skipped"), "{stderr}");
@@ -43,7 +50,10 @@ fn bench_writes_tables_and_intensity_gets_every_keyframe() {
     assert!(t3.lines().any(|l| l.starts_with("intensity,B,seq02 seq03 seq04,")), "{t3}");
     let per = std::fs::read_to_string(out.path().join("per_sequence.csv")).unwrap();
     assert_eq!(per.lines().count(), 1 + 4 * 2, "{per}");
-    assert!(per.lines().skip(1).all(|l| l.split(',').nth(5).is_some_and(|psa| !psa.is_empty())), "every sequence measured: {per}");
+    assert!(
+        per.lines().skip(1).all(|l| l.split(',').nth(5).is_some_and(|psa| !psa.is_empty())),
+        "every sequence measured: {per}"
+    );
 }
 
 #[test]
@@ -51,8 +61,18 @@ fn bench_on_a_folder_without_sequences_is_a_clear_error() {
     let empty = tempfile::tempdir().unwrap();
     let o = bin().arg("bench").arg(empty.path()).output().unwrap();
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && stderr.contains("no sequence folders") && !stderr.contains("panicked"), "{stderr}");
-    let o = bin().arg("bench").arg(empty.path()).args(["--methods", "intensity,magic"]).output().unwrap();
+    assert!(
+        !o.status.success()
+            && stderr.contains("no sequence folders")
+            && !stderr.contains("panicked"),
+        "{stderr}"
+    );
+    let o = bin()
+        .arg("bench")
+        .arg(empty.path())
+        .args(["--methods", "intensity,magic"])
+        .output()
+        .unwrap();
     assert!(String::from_utf8_lossy(&o.stderr).contains("unknown method 'magic'"));
 }
 

@@ -153,7 +153,10 @@ fn tracking_start_out_of_range() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("500") && err.contains("bframes_high.mp4"), "{err}");
+    assert!(
+        !out.status.success() && err.contains("500") && err.contains("bframes_high.mp4"),
+        "{err}"
+    );
 }
 
 /// Runs `keyframe` on the committed clip with a calibration file holding `json`: (success, stderr).
@@ -161,18 +164,31 @@ fn keyframe_with_calibration(json: &str) -> (bool, String) {
     let dir = tempfile::tempdir().unwrap();
     let cal = dir.path().join("calib.json");
     std::fs::write(&cal, json).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_stenoscope")).arg("keyframe").arg(data("bframes_high.mp4")).arg("--calib").arg(&cal).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+        .arg("keyframe")
+        .arg(data("bframes_high.mp4"))
+        .arg("--calib")
+        .arg(&cal)
+        .output()
+        .unwrap();
     (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
 #[test]
 fn calibration_of_another_aspect_ratio_is_refused_naming_both_sizes() {
-    let (ok, err) = keyframe_with_calibration(r#"{"model": "pinhole", "width": 640, "height": 640, "fx": 300, "fy": 300, "cx": 320, "cy": 320}"#);
-    assert!(!ok && err.contains("160x128") && err.contains("640x640") && err.contains("calib.json"), "{err}");
+    let (ok, err) = keyframe_with_calibration(
+        r#"{"model": "pinhole", "width": 640, "height": 640, "fx": 300, "fy": 300, "cx": 320, "cy": 320}"#,
+    );
+    assert!(
+        !ok && err.contains("160x128") && err.contains("640x640") && err.contains("calib.json"),
+        "{err}"
+    );
 }
 
 #[test]
 fn invalid_calibration_file_is_a_clear_error() {
-    let (ok, err) = keyframe_with_calibration(r#"{"model": "pinhole", "width": 160, "height": 128, "fx": -3, "fy": 300, "cx": 80, "cy": 64}"#);
+    let (ok, err) = keyframe_with_calibration(
+        r#"{"model": "pinhole", "width": 160, "height": 128, "fx": -3, "fy": 300, "cx": 80, "cy": 64}"#,
+    );
     assert!(!ok && err.contains("'fx' must be positive") && err.contains("calib.json"), "{err}");
 }

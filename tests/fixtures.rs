@@ -17,7 +17,13 @@ use stenoscope::synth::airway::Stenosis;
 #[test]
 fn one_fixture_from_several_threads_at_once_into_an_empty_cache() {
     let cache = tempfile::tempdir().unwrap();
-    let params = SynthParams { frames: 60, width: 96, height: 80, stenosis: Some(Stenosis::default()), ..SynthParams::default() };
+    let params = SynthParams {
+        frames: 60,
+        width: 96,
+        height: 80,
+        stenosis: Some(Stenosis::default()),
+        ..SynthParams::default()
+    };
     let threads = 4;
     let barrier = Barrier::new(threads);
     let builds = AtomicUsize::new(0);
@@ -45,7 +51,8 @@ fn one_fixture_from_several_threads_at_once_into_an_empty_cache() {
     assert_eq!(video.info().frames, params.frames);
     assert!(common::gt(&dirs[0])["psa"].as_f64().is_some());
     // No temporary folder is left behind.
-    let left: Vec<_> = std::fs::read_dir(cache.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let left: Vec<_> =
+        std::fs::read_dir(cache.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(left.len(), 1, "{left:?}");
     // A later call finds it without building.
     let again = common::fixture_in(cache.path(), "race", &key, |_| panic!("built twice"));

@@ -17,7 +17,15 @@ fn model(name: &str) -> PathBuf {
 }
 
 fn camera(w: usize, h: usize) -> Camera {
-    Camera { model: LensModel::Pinhole, width: w, height: h, fx: 200.0, fy: 200.0, cx: (w as f64 - 1.0) / 2.0, cy: (h as f64 - 1.0) / 2.0 }
+    Camera {
+        model: LensModel::Pinhole,
+        width: w,
+        height: h,
+        fx: 200.0,
+        fy: 200.0,
+        cx: (w as f64 - 1.0) / 2.0,
+        cy: (h as f64 - 1.0) / 2.0,
+    }
 }
 
 /// A frame whose red channel varies over every level (0..=255), green and blue too.
@@ -36,7 +44,10 @@ fn shorthand_model_matches_the_rust_shorthand_at_native_size() {
     let mut est = OnnxDepth::load(&model("shorthand_depth.onnx")).unwrap();
     assert_eq!(est.input_size(), (256, 320));
     let name = est.name();
-    assert!(name.starts_with("shorthand_depth.onnx (") && name.contains(onnx_runtime::backend()), "{name}");
+    assert!(
+        name.starts_with("shorthand_depth.onnx (") && name.contains(onnx_runtime::backend()),
+        "{name}"
+    );
     eprintln!("backend: {} ({:?})", onnx_runtime::backend(), onnx_runtime::backend_note());
     let (w, h) = (320, 256);
     let frame = pattern(w, h);
@@ -47,7 +58,10 @@ fn shorthand_model_matches_the_rust_shorthand_at_native_size() {
             let red = f32::from(frame.get(x, y).unwrap()[0]) / 255.0;
             let want = shorthand_depth(red, 2.2);
             let got = d.get(x, y).unwrap();
-            assert!(((got - want) / want).abs() < 1e-4, "({x},{y}) red {red}: got {got}, want {want}");
+            assert!(
+                ((got - want) / want).abs() < 1e-4,
+                "({x},{y}) red {red}: got {got}, want {want}"
+            );
         }
     }
 }
@@ -83,7 +97,10 @@ fn a_wrong_output_shape_is_an_error_naming_the_shape() {
     let path = model("bad_shape.onnx");
     let msg = match OnnxDepth::load(&path) {
         Err(e) => e.to_string(),
-        Ok(mut est) => est.estimate(&pattern(320, 256), &camera(320, 256), &FovMask::full(320, 256)).unwrap_err().to_string(),
+        Ok(mut est) => est
+            .estimate(&pattern(320, 256), &camera(320, 256), &FovMask::full(320, 256))
+            .unwrap_err()
+            .to_string(),
     };
     eprintln!("{msg}");
     assert!(msg.contains("[1, 2, 256, 320]") && msg.contains("[1, 1, h, w]"), "{msg}");
@@ -93,7 +110,8 @@ fn a_wrong_output_shape_is_an_error_naming_the_shape() {
 #[test]
 fn nan_depth_is_an_error() {
     let mut est = OnnxDepth::load(&model("nan_depth.onnx")).unwrap();
-    let err = est.estimate(&pattern(320, 256), &camera(320, 256), &FovMask::full(320, 256)).unwrap_err();
+    let err =
+        est.estimate(&pattern(320, 256), &camera(320, 256), &FovMask::full(320, 256)).unwrap_err();
     eprintln!("{err}");
     assert!(err.to_string().contains("NaN"), "{err}");
 }
@@ -104,7 +122,10 @@ fn a_missing_file_or_a_non_onnx_file_is_a_clear_error() {
     let err = OnnxDepth::load(&missing).unwrap_err();
     eprintln!("{err}");
     assert!(matches!(err, OnnxError::Session(ModelError::Missing { .. })), "{err:?}");
-    assert!(err.to_string().contains("no_such_model.onnx") && err.to_string().contains("no such file"), "{err}");
+    assert!(
+        err.to_string().contains("no_such_model.onnx") && err.to_string().contains("no such file"),
+        "{err}"
+    );
 
     let dir = tempfile::tempdir().unwrap();
     let text = dir.path().join("notes.onnx");
@@ -112,7 +133,11 @@ fn a_missing_file_or_a_non_onnx_file_is_a_clear_error() {
     let err = OnnxDepth::load(&text).unwrap_err();
     eprintln!("{err}");
     assert!(matches!(err, OnnxError::Session(ModelError::NotOnnx { .. })), "{err:?}");
-    assert!(err.to_string().contains("notes.onnx") && err.to_string().contains("not a usable ONNX model"), "{err}");
+    assert!(
+        err.to_string().contains("notes.onnx")
+            && err.to_string().contains("not a usable ONNX model"),
+        "{err}"
+    );
 }
 
 #[test]

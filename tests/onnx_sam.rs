@@ -38,10 +38,14 @@ fn dark_disc_is_segmented_at_the_prompt() {
 #[test]
 fn missing_models_and_wrong_names_are_clear_errors() {
     let (e, d) = models();
-    let err = Sam::load(&e.with_file_name("nope.onnx"), &d, SamNames::default()).err().unwrap().to_string();
+    let err = Sam::load(&e.with_file_name("nope.onnx"), &d, SamNames::default())
+        .err()
+        .unwrap()
+        .to_string();
     assert!(err.contains("nope.onnx"), "{err}");
     let names = SamNames { masks: "low_res_masks".into(), ..SamNames::default() };
     let mut sam = Sam::load(&e, &d, names).unwrap();
-    let err = sam.segment(&RgbFrame::filled(64, 64, [100, 100, 100]), (3, 3)).unwrap_err().to_string();
+    let err =
+        sam.segment(&RgbFrame::filled(64, 64, [100, 100, 100]), (3, 3)).unwrap_err().to_string();
     assert!(err.contains("low_res_masks") && err.contains("sam_tiny_decoder.onnx"), "{err}");
 }

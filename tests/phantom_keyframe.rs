@@ -8,14 +8,20 @@ mod common;
 
 use std::sync::atomic::AtomicBool;
 
-use stenoscope::io::{self, calib};
 use stenoscope::io::npy;
+use stenoscope::io::{self, calib};
 use stenoscope::workflow::keyframe::{self, KeyframeOptions, KeyframeParams};
 
 fn keyframe_of(dir: &std::path::Path) -> Option<usize> {
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let r = keyframe::run(src.as_mut(), &KeyframeParams::default(), &KeyframeOptions::default(), &|_, _| {}, &AtomicBool::new(false))
-        .unwrap();
+    let r = keyframe::run(
+        src.as_mut(),
+        &KeyframeParams::default(),
+        &KeyframeOptions::default(),
+        &|_, _| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
     r.keyframe
 }
 
@@ -39,8 +45,14 @@ fn frame_folder_and_mp4_agree_on_the_keyframe() {
     let (name, params) = common::cases().remove(0);
     let dir = common::phantom(name, &params);
     let mut folder = io::open(&dir.join("frames")).unwrap();
-    let r = keyframe::run(folder.as_mut(), &KeyframeParams::default(), &KeyframeOptions::default(), &|_, _| {}, &AtomicBool::new(false))
-        .unwrap();
+    let r = keyframe::run(
+        folder.as_mut(),
+        &KeyframeParams::default(),
+        &KeyframeOptions::default(),
+        &|_, _| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
     let (a, b) = common::interval(&common::gt(&dir));
     let k = r.keyframe.unwrap();
     assert!(a <= k && k <= b);
@@ -56,7 +68,8 @@ fn fov_border_phantom_gets_its_circle_detected() {
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let [cx, cy, r] = cal.fov_circle.unwrap();
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let fov = keyframe::field_of_view(src.as_mut(), stenoscope::pipeline::fov::FovSpec::Auto, 0).unwrap();
+    let fov =
+        keyframe::field_of_view(src.as_mut(), stenoscope::pipeline::fov::FovSpec::Auto, 0).unwrap();
     let truth = stenoscope::pipeline::fov::FovMask::circle(160, 128, cx, cy, r).unwrap();
     assert_eq!(fov.kind, stenoscope::pipeline::fov::FovKind::Circle);
     assert!(fov.iou(&truth) > 0.95, "IoU {}", fov.iou(&truth));
@@ -80,13 +93,18 @@ fn interval_matches_the_camera_path() {
         let (a, b) = common::interval(&gt);
         let geo = &gt["geometry_mm"];
         let cords = geo["cords_z"].as_f64().unwrap();
-        let limit = geo["stenosis_z"].as_f64().unwrap() - 3.0 * geo["length_scale"].as_f64().unwrap();
+        let limit =
+            geo["stenosis_z"].as_f64().unwrap() - 3.0 * geo["length_scale"].as_f64().unwrap();
         let poses = gt["camera_from_world"].as_array().unwrap();
         assert_eq!(poses.len(), params.frames);
         for (i, m) in poses.iter().enumerate() {
             let z = centre(m)[2];
             let inside = z >= cords + 2.5 && z <= limit;
-            assert_eq!(inside, (a..=b).contains(&i), "{name}: frame {i} at z {z:.2} mm, interval [{a}, {b}]");
+            assert_eq!(
+                inside,
+                (a..=b).contains(&i),
+                "{name}: frame {i} at z {z:.2} mm, interval [{a}, {b}]"
+            );
         }
         // The path: about 10 mm before the cords to a few mm before the narrowing.
         let z0 = centre(&poses[0])[2];
@@ -99,13 +117,15 @@ fn interval_matches_the_camera_path() {
 /// Polygon area of points around their centroid, in 10° sectors (mean radius per sector).
 fn ring_area(pts: &[[f64; 2]]) -> f64 {
     let n = pts.len() as f64;
-    let (mx, my) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
+    let (mx, my) =
+        (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
     let bins = 36;
     let mut sum = vec![0.0; bins];
     let mut cnt = vec![0usize; bins];
     for p in pts {
         let a = (p[1] - my).atan2(p[0] - mx);
-        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * bins as f64) as usize).min(bins - 1);
+        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * bins as f64) as usize)
+            .min(bins - 1);
         sum[k] += (p[0] - mx).hypot(p[1] - my);
         cnt[k] += 1;
     }
@@ -125,7 +145,10 @@ fn analytic_areas_match_areas_measured_from_rendered_depth() {
         let frame = gt["depth_frames"][0].as_u64().unwrap() as usize;
         let (w, h, depth) = npy::read_f32(&dir.join(format!("depth/{frame:06}.npy"))).unwrap();
         assert_eq!((w, h), (160, 128));
-        assert!(depth.iter().any(|d| d.is_infinite()), "far trachea is open: some rays hit nothing");
+        assert!(
+            depth.iter().any(|d| d.is_infinite()),
+            "far trachea is open: some rays hit nothing"
+        );
         let m = &gt["camera_from_world"][frame];
         let g = |i: usize, j: usize| m[i][j].as_f64().unwrap();
         let c = centre(m);
@@ -138,7 +161,8 @@ fn analytic_areas_match_areas_measured_from_rendered_depth() {
                 }
                 let p = cal.camera.backproject_z([u as f64, v as f64], d).unwrap();
                 // world = Rᵀ p + c
-                let q: Vec<f64> = (0..3).map(|k| (0..3).map(|i| g(i, k) * p[i]).sum::<f64>() + c[k]).collect();
+                let q: Vec<f64> =
+                    (0..3).map(|k| (0..3).map(|i| g(i, k) * p[i]).sum::<f64>() + c[k]).collect();
                 world[v * w + u] = Some([q[0], q[1], q[2]]);
             }
         }
@@ -156,7 +180,10 @@ fn analytic_areas_match_areas_measured_from_rendered_depth() {
                         }
                         let Some(q) = world[nv * w + nu] else { continue };
                         // Skip depth discontinuities (occlusion edges), keep the wall.
-                        if (p[2] - z) * (q[2] - z) <= 0.0 && (p[2] - q[2]).abs() < 1.5 && p[2] != q[2] {
+                        if (p[2] - z) * (q[2] - z) <= 0.0
+                            && (p[2] - q[2]).abs() < 1.5
+                            && p[2] != q[2]
+                        {
                             let t = (z - p[2]) / (q[2] - p[2]);
                             pts.push([p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1])]);
                         }
@@ -171,18 +198,27 @@ fn analytic_areas_match_areas_measured_from_rendered_depth() {
         let z_ref = geo["narrowing_begin_z"].as_f64().unwrap() - 4.0;
         let a_ref = ring_area(&slab(z_ref));
         let want_ref = airway.section(z_ref, 1.0).area();
-        assert!((a_ref - want_ref).abs() / want_ref < 0.03, "{name}: reference {a_ref:.1} vs {want_ref:.1} mm²");
+        assert!(
+            (a_ref - want_ref).abs() / want_ref < 0.03,
+            "{name}: reference {a_ref:.1} vs {want_ref:.1} mm²"
+        );
         // The throat itself is a silhouette rim; measure the narrowing's visible wall
         // half a length scale before it.
         let z_s = geo["stenosis_z"].as_f64().unwrap() - 0.5 * geo["length_scale"].as_f64().unwrap();
         let a_s = ring_area(&slab(z_s));
         let want_s = airway.section(z_s, 1.0).area();
-        assert!((a_s - want_s).abs() / want_s < 0.05, "{name}: narrowing {a_s:.1} vs {want_s:.1} mm² at z {z_s:.2}");
+        assert!(
+            (a_s - want_s).abs() / want_s < 0.05,
+            "{name}: narrowing {a_s:.1} vs {want_s:.1} mm² at z {z_s:.2}"
+        );
         let want_ref = gt["reference_area_mm2"].as_f64().unwrap();
         let want_sten = gt["stenosis_area_mm2"].as_f64().unwrap();
         assert!((airway.reference_area() - want_ref).abs() < 1e-9);
         assert!((airway.stenosis_area().unwrap() - want_sten).abs() < 1e-9);
-        eprintln!("{name}: reference {a_ref:.1}/{:.1}, narrowing {a_s:.1}/{want_s:.1} mm²", airway.section(z_ref, 1.0).area());
+        eprintln!(
+            "{name}: reference {a_ref:.1}/{:.1}, narrowing {a_s:.1}/{want_s:.1} mm²",
+            airway.section(z_ref, 1.0).area()
+        );
         let psa = gt["psa"].as_f64().unwrap();
         assert!((psa - (1.0 - want_sten / want_ref) * 100.0).abs() < 1e-9);
         let psd = gt["psd"].as_f64().unwrap();
@@ -196,7 +232,12 @@ fn depth_is_written_for_at_least_three_frames_inside_the_interval() {
     let dir = common::phantom(name, &params);
     let gt = common::gt(&dir);
     let (a, b) = common::interval(&gt);
-    let frames: Vec<usize> = gt["depth_frames"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize).collect();
+    let frames: Vec<usize> = gt["depth_frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap() as usize)
+        .collect();
     assert!(frames.len() >= 3);
     for f in frames {
         assert!((a..=b).contains(&f));
@@ -215,8 +256,18 @@ fn committed_demo_procedure_finds_its_keyframe_in_the_interval() {
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let [cx, cy, r] = cal.fov_circle.unwrap();
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let opts = KeyframeOptions { fov: stenoscope::pipeline::fov::FovSpec::Circle { cx, cy, r }, ..KeyframeOptions::default() };
-    let res = keyframe::run(src.as_mut(), &KeyframeParams::default(), &opts, &|_, _| {}, &AtomicBool::new(false)).unwrap();
+    let opts = KeyframeOptions {
+        fov: stenoscope::pipeline::fov::FovSpec::Circle { cx, cy, r },
+        ..KeyframeOptions::default()
+    };
+    let res = keyframe::run(
+        src.as_mut(),
+        &KeyframeParams::default(),
+        &opts,
+        &|_, _| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
     let k = res.keyframe.unwrap();
     assert!(a <= k && k <= b, "demo keyframe {k} outside [{a}, {b}]");
     assert!(gt["psa"].as_f64().unwrap() > 50.0);

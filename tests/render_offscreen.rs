@@ -9,7 +9,9 @@ use std::sync::Arc;
 
 use eframe::egui;
 use stenoscope::render::callback;
-use stenoscope::render::offscreen::{Headless, RenderError, Ring, Scene, View, render, render_view};
+use stenoscope::render::offscreen::{
+    Headless, RenderError, Ring, Scene, View, render, render_view,
+};
 
 const W: u32 = 320;
 const H: u32 = 240;
@@ -53,7 +55,9 @@ fn ring(z: f32, radius: f32, color: [u8; 3]) -> Ring {
 fn render_or_fail(scene: &Scene) -> Vec<u8> {
     match render(scene, W, H) {
         Ok(pixels) => pixels,
-        Err(RenderError::NoAdapter(msg)) => panic!("no graphics adapter (install mesa-vulkan-drivers for lavapipe): {msg}"),
+        Err(RenderError::NoAdapter(msg)) => {
+            panic!("no graphics adapter (install mesa-vulkan-drivers for lavapipe): {msg}")
+        }
         Err(e) => panic!("render failed: {e}"),
     }
 }
@@ -93,10 +97,7 @@ fn tube_with_rings_renders() {
     let blue =
         count(&|[r, g, b, _]| b > 150 && b as i32 > r as i32 + 80 && b as i32 > g as i32 + 60);
     eprintln!("reddish {reddish}, green {green}, blue {blue} of {total}");
-    assert!(
-        reddish * 10 > total,
-        "too few mesh-coloured pixels: {reddish} of {total}"
-    );
+    assert!(reddish * 10 > total, "too few mesh-coloured pixels: {reddish} of {total}");
     assert!(green > 100, "green ring not visible: {green} pixels");
     assert!(blue > 150, "blue ring not visible: {blue} pixels");
 }
@@ -113,10 +114,7 @@ fn empty_scene_is_an_error() {
 fn mismatched_colours_are_an_error() {
     let mut scene = tube();
     scene.colors.pop();
-    assert!(matches!(
-        render(&scene, W, H),
-        Err(RenderError::InvalidScene(_))
-    ));
+    assert!(matches!(render(&scene, W, H), Err(RenderError::InvalidScene(_))));
 }
 
 #[test]

@@ -16,7 +16,11 @@ fn report_renders_with_the_numbers_and_without_the_file_name() {
     let video = dir.path().join("Jane_Doe_1962.mp4");
     std::fs::copy(root.join("assets/demo/video.mp4"), &video).unwrap();
     std::fs::copy(root.join("assets/demo/calib.json"), dir.path().join("calib.json")).unwrap();
-    let (pdf, json, csv) = (dir.path().join("report.pdf"), dir.path().join("report.json"), dir.path().join("report.csv"));
+    let (pdf, json, csv) = (
+        dir.path().join("report.pdf"),
+        dir.path().join("report.json"),
+        dir.path().join("report.csv"),
+    );
     let out = Command::new(env!("CARGO_BIN_EXE_stenoscope"))
         .arg("report")
         .arg(&video)
@@ -32,10 +36,15 @@ fn report_renders_with_the_numbers_and_without_the_file_name() {
     assert!(out.status.success(), "{stderr}");
     let bytes = std::fs::read(&pdf).unwrap();
     assert!(bytes.starts_with(b"%PDF-"));
-    let text = Command::new("pdftotext").arg(&pdf).arg("-").output().expect("pdftotext (poppler-utils) must be installed");
+    let text = Command::new("pdftotext")
+        .arg(&pdf)
+        .arg("-")
+        .output()
+        .expect("pdftotext (poppler-utils) must be installed");
     assert!(text.status.success(), "the PDF must parse");
     let text = String::from_utf8_lossy(&text.stdout);
-    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let psa = j["psa"].as_f64().unwrap();
     let psd = j["psd"].as_f64().unwrap();
     for needle in [
@@ -50,23 +59,38 @@ fn report_renders_with_the_numbers_and_without_the_file_name() {
     ] {
         assert!(text.contains(&needle), "report text lacks '{needle}':\n{text}");
     }
-    assert!(!text.contains("Jane") && !String::from_utf8_lossy(&bytes).contains("Jane_Doe"), "the file name leaked into the PDF");
+    assert!(
+        !text.contains("Jane") && !String::from_utf8_lossy(&bytes).contains("Jane_Doe"),
+        "the file name leaked into the PDF"
+    );
     // The JSON may carry the input path (for researchers); the CSV carries the same numbers.
     assert!(j["input"].as_str().unwrap().contains("Jane_Doe_1962.mp4"));
     let mut rdr = csv::Reader::from_path(&csv).unwrap();
     let row = rdr.records().next().unwrap().unwrap();
     let headers = rdr.headers().unwrap().clone();
-    let col = |name: &str| row.get(headers.iter().position(|h| h == name).unwrap()).unwrap().to_string();
+    let col =
+        |name: &str| row.get(headers.iter().position(|h| h == name).unwrap()).unwrap().to_string();
     assert_eq!(col("psa"), format!("{psa:.4}"));
     assert_eq!(col("psd"), format!("{psd:.4}"));
     assert_eq!(col("label"), "Bay 3 review");
     // The page rasterises, and is not blank.
     let prefix = dir.path().join("page");
-    let ok = Command::new("pdftoppm").args(["-png", "-r", "40"]).arg(&pdf).arg(&prefix).status().unwrap().success();
+    let ok = Command::new("pdftoppm")
+        .args(["-png", "-r", "40"])
+        .arg(&pdf)
+        .arg(&prefix)
+        .status()
+        .unwrap()
+        .success();
     assert!(ok);
-    let png = std::fs::read_dir(dir.path()).unwrap().filter_map(|e| e.ok()).find(|e| e.file_name().to_string_lossy().starts_with("page")).unwrap();
+    let png = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .find(|e| e.file_name().to_string_lossy().starts_with("page"))
+        .unwrap();
     let img = image::open(png.path()).unwrap().to_rgb8();
-    let dark = img.pixels().filter(|p| p.0.iter().map(|&c| u32::from(c)).sum::<u32>() < 300).count();
+    let dark =
+        img.pixels().filter(|p| p.0.iter().map(|&c| u32::from(c)).sum::<u32>() < 300).count();
     assert!(dark > 500, "the page looks blank ({dark} dark pixels)");
     std::fs::copy(png.path(), std::env::temp_dir().join("stenoscope_report_page.png")).ok();
 }

@@ -95,7 +95,9 @@ fn write_png(path: &Path, w: u32, h: u32, v: u8) {
 fn folder_frames_follow_numeric_order_of_names() {
     let dir = tempfile::tempdir().unwrap();
     // Numbers out of lexical order, a prefix, and a start that is not 0.
-    for (name, v) in [("frame_10.png", 30u8), ("frame_9.png", 20), ("frame_100.png", 40), ("frame_8.png", 10)] {
+    for (name, v) in
+        [("frame_10.png", 30u8), ("frame_9.png", 20), ("frame_100.png", 40), ("frame_8.png", 10)]
+    {
         write_png(&dir.path().join(name), 8, 6, v);
     }
     std::fs::write(dir.path().join("notes.txt"), "not a frame").unwrap();
@@ -131,7 +133,10 @@ fn dataset_folder_with_frames_subfolder_opens() {
 #[test]
 fn ffmpeg_source_reads_mjpeg_avi_frame_exactly() {
     // CI installs ffmpeg (.ci/run); this path is the one for every other container.
-    assert!(io::ffmpeg::available(), "ffmpeg and ffprobe must be installed for this test (see .ci/run)");
+    assert!(
+        io::ffmpeg::available(),
+        "ffmpeg and ffprobe must be installed for this test (see .ci/run)"
+    );
     let dir = tempfile::tempdir().unwrap();
     let avi = dir.path().join("clip.avi");
     let ok = std::process::Command::new("ffmpeg")
@@ -181,7 +186,12 @@ fn encoder_round_trip_through_our_own_mp4_writer() {
     for i in [0usize, 7, 29, 15] {
         let got = s.frame(i).unwrap();
         let want = make(i);
-        let err: f64 = got.data.iter().zip(&want.data).map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs()).sum::<f64>()
+        let err: f64 = got
+            .data
+            .iter()
+            .zip(&want.data)
+            .map(|(a, b)| (f64::from(*a) - f64::from(*b)).abs())
+            .sum::<f64>()
             / want.data.len() as f64;
         assert!(err < 6.0, "frame {i}: mean abs error {err}");
     }

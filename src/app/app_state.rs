@@ -109,7 +109,14 @@ impl AppState {
         }
         let job = Some(jobs::analyse(path.clone(), review.annotations.clone(), self.job_options()));
         // Dropping the previous procedure cancels its jobs and finishes its writes.
-        self.open = Some(OpenProcedure { review, frames: FrameServer::start(source), job, export: None, calibration_check: None, saver: Saver::start() });
+        self.open = Some(OpenProcedure {
+            review,
+            frames: FrameServer::start(source),
+            job,
+            export: None,
+            calibration_check: None,
+            saver: Saver::start(),
+        });
         self.error = None;
         self.recent.retain(|p| p != &path);
         self.recent.insert(0, path);
@@ -194,7 +201,13 @@ impl AppState {
     /// True while an analysis, an export or a frame is on its way.
     pub fn busy(&self) -> bool {
         self.opening.is_some()
-            || self.open.as_ref().is_some_and(|o| o.job.is_some() || o.export.is_some() || o.calibration_check.is_some() || o.frames.busy() || o.saver.busy())
+            || self.open.as_ref().is_some_and(|o| {
+                o.job.is_some()
+                    || o.export.is_some()
+                    || o.calibration_check.is_some()
+                    || o.frames.busy()
+                    || o.saver.busy()
+            })
     }
 
     /// Asks the frame server for the frame at the playhead, with the overlay
@@ -209,7 +222,11 @@ impl AppState {
             toggles: r.overlay,
             generation: r.generation,
         });
-        let track = r.analysis.as_ref().and_then(|a| a.per_frame.iter().find(|f| f.frame == r.current)).and_then(|f| f.track);
+        let track = r
+            .analysis
+            .as_ref()
+            .and_then(|a| a.per_frame.iter().find(|f| f.frame == r.current))
+            .and_then(|f| f.track);
         o.frames.request(FrameRequest { index: r.current, track, overlay });
         o.frames.poll()
     }
@@ -229,8 +246,16 @@ impl AppState {
     /// # Errors
     /// [`JobError`] saying why no report could be written.
     pub fn export_report_to(&self, path: &Path) -> Result<(), JobError> {
-        let a = self.open.as_ref().and_then(|o| o.review.analysis.as_ref()).ok_or(JobError::Export("no analysis yet".into()))?;
-        jobs::write_report(a, &crate::report::ReportMeta { label: &self.label, operator: &self.operator }, path)
+        let a = self
+            .open
+            .as_ref()
+            .and_then(|o| o.review.analysis.as_ref())
+            .ok_or(JobError::Export("no analysis yet".into()))?;
+        jobs::write_report(
+            a,
+            &crate::report::ReportMeta { label: &self.label, operator: &self.operator },
+            path,
+        )
     }
 
     /// Starts writing the annotations as a dataset `gt.json` to `path`.

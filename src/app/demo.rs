@@ -16,11 +16,15 @@ const DEMO_GT: &[u8] = include_bytes!("../../assets/demo/gt.json");
 pub fn procedure() -> Result<PathBuf, String> {
     let dir = std::env::temp_dir().join(format!("stenoscope-demo-{}", env!("CARGO_PKG_VERSION")));
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    for (name, bytes) in [("video.mp4", DEMO_VIDEO), ("calib.json", DEMO_CALIB), ("gt.json", DEMO_GT)] {
+    for (name, bytes) in
+        [("video.mp4", DEMO_VIDEO), ("calib.json", DEMO_CALIB), ("gt.json", DEMO_GT)]
+    {
         let p = dir.join(name);
         if std::fs::read(&p).ok().as_deref() != Some(bytes) {
             let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-            std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, &p)).map_err(|e| format!("{}: {e}", p.display()))?;
+            std::fs::write(&tmp, bytes)
+                .and_then(|()| std::fs::rename(&tmp, &p))
+                .map_err(|e| format!("{}: {e}", p.display()))?;
         }
     }
     Ok(dir.join("video.mp4"))

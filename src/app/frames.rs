@@ -66,7 +66,11 @@ fn draw(source: &mut dyn FrameSource, req: &FrameRequest) -> Result<RgbFrame, So
         &frame,
         &overlay::Overlay {
             lumen: if t.lumen { lumen } else { &[] },
-            detection: if t.detection { s.as_ref().and_then(|s| s.detections.first().copied()) } else { None },
+            detection: if t.detection {
+                s.as_ref().and_then(|s| s.detections.first().copied())
+            } else {
+                None
+            },
             track: if t.track { req.track } else { None },
             darkest: if t.darkest { s.as_ref().and_then(|s| s.darkest) } else { None },
             fov: if t.fov { Some(&o.fov) } else { None },
@@ -83,7 +87,9 @@ impl FrameServer {
         let queue = latest.clone();
         std::thread::spawn(move || {
             while woken.recv().is_ok() {
-                let Some(req) = queue.lock().unwrap_or_else(|e| e.into_inner()).take() else { continue };
+                let Some(req) = queue.lock().unwrap_or_else(|e| e.into_inner()).take() else {
+                    continue;
+                };
                 let shown = draw(source.as_mut(), &req);
                 if tx.send((req, shown)).is_err() {
                     break;

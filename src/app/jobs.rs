@@ -9,8 +9,8 @@ use std::sync::{Arc, Mutex, mpsc};
 
 use super::sidecar::{self, Annotations, SidecarError};
 use super::state::{Analysed, Review};
-use crate::io::{FrameSource, SourceError};
 use crate::io::calib;
+use crate::io::{FrameSource, SourceError};
 use crate::render::offscreen::Scene;
 use crate::report::{self, ReportError, ReportMeta, scene};
 use crate::workflow::analyze::{AnalysisError, DepthChoice, Stage};
@@ -58,13 +58,22 @@ pub struct Job<T> {
 
 impl<T: Send + 'static> Job<T> {
     /// Runs `work` on a worker thread; it reports progress through its first argument.
-    pub fn run(work: impl FnOnce(&(dyn Fn(&'static str, usize, usize) + Sync), &AtomicBool) -> Result<T, JobError> + Send + 'static) -> Self {
+    pub fn run(
+        work: impl FnOnce(
+            &(dyn Fn(&'static str, usize, usize) + Sync),
+            &AtomicBool,
+        ) -> Result<T, JobError>
+        + Send
+        + 'static,
+    ) -> Self {
         let (tx, rx) = mpsc::channel();
         let progress = Arc::new(Mutex::new(("starting", 0, 0)));
         let cancel = Arc::new(AtomicBool::new(false));
         let (p, c) = (progress.clone(), cancel.clone());
         std::thread::spawn(move || {
-            let report = |what, done, total| *p.lock().unwrap_or_else(|e| e.into_inner()) = (what, done, total);
+            let report = |what, done, total| {
+                *p.lock().unwrap_or_else(|e| e.into_inner()) = (what, done, total)
+            };
             let _ = tx.send(work(&report, &c));
         });
         Self { progress, cancel, rx, result: None }
@@ -163,13 +172,22 @@ pub fn analyse(video: PathBuf, annotations: Annotations, options: JobOptions) ->
 ///
 /// # Errors
 /// [`JobError`] naming what failed.
-pub fn write_report(analysis: &ProcedureAnalysis, meta: &ReportMeta<'_>, path: &Path) -> Result<(), JobError> {
+pub fn write_report(
+    analysis: &ProcedureAnalysis,
+    meta: &ReportMeta<'_>,
+    path: &Path,
+) -> Result<(), JobError> {
     let (bytes, _date) = report::build(analysis, meta)?;
     write_atomically(path, &bytes)
 }
 
 /// Starts writing the PDF report of `analysis` to `path`.
-pub fn export_report(analysis: Arc<ProcedureAnalysis>, label: String, operator: String, path: PathBuf) -> Job<PathBuf> {
+pub fn export_report(
+    analysis: Arc<ProcedureAnalysis>,
+    label: String,
+    operator: String,
+    path: PathBuf,
+) -> Job<PathBuf> {
     Job::run(move |report, _| {
         report("writing the report", 0, 1);
         write_report(&analysis, &ReportMeta { label: &label, operator: &operator }, &path)?;
@@ -180,7 +198,8 @@ pub fn export_report(analysis: Arc<ProcedureAnalysis>, label: String, operator: 
 /// Starts writing `value` (the annotations as gt.json) to `path`.
 pub fn export_json(value: serde_json::Value, path: PathBuf) -> Job<PathBuf> {
     Job::run(move |_, _| {
-        let text = serde_json::to_string_pretty(&value).map_err(|e| JobError::Export(e.to_string()))?;
+        let text =
+            serde_json::to_string_pretty(&value).map_err(|e| JobError::Export(e.to_string()))?;
         write_atomically(&path, text.as_bytes())?;
         Ok(path)
     })

@@ -50,7 +50,10 @@ pub enum SidecarError {
 
 /// `VIDEO.stenoscope.json` beside the video (for a frame folder, beside the folder).
 pub fn path_for(video: &Path) -> PathBuf {
-    let name = video.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "procedure".into());
+    let name = video
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "procedure".into());
     video.with_file_name(format!("{name}.stenoscope.json"))
 }
 
@@ -65,14 +68,21 @@ pub fn load(video: &Path) -> Result<Option<Annotations>, SidecarError> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(SidecarError::Read { path, source: e }),
     };
-    let a: Annotations = serde_json::from_str(&text).map_err(|e| SidecarError::Invalid { path: path.clone(), reason: e.to_string() })?;
+    let a: Annotations = serde_json::from_str(&text)
+        .map_err(|e| SidecarError::Invalid { path: path.clone(), reason: e.to_string() })?;
     if a.version != SCHEMA_VERSION {
-        return Err(SidecarError::Invalid { path, reason: format!("schema version {} is not {SCHEMA_VERSION}", a.version) });
+        return Err(SidecarError::Invalid {
+            path,
+            reason: format!("schema version {} is not {SCHEMA_VERSION}", a.version),
+        });
     }
     if let Some([x, y]) = a.optimal_interval
         && x > y
     {
-        return Err(SidecarError::Invalid { path, reason: format!("optimal_interval [{x}, {y}] runs backwards") });
+        return Err(SidecarError::Invalid {
+            path,
+            reason: format!("optimal_interval [{x}, {y}] runs backwards"),
+        });
     }
     Ok(Some(a))
 }
@@ -112,8 +122,16 @@ mod tests {
         save(&video, &a).unwrap();
         assert_eq!(path_for(&video), dir.path().join("case7.mp4.stenoscope.json"));
         assert_eq!(load(&video).unwrap(), Some(a));
-        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path_for(&video)).unwrap()).unwrap();
-        for k in ["version", "tracking_start", "keyframe_override", "optimal_interval", "section_override", "calibration"] {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(path_for(&video)).unwrap()).unwrap();
+        for k in [
+            "version",
+            "tracking_start",
+            "keyframe_override",
+            "optimal_interval",
+            "section_override",
+            "calibration",
+        ] {
             assert!(v.get(k).is_some(), "{k}");
         }
         // No temporary file is left behind.

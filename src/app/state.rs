@@ -98,7 +98,11 @@ impl Review {
     pub fn keyframe(&self) -> Option<(usize, KeyframeSource)> {
         match self.annotations.keyframe_override {
             Some(k) => Some((k, KeyframeSource::Manual)),
-            None => self.analysis.as_ref().and_then(|a| a.auto_keyframe).map(|k| (k, KeyframeSource::Auto)),
+            None => self
+                .analysis
+                .as_ref()
+                .and_then(|a| a.auto_keyframe)
+                .map(|k| (k, KeyframeSource::Auto)),
         }
     }
 
@@ -185,7 +189,11 @@ impl Review {
     ///
     /// # Errors
     /// [`SidecarError`] when the sidecar cannot be saved.
-    pub fn override_section(&mut self, stenosis_depth: Option<f64>, reference_depth: Option<f64>) -> Result<(), SidecarError> {
+    pub fn override_section(
+        &mut self,
+        stenosis_depth: Option<f64>,
+        reference_depth: Option<f64>,
+    ) -> Result<(), SidecarError> {
         self.edit(|a| {
             if stenosis_depth.is_some() {
                 a.section_override.stenosis_depth = stenosis_depth;

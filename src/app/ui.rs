@@ -27,7 +27,8 @@ pub struct ReviewApp {
 impl ReviewApp {
     /// Builds the app, restoring the saved state, and opens `path` (or the demo).
     pub fn new(cc: &eframe::CreationContext<'_>, path: Option<PathBuf>) -> Self {
-        let state: AppState = cc.storage.and_then(|s| eframe::get_value(s, STATE_KEY)).unwrap_or_default();
+        let state: AppState =
+            cc.storage.and_then(|s| eframe::get_value(s, STATE_KEY)).unwrap_or_default();
         let mut app = Self { state, frame: None, model: panels::views::ModelView::new(cc) };
         app.state.open_file(path.as_deref());
         app
@@ -68,8 +69,14 @@ impl ReviewApp {
 
     fn keys(&mut self, ctx: &egui::Context) {
         // Keyboard: ←/→ one frame, ↑/↓ ten frames, space plays.
-        let keys = [(egui::Key::ArrowLeft, -1), (egui::Key::ArrowRight, 1), (egui::Key::ArrowUp, 10), (egui::Key::ArrowDown, -10)];
-        let pressed: Vec<i64> = ctx.input(|i| keys.iter().filter(|k| i.key_pressed(k.0)).map(|k| k.1).collect());
+        let keys = [
+            (egui::Key::ArrowLeft, -1),
+            (egui::Key::ArrowRight, 1),
+            (egui::Key::ArrowUp, 10),
+            (egui::Key::ArrowDown, -10),
+        ];
+        let pressed: Vec<i64> =
+            ctx.input(|i| keys.iter().filter(|k| i.key_pressed(k.0)).map(|k| k.1).collect());
         let space = ctx.input(|i| i.key_pressed(egui::Key::Space));
         if let Some(o) = self.state.open.as_mut() {
             for d in pressed {
@@ -93,7 +100,13 @@ impl eframe::App for ReviewApp {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         let ctx = ui.ctx().clone();
         // Files dropped on the window open like File → Open.
-        let dropped = ctx.input(|i| i.raw.dropped_files.first().map(|f| f.path().to_path_buf()).filter(|p| !p.as_os_str().is_empty()));
+        let dropped = ctx.input(|i| {
+            i.raw
+                .dropped_files
+                .first()
+                .map(|f| f.path().to_path_buf())
+                .filter(|p| !p.as_os_str().is_empty())
+        });
         if let Some(p) = dropped {
             self.open_file(&p);
         }
@@ -122,9 +135,13 @@ impl eframe::App for ReviewApp {
         }
         egui::Panel::top("menu").show(ui, |ui| panels::menu::menu_ui(ui, self));
         egui::Panel::right("results").min_size(300.0).show(ui, |ui| {
-            egui::ScrollArea::vertical().show(ui, |ui| panels::results::side_ui(ui, &mut self.state));
+            egui::ScrollArea::vertical()
+                .show(ui, |ui| panels::results::side_ui(ui, &mut self.state));
         });
-        egui::Panel::bottom("timeline").show(ui, |ui| panels::timeline::timeline_ui(ui, &mut self.state));
-        egui::CentralPanel::default().show(ui, |ui| panels::views::views_ui(ui, &mut self.state, self.frame.as_ref(), &mut self.model));
+        egui::Panel::bottom("timeline")
+            .show(ui, |ui| panels::timeline::timeline_ui(ui, &mut self.state));
+        egui::CentralPanel::default().show(ui, |ui| {
+            panels::views::views_ui(ui, &mut self.state, self.frame.as_ref(), &mut self.model)
+        });
     }
 }

@@ -72,7 +72,13 @@ pub struct SamRunner {
 impl ChooseKeyframe for SamRunner {
     /// The keyframe with SAM as the segmenter, prompted with the darkest pixel:
     /// sequential, as a ViT on a CPU is slow.
-    fn choose(&mut self, src: &mut dyn FrameSource, fov: &FovMask, params: &KeyframeParams, start: usize) -> Result<Option<usize>, String> {
+    fn choose(
+        &mut self,
+        src: &mut dyn FrameSource,
+        fov: &FovMask,
+        params: &KeyframeParams,
+        start: usize,
+    ) -> Result<Option<usize>, String> {
         let sam = &mut self.sam;
         keyframe::run_prompted(src, fov, params, start, self.stride, &mut |frame, darkest| {
             let mask = sam.segment(frame, darkest).map_err(|e| e.to_string())?;
@@ -83,7 +89,12 @@ impl ChooseKeyframe for SamRunner {
 }
 
 /// Measures one sequence with one method (`sam` is needed for [`Method::Sam`]).
-pub fn run_one(seq: &Sequence, method: Method, depth: &DepthChoice, sam: Option<&mut SamRunner>) -> SeqResult {
+pub fn run_one(
+    seq: &Sequence,
+    method: Method,
+    depth: &DepthChoice,
+    sam: Option<&mut SamRunner>,
+) -> SeqResult {
     let mut r = SeqResult {
         sequence: seq.name.clone(),
         patient: seq.gt.patient.clone(),
@@ -96,11 +107,19 @@ pub fn run_one(seq: &Sequence, method: Method, depth: &DepthChoice, sam: Option<
         psd_gt: seq.gt.psd,
         note: None,
     };
-    let segmenter = if method == Method::Slic { Segmenter::Slic(SlicParams::default()) } else { Segmenter::Intensity };
+    let segmenter = if method == Method::Slic {
+        Segmenter::Slic(SlicParams::default())
+    } else {
+        Segmenter::Intensity
+    };
     let req = Request {
         calibration: Some(seq.calib.clone()),
         segmenter,
-        keyframe: if method == Method::Manual { seq.gt.keyframe_interval.map(|(a, _)| a) } else { None },
+        keyframe: if method == Method::Manual {
+            seq.gt.keyframe_interval.map(|(a, _)| a)
+        } else {
+            None
+        },
         depth: depth.clone(),
         band: 0,
         ..Request::new(&seq.input)
@@ -191,16 +210,25 @@ pub struct Table3Row {
 
 /// Table 3 for one method: the range and Diff. (max − min) per repeated patient.
 pub fn table3(method: Method, results: &[SeqResult]) -> Vec<Table3Row> {
-    let mut patients: Vec<String> = results.iter().filter(|r| r.method == method).filter_map(|r| r.patient.clone()).collect();
+    let mut patients: Vec<String> =
+        results.iter().filter(|r| r.method == method).filter_map(|r| r.patient.clone()).collect();
     patients.sort();
     patients.dedup();
     let range = |v: &[f64]| -> Option<[f64; 2]> {
-        (v.len() >= 2).then(|| [v.iter().copied().fold(f64::INFINITY, f64::min), v.iter().copied().fold(f64::NEG_INFINITY, f64::max)])
+        (v.len() >= 2).then(|| {
+            [
+                v.iter().copied().fold(f64::INFINITY, f64::min),
+                v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            ]
+        })
     };
     patients
         .into_iter()
         .filter_map(|p| {
-            let rs: Vec<&SeqResult> = results.iter().filter(|r| r.method == method && r.patient.as_deref() == Some(p.as_str())).collect();
+            let rs: Vec<&SeqResult> = results
+                .iter()
+                .filter(|r| r.method == method && r.patient.as_deref() == Some(p.as_str()))
+                .collect();
             if rs.len() < 2 {
                 return None;
             }
@@ -230,7 +258,9 @@ fn p(v: Option<f64>) -> String {
 
 /// Both tables as Markdown.
 pub fn markdown(t2: &[Table2Row], t3: &[Table3Row], n_sequences: usize) -> String {
-    let mut s = format!("# Stenoscope benchmark ({n_sequences} sequences)\n\n## Table 2: keyframe selection and step-2 error\n\n");
+    let mut s = format!(
+        "# Stenoscope benchmark ({n_sequences} sequences)\n\n## Table 2: keyframe selection and step-2 error\n\n"
+    );
     s += "| method | correct KF % | PSA MAE (correct KF) | PSA MAE (all) | PSD MAE (correct KF) | PSD MAE (all) | PSA t-test p | PSD t-test p |\n|---|---|---|---|---|---|---|---|\n";
     for r in t2 {
         s += &format!(

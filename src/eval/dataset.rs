@@ -28,7 +28,9 @@ pub struct Sequence {
 pub enum DatasetError {
     #[error("{path}: cannot read: {source}")]
     Io { path: PathBuf, source: std::io::Error },
-    #[error("{path}: no sequence folders (each needs frames/ or a video, gt.json and a calibration)")]
+    #[error(
+        "{path}: no sequence folders (each needs frames/ or a video, gt.json and a calibration)"
+    )]
     Empty { path: PathBuf },
     #[error("{path}: {reason}")]
     Invalid { path: PathBuf, reason: String },
@@ -37,7 +39,9 @@ pub enum DatasetError {
 const VIDEO_EXTENSIONS: [&str; 8] = ["mp4", "m4v", "mov", "avi", "mkv", "mpg", "mpeg", "webm"];
 
 fn has_ext(p: &Path, exts: &[&str]) -> bool {
-    p.extension().and_then(|e| e.to_str()).is_some_and(|e| exts.contains(&e.to_ascii_lowercase().as_str()))
+    p.extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| exts.contains(&e.to_ascii_lowercase().as_str()))
 }
 
 fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
@@ -54,15 +58,28 @@ fn sorted_entries(dir: &Path) -> Result<Vec<PathBuf>, DatasetError> {
 /// # Errors
 /// [`DatasetError`] naming the file.
 pub fn read_gt(path: &Path) -> Result<GroundTruth, DatasetError> {
-    let text = std::fs::read_to_string(path).map_err(|e| DatasetError::Io { path: path.to_path_buf(), source: e })?;
-    let v: Value = serde_json::from_str(&text).map_err(|e| DatasetError::Invalid { path: path.to_path_buf(), reason: format!("not valid JSON: {e}") })?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| DatasetError::Io { path: path.to_path_buf(), source: e })?;
+    let v: Value = serde_json::from_str(&text).map_err(|e| DatasetError::Invalid {
+        path: path.to_path_buf(),
+        reason: format!("not valid JSON: {e}"),
+    })?;
     let interval = match v.get("keyframe_interval") {
         None | Some(Value::Null) => None,
         Some(a) => {
-            let pair: Vec<u64> = a.as_array().map(|a| a.iter().filter_map(Value::as_u64).collect()).unwrap_or_default();
+            let pair: Vec<u64> = a
+                .as_array()
+                .map(|a| a.iter().filter_map(Value::as_u64).collect())
+                .unwrap_or_default();
             match pair.as_slice() {
                 [x, y] if x <= y => Some((*x as usize, *y as usize)),
-                _ => return Err(DatasetError::Invalid { path: path.to_path_buf(), reason: "'keyframe_interval' must be [first, last] with first ≤ last".into() }),
+                _ => {
+                    return Err(DatasetError::Invalid {
+                        path: path.to_path_buf(),
+                        reason: "'keyframe_interval' must be [first, last] with first ≤ last"
+                            .into(),
+                    });
+                }
             }
         }
     };
@@ -89,18 +106,24 @@ pub fn load(dir: &Path) -> Result<Vec<Sequence>, DatasetError> {
         let input = if sub.join("frames").is_dir() {
             sub.join("frames")
         } else {
-            entries.iter().find(|p| p.is_file() && has_ext(p, &VIDEO_EXTENSIONS)).cloned().ok_or_else(|| DatasetError::Invalid {
-                path: sub.clone(),
-                reason: "no frames/ folder and no video file".into(),
-            })?
+            entries
+                .iter()
+                .find(|p| p.is_file() && has_ext(p, &VIDEO_EXTENSIONS))
+                .cloned()
+                .ok_or_else(|| DatasetError::Invalid {
+                    path: sub.clone(),
+                    reason: "no frames/ folder and no video file".into(),
+                })?
         };
         let calib = if sub.join("calib.json").is_file() {
             sub.join("calib.json")
         } else {
-            entries.iter().find(|p| p.is_file() && has_ext(p, &["xml"])).cloned().ok_or_else(|| DatasetError::Invalid {
-                path: sub.clone(),
-                reason: "no calib.json and no vicalib .xml".into(),
-            })?
+            entries.iter().find(|p| p.is_file() && has_ext(p, &["xml"])).cloned().ok_or_else(
+                || DatasetError::Invalid {
+                    path: sub.clone(),
+                    reason: "no calib.json and no vicalib .xml".into(),
+                },
+            )?
         };
         let name = sub.file_name().and_then(|n| n.to_str()).unwrap_or_default().to_string();
         out.push(Sequence { name, input, calib, gt: read_gt(&gt_path)? });

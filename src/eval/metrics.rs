@@ -26,7 +26,8 @@ pub fn paired_t_test(a: &[f64], b: &[f64]) -> Option<(f64, f64, f64)> {
 
 /// Mean absolute error of paired values, `None` when empty.
 pub fn mae(pairs: &[(f64, f64)]) -> Option<f64> {
-    (!pairs.is_empty()).then(|| pairs.iter().map(|(e, r)| (e - r).abs()).sum::<f64>() / pairs.len() as f64)
+    (!pairs.is_empty())
+        .then(|| pairs.iter().map(|(e, r)| (e - r).abs()).sum::<f64>() / pairs.len() as f64)
 }
 
 #[cfg(test)]

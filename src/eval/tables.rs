@@ -14,7 +14,10 @@ pub enum TablesError {
 type Rows<'a> = dyn Fn(&mut csv::Writer<std::fs::File>) -> csv::Result<()> + 'a;
 
 fn write_csv(path: &Path, rows: &Rows<'_>) -> Result<(), TablesError> {
-    let err = |e: &dyn std::fmt::Display| TablesError::Write { path: path.to_path_buf(), reason: e.to_string() };
+    let err = |e: &dyn std::fmt::Display| TablesError::Write {
+        path: path.to_path_buf(),
+        reason: e.to_string(),
+    };
     let mut w = csv::Writer::from_path(path).map_err(|e| err(&e))?;
     rows(&mut w).map_err(|e| err(&e))?;
     w.flush().map_err(|e| err(&e))
@@ -28,13 +31,30 @@ fn opt(v: Option<f64>) -> String {
 ///
 /// # Errors
 /// [`TablesError`] naming the file that could not be written.
-pub fn write(out: &Path, t2: &[Table2Row], t3: &[Table3Row], results: &[SeqResult], n_sequences: usize) -> Result<String, TablesError> {
-    std::fs::create_dir_all(out).map_err(|e| TablesError::Write { path: out.to_path_buf(), reason: e.to_string() })?;
+pub fn write(
+    out: &Path,
+    t2: &[Table2Row],
+    t3: &[Table3Row],
+    results: &[SeqResult],
+    n_sequences: usize,
+) -> Result<String, TablesError> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| TablesError::Write { path: out.to_path_buf(), reason: e.to_string() })?;
     let md = markdown(t2, t3, n_sequences);
     let md_path = out.join("tables.md");
-    std::fs::write(&md_path, &md).map_err(|e| TablesError::Write { path: md_path, reason: e.to_string() })?;
+    std::fs::write(&md_path, &md)
+        .map_err(|e| TablesError::Write { path: md_path, reason: e.to_string() })?;
     write_csv(&out.join("table2.csv"), &|w| {
-        w.write_record(["method", "correct_kf_pct", "psa_mae_correct", "psa_mae_all", "psd_mae_correct", "psd_mae_all", "psa_p", "psd_p"])?;
+        w.write_record([
+            "method",
+            "correct_kf_pct",
+            "psa_mae_correct",
+            "psa_mae_all",
+            "psd_mae_correct",
+            "psd_mae_all",
+            "psa_p",
+            "psd_p",
+        ])?;
         for r in t2 {
             w.write_record([
                 r.method.name().to_string(),
@@ -50,16 +70,49 @@ pub fn write(out: &Path, t2: &[Table2Row], t3: &[Table3Row], results: &[SeqResul
         Ok(())
     })?;
     write_csv(&out.join("table3.csv"), &|w| {
-        w.write_record(["method", "patient", "sequences", "psa_min", "psa_max", "psa_diff", "psd_min", "psd_max", "psd_diff"])?;
+        w.write_record([
+            "method",
+            "patient",
+            "sequences",
+            "psa_min",
+            "psa_max",
+            "psa_diff",
+            "psd_min",
+            "psd_max",
+            "psd_diff",
+        ])?;
         for r in t3 {
             let (a, b) = (r.psa_range.map(|x| x[0]), r.psa_range.map(|x| x[1]));
             let (c, d) = (r.psd_range.map(|x| x[0]), r.psd_range.map(|x| x[1]));
-            w.write_record([r.method.name().to_string(), r.patient.clone(), r.sequences.join(" "), opt(a), opt(b), opt(r.psa_diff), opt(c), opt(d), opt(r.psd_diff)])?;
+            w.write_record([
+                r.method.name().to_string(),
+                r.patient.clone(),
+                r.sequences.join(" "),
+                opt(a),
+                opt(b),
+                opt(r.psa_diff),
+                opt(c),
+                opt(d),
+                opt(r.psd_diff),
+            ])?;
         }
         Ok(())
     })?;
     write_csv(&out.join("per_sequence.csv"), &|w| {
-        w.write_record(["sequence", "patient", "method", "keyframe", "correct", "psa", "psd", "psa_gt", "psd_gt", "psa_error", "psd_error", "note"])?;
+        w.write_record([
+            "sequence",
+            "patient",
+            "method",
+            "keyframe",
+            "correct",
+            "psa",
+            "psd",
+            "psa_gt",
+            "psd_gt",
+            "psa_error",
+            "psd_error",
+            "note",
+        ])?;
         for r in results {
             w.write_record([
                 r.sequence.clone(),

@@ -49,7 +49,8 @@ fn invalid(path: &Path, reason: impl Into<String>) -> CalibError {
 /// # Errors
 /// [`CalibError`] naming the file and the field at fault.
 pub fn load(path: &Path) -> Result<Calibration, CalibError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CalibError::Io { path: path.to_path_buf(), source: e })?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CalibError::Io { path: path.to_path_buf(), source: e })?;
     if text.trim_start().starts_with('<') {
         parse_vicalib(&text, path)
     } else {
@@ -80,22 +81,34 @@ fn positive(v: &Value, key: &str, path: &Path) -> Result<f64, CalibError> {
 fn lens(model: &str, distortion: Option<Vec<f64>>, path: &Path) -> Result<LensModel, CalibError> {
     match model {
         "pinhole" => match distortion {
-            Some(d) if d.iter().any(|&k| k != 0.0) => {
-                Err(invalid(path, "'distortion' is for kannala_brandt only; a pinhole model has none"))
-            }
+            Some(d) if d.iter().any(|&k| k != 0.0) => Err(invalid(
+                path,
+                "'distortion' is for kannala_brandt only; a pinhole model has none",
+            )),
             _ => Ok(LensModel::Pinhole),
         },
         "kannala_brandt" => {
-            let d = distortion.ok_or_else(|| invalid(path, "kannala_brandt needs 'distortion': [k1, k2, k3, k4]"))?;
+            let d = distortion.ok_or_else(|| {
+                invalid(path, "kannala_brandt needs 'distortion': [k1, k2, k3, k4]")
+            })?;
             let k: [f64; 4] = d.as_slice().try_into().map_err(|_| {
-                invalid(path, format!("kannala_brandt needs 4 distortion terms [k1, k2, k3, k4], got {}", d.len()))
+                invalid(
+                    path,
+                    format!(
+                        "kannala_brandt needs 4 distortion terms [k1, k2, k3, k4], got {}",
+                        d.len()
+                    ),
+                )
             })?;
             if k.iter().any(|x| !x.is_finite()) {
                 return Err(invalid(path, "distortion terms must be finite"));
             }
             Ok(LensModel::KannalaBrandt { k })
         }
-        other => Err(invalid(path, format!("unknown model '{other}': expected \"pinhole\" or \"kannala_brandt\""))),
+        other => Err(invalid(
+            path,
+            format!("unknown model '{other}': expected \"pinhole\" or \"kannala_brandt\""),
+        )),
     }
 }
 
@@ -105,13 +118,19 @@ fn lens(model: &str, distortion: Option<Vec<f64>>, path: &Path) -> Result<LensMo
 /// [`CalibError`] for bad JSON, missing or non-positive focal lengths or sizes,
 /// an unknown model, or a wrong count of distortion terms.
 pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
-    let v: Value = serde_json::from_str(text).map_err(|e| CalibError::Json { path: path.to_path_buf(), reason: e.to_string() })?;
-    let model = v.get("model").and_then(Value::as_str).ok_or_else(|| invalid(path, "missing field 'model'"))?;
+    let v: Value = serde_json::from_str(text)
+        .map_err(|e| CalibError::Json { path: path.to_path_buf(), reason: e.to_string() })?;
+    let model = v
+        .get("model")
+        .and_then(Value::as_str)
+        .ok_or_else(|| invalid(path, "missing field 'model'"))?;
     let distortion = match v.get("distortion") {
         None | Some(Value::Null) => None,
         Some(Value::Array(a)) => Some(
             a.iter()
-                .map(|x| x.as_f64().ok_or_else(|| invalid(path, "distortion terms must be numbers")))
+                .map(|x| {
+                    x.as_f64().ok_or_else(|| invalid(path, "distortion terms must be numbers"))
+                })
                 .collect::<Result<Vec<f64>, _>>()?,
         ),
         Some(_) => return Err(invalid(path, "'distortion' must be an array")),
@@ -134,10 +153,13 @@ pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
     let light = match v.get("light") {
         None | Some(Value::Null) => LightParams::default(),
         Some(l) => {
-            let light: LightParams =
-                serde_json::from_value(l.clone()).map_err(|e| invalid(path, format!("bad 'light': {e}")))?;
+            let light: LightParams = serde_json::from_value(l.clone())
+                .map_err(|e| invalid(path, format!("bad 'light': {e}")))?;
             if !(light.gamma > 0.0 && light.spot_mu >= 0.0 && light.vignetting_k >= 0.0) {
-                return Err(invalid(path, "'light' needs gamma > 0, spot_mu ≥ 0 and vignetting_k ≥ 0"));
+                return Err(invalid(
+                    path,
+                    "'light' needs gamma > 0, spot_mu ≥ 0 and vignetting_k ≥ 0",
+                ));
             }
             light
         }
@@ -145,7 +167,10 @@ pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
     let fov_circle = match v.get("fov").and_then(|f| f.get("circle")) {
         None | Some(Value::Null) => None,
         Some(c) => {
-            let a: Vec<f64> = c.as_array().map(|a| a.iter().filter_map(Value::as_f64).collect()).unwrap_or_default();
+            let a: Vec<f64> = c
+                .as_array()
+                .map(|a| a.iter().filter_map(Value::as_f64).collect())
+                .unwrap_or_default();
             match a.as_slice() {
                 [x, y, r] if *r > 0.0 => Some([*x, *y, *r]),
                 _ => return Err(invalid(path, "'fov.circle' must be [cx, cy, r] with r > 0")),
@@ -169,11 +194,9 @@ fn tag<'a>(text: &'a str, name: &str) -> Option<&'a str> {
 /// # Errors
 /// [`CalibError::Invalid`] naming the missing or malformed element.
 pub fn parse_vicalib(text: &str, path: &Path) -> Result<Calibration, CalibError> {
-    let ty = text
-        .split("type=\"")
-        .nth(1)
-        .and_then(|s| s.split('"').next())
-        .ok_or_else(|| invalid(path, "no camera model type attribute (e.g. type=\"calibu_fu_fv_u0_v0_kb4\")"))?;
+    let ty = text.split("type=\"").nth(1).and_then(|s| s.split('"').next()).ok_or_else(|| {
+        invalid(path, "no camera model type attribute (e.g. type=\"calibu_fu_fv_u0_v0_kb4\")")
+    })?;
     let int = |name: &str| -> Result<usize, CalibError> {
         tag(text, name)
             .and_then(|s| s.parse::<usize>().ok())
@@ -185,7 +208,11 @@ pub fn parse_vicalib(text: &str, path: &Path) -> Result<Calibration, CalibError>
         .ok_or_else(|| invalid(path, "missing <params>"))?
         .trim_matches(|c| c == '[' || c == ']' || char::is_whitespace(c))
         .split(';')
-        .map(|s| s.trim().parse::<f64>().map_err(|_| invalid(path, format!("bad number '{}' in <params>", s.trim()))))
+        .map(|s| {
+            s.trim()
+                .parse::<f64>()
+                .map_err(|_| invalid(path, format!("bad number '{}' in <params>", s.trim())))
+        })
         .collect::<Result<_, _>>()?;
     let (model, want) = match ty {
         "calibu_fu_fv_u0_v0_kb4" => ("kannala_brandt", 8),
@@ -193,7 +220,14 @@ pub fn parse_vicalib(text: &str, path: &Path) -> Result<Calibration, CalibError>
         other => return Err(invalid(path, format!("unknown camera model type '{other}'"))),
     };
     if params.len() != want {
-        return Err(invalid(path, format!("{ty} needs {want} params [fx; fy; cx; cy{}], got {}", if want == 8 { "; k1..k4" } else { "" }, params.len())));
+        return Err(invalid(
+            path,
+            format!(
+                "{ty} needs {want} params [fx; fy; cx; cy{}], got {}",
+                if want == 8 { "; k1..k4" } else { "" },
+                params.len()
+            ),
+        ));
     }
     let v = json!({
         "model": model, "width": width, "height": height,
@@ -208,7 +242,11 @@ impl Calibration {
     /// with the intrinsics (pixel centres at integers), or auto-detection when none.
     pub fn fov_spec(&self, width: usize) -> FovSpec {
         let s = width as f64 / self.camera.width.max(1) as f64;
-        self.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx: (cx + 0.5) * s - 0.5, cy: (cy + 0.5) * s - 0.5, r: r * s })
+        self.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle {
+            cx: (cx + 0.5) * s - 0.5,
+            cy: (cy + 0.5) * s - 0.5,
+            r: r * s,
+        })
     }
 }
 
@@ -290,10 +328,21 @@ mod tests {
         let c = parse_vicalib(xml, Path::new("c.xml")).unwrap();
         assert_eq!((c.camera.width, c.camera.height), (1440, 1080));
         assert_eq!(c.camera.fx, 717.2);
-        assert_eq!(c.camera.model, LensModel::KannalaBrandt { k: [-0.13, -0.012, 0.0016, -0.0002] });
+        assert_eq!(
+            c.camera.model,
+            LensModel::KannalaBrandt { k: [-0.13, -0.012, 0.0016, -0.0002] }
+        );
         let pin = xml.replace("_kb4", "").replace("; -0.13; -0.012; 0.0016; -0.0002", "");
-        assert_eq!(parse_vicalib(&pin, Path::new("c.xml")).unwrap().camera.model, LensModel::Pinhole);
+        assert_eq!(
+            parse_vicalib(&pin, Path::new("c.xml")).unwrap().camera.model,
+            LensModel::Pinhole
+        );
         let short = xml.replace("; -0.0002", "");
-        assert!(parse_vicalib(&short, Path::new("c.xml")).unwrap_err().to_string().contains("needs 8 params"));
+        assert!(
+            parse_vicalib(&short, Path::new("c.xml"))
+                .unwrap_err()
+                .to_string()
+                .contains("needs 8 params")
+        );
     }
 }

@@ -55,17 +55,24 @@ fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
         .output()
         .map_err(|_| SourceError::FfmpegMissing { path: path.to_path_buf() })?;
     if !out.status.success() {
-        let msg = String::from_utf8_lossy(&out.stderr).trim().lines().last().unwrap_or("unknown error").to_string();
+        let msg = String::from_utf8_lossy(&out.stderr)
+            .trim()
+            .lines()
+            .last()
+            .unwrap_or("unknown error")
+            .to_string();
         return Err(SourceError::Ffmpeg { path: path.to_path_buf(), reason: msg });
     }
     let text = String::from_utf8_lossy(&out.stdout);
-    let field = |k: &str| text.lines().find_map(|l| l.strip_prefix(&format!("{k}="))).map(str::trim);
+    let field =
+        |k: &str| text.lines().find_map(|l| l.strip_prefix(&format!("{k}="))).map(str::trim);
     let rate = |s: Option<&str>| -> Option<f64> {
         let (a, b) = s?.split_once('/')?;
         let (a, b): (f64, f64) = (a.parse().ok()?, b.parse().ok()?);
         (b > 0.0 && a > 0.0).then_some(a / b)
     };
-    let reason = || SourceError::Ffmpeg { path: path.to_path_buf(), reason: "no video stream found".into() };
+    let reason =
+        || SourceError::Ffmpeg { path: path.to_path_buf(), reason: "no video stream found".into() };
     let width: usize = field("width").and_then(|v| v.parse().ok()).ok_or_else(reason)?;
     let height: usize = field("height").and_then(|v| v.parse().ok()).ok_or_else(reason)?;
     let frames: usize = field("nb_read_packets").and_then(|v| v.parse().ok()).unwrap_or(0);
@@ -141,17 +148,27 @@ impl FfmpegSource {
             cmd.args(["-ss", &format!("{t:.6}")]);
         }
         cmd.arg("-i").arg(&path);
-        cmd.args(["-map", "0:v:0", "-f", "rawvideo", "-pix_fmt", "rgb24", "-fps_mode", "passthrough", "-"]);
+        cmd.args([
+            "-map",
+            "0:v:0",
+            "-f",
+            "rawvideo",
+            "-pix_fmt",
+            "rgb24",
+            "-fps_mode",
+            "passthrough",
+            "-",
+        ]);
         let mut child = cmd
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
             .map_err(|_| SourceError::FfmpegMissing { path: path.clone() })?;
-        let stdout = child
-            .stdout
-            .take()
-            .ok_or_else(|| SourceError::Ffmpeg { path: path.clone(), reason: "no output pipe".into() })?;
+        let stdout = child.stdout.take().ok_or_else(|| SourceError::Ffmpeg {
+            path: path.clone(),
+            reason: "no output pipe".into(),
+        })?;
         widen_pipe(&stdout);
         self.stream = Some(Stream { child, stdout, next: index });
         Ok(())

@@ -35,7 +35,8 @@ fn is_frame_file(p: &Path) -> bool {
 /// # Errors
 /// An I/O error naming the folder, or [`SourceError::NoFrames`].
 pub fn list_frames(dir: &Path) -> Result<Vec<PathBuf>, SourceError> {
-    let rd = std::fs::read_dir(dir).map_err(|e| SourceError::Io { path: dir.to_path_buf(), source: e })?;
+    let rd = std::fs::read_dir(dir)
+        .map_err(|e| SourceError::Io { path: dir.to_path_buf(), source: e })?;
     let mut files: Vec<PathBuf> = Vec::new();
     for entry in rd {
         let entry = entry.map_err(|e| SourceError::Io { path: dir.to_path_buf(), source: e })?;
@@ -63,11 +64,14 @@ impl FolderSource {
     pub fn open(dir: &Path) -> Result<Self, SourceError> {
         // A `frames/` subfolder (the paper's dataset layout) is used when the folder itself holds no frames.
         let files = match list_frames(dir) {
-            Err(SourceError::NoFrames { .. }) if dir.join("frames").is_dir() => list_frames(&dir.join("frames"))?,
+            Err(SourceError::NoFrames { .. }) if dir.join("frames").is_dir() => {
+                list_frames(&dir.join("frames"))?
+            }
             other => other?,
         };
         let dims = |p: &PathBuf| {
-            image::image_dimensions(p).map_err(|e| SourceError::BadImage { path: p.clone(), reason: e.to_string() })
+            image::image_dimensions(p)
+                .map_err(|e| SourceError::BadImage { path: p.clone(), reason: e.to_string() })
         };
         let (w, h) = dims(&files[0])?;
         for (i, f) in files.iter().enumerate().skip(1) {
@@ -110,7 +114,8 @@ impl FrameSource for FolderSource {
     fn frame(&mut self, index: usize) -> Result<RgbFrame, SourceError> {
         self.check_index(index)?;
         let path = &self.files[index];
-        let img = image::open(path).map_err(|e| SourceError::BadImage { path: path.clone(), reason: e.to_string() })?;
+        let img = image::open(path)
+            .map_err(|e| SourceError::BadImage { path: path.clone(), reason: e.to_string() })?;
         let rgb = img.into_rgb8();
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);
         if (w, h) != (self.info.width, self.info.height) {

@@ -11,9 +11,9 @@ use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
+use openh264::OpenH264API;
 use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
-use openh264::OpenH264API;
 
 use super::source::{FrameSource, SourceError, SourceInfo};
 use crate::pipeline::frame::RgbFrame;
@@ -78,9 +78,12 @@ pub struct Mp4Source {
 /// An I/O error naming the file, or [`SourceError::BadMp4`] for an `.mp4` without the signature.
 pub fn looks_like_mp4(path: &Path) -> Result<bool, SourceError> {
     let mut head = [0u8; 12];
-    let mut f = File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
-    let n = f.read(&mut head).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
-    let is_iso = n >= 8 && matches!(&head[4..8], b"ftyp" | b"moov" | b"mdat" | b"free" | b"wide" | b"skip");
+    let mut f =
+        File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+    let n =
+        f.read(&mut head).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+    let is_iso =
+        n >= 8 && matches!(&head[4..8], b"ftyp" | b"moov" | b"mdat" | b"free" | b"wide" | b"skip");
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let named_mp4 = matches!(ext.as_deref(), Some("mp4" | "m4v" | "mov"));
     if named_mp4 && !is_iso {
@@ -140,7 +143,10 @@ fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError>
         }
     }
     if offsets.len() != n {
-        return Err(bad(path, format!("chunk tables describe {} samples, the size table {n}", offsets.len())));
+        return Err(bad(
+            path,
+            format!("chunk tables describe {} samples, the size table {n}", offsets.len()),
+        ));
     }
     // Decode times and composition offsets.
     let mut dts = Vec::with_capacity(n);
@@ -174,8 +180,10 @@ fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError>
     for (p, &d) in order.iter().enumerate() {
         pres[d] = p;
     }
-    let sync_set: Option<std::collections::HashSet<usize>> =
-        stbl.stss.as_ref().map(|s| s.entries.iter().map(|&e| (e as usize).saturating_sub(1)).collect());
+    let sync_set: Option<std::collections::HashSet<usize>> = stbl
+        .stss
+        .as_ref()
+        .map(|s| s.entries.iter().map(|&e| (e as usize).saturating_sub(1)).collect());
     let samples: Vec<Sample> = (0..n)
         .map(|i| Sample {
             offset: offsets[i],
@@ -188,10 +196,11 @@ fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError>
     if syncs.first() != Some(&0) {
         return Err(bad(path, "the first sample is not a sync sample"));
     }
-    let avc1 = track.trak.mdia.minf.stbl.stsd.avc1.as_ref().ok_or_else(|| SourceError::NoVideoTrack {
-        path: path.to_path_buf(),
-        reason: "the track has no avc1 sample description".into(),
-    })?;
+    let avc1 =
+        track.trak.mdia.minf.stbl.stsd.avc1.as_ref().ok_or_else(|| SourceError::NoVideoTrack {
+            path: path.to_path_buf(),
+            reason: "the track has no avc1 sample description".into(),
+        })?;
     let mut headers = Vec::new();
     for nal in avc1.avcc.sequence_parameter_sets.iter().chain(&avc1.avcc.picture_parameter_sets) {
         headers.extend_from_slice(&[0, 0, 0, 1]);
@@ -213,19 +222,29 @@ impl Mp4Source {
     /// # Errors
     /// [`SourceError`] naming the file: not an MP4, truncated, no H.264 track, undecodable.
     pub fn open(path: &Path) -> Result<Self, SourceError> {
-        let file = File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
-        let size = file.metadata().map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?.len();
+        let file = File::open(path)
+            .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+        let size = file
+            .metadata()
+            .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?
+            .len();
         let reader = BufReader::new(file);
         let mp4 = mp4::Mp4Reader::read_header(reader, size)
             .map_err(|e| bad(path, format!("{e}; the file may be truncated or damaged")))?;
         if mp4.is_fragmented() {
-            return Err(bad(path, "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`"));
+            return Err(bad(
+                path,
+                "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`",
+            ));
         }
         let mut tracks: Vec<&mp4::Mp4Track> = mp4.tracks().values().collect();
         tracks.sort_by_key(|t| t.track_id());
         let video = tracks.iter().find(|t| matches!(t.track_type(), Ok(mp4::TrackType::Video)));
         let Some(track) = video else {
-            return Err(SourceError::NoVideoTrack { path: path.to_path_buf(), reason: "the file has no video track".into() });
+            return Err(SourceError::NoVideoTrack {
+                path: path.to_path_buf(),
+                reason: "the file has no video track".into(),
+            });
         };
         if !matches!(track.media_type(), Ok(mp4::MediaType::H264)) {
             return Err(SourceError::NoVideoTrack {
@@ -238,16 +257,26 @@ impl Mp4Source {
         if last > size {
             return Err(bad(
                 path,
-                format!("the file is truncated: samples run to byte {last} but the file has {size} bytes"),
+                format!(
+                    "the file is truncated: samples run to byte {last} but the file has {size} bytes"
+                ),
             ));
         }
         let timescale = f64::from(track.trak.mdia.mdhd.timescale.max(1));
         let duration = track.trak.mdia.mdhd.duration as f64 / timescale;
         let frames = index.samples.len();
         let fps = if duration > 0.0 { frames as f64 / duration } else { 0.0 };
-        let file = File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+        let file = File::open(path)
+            .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
         let mut source = Self {
-            info: SourceInfo { path: path.to_path_buf(), frames, fps, width: 0, height: 0, backend: "openh264" },
+            info: SourceInfo {
+                path: path.to_path_buf(),
+                frames,
+                fps,
+                width: 0,
+                height: 0,
+                backend: "openh264",
+            },
             index: std::sync::Arc::new(index),
             reader: BufReader::with_capacity(1 << 20, file),
             cursor: None,
@@ -268,8 +297,8 @@ impl Mp4Source {
         let d = self.index.decode_of_pres[pres];
         let g = self.index.syncs[self.index.gop_of(d)];
         let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
-        let mut decoder =
-            Decoder::with_api_config(OpenH264API::from_source(), config).map_err(|e| self.decode_error(pres, e))?;
+        let mut decoder = Decoder::with_api_config(OpenH264API::from_source(), config)
+            .map_err(|e| self.decode_error(pres, e))?;
         decoder.decode(&self.index.headers).map_err(|e| self.decode_error(pres, e))?;
         self.cursor = Some(Cursor {
             decoder,
@@ -283,7 +312,8 @@ impl Mp4Source {
 
     /// Feeds samples until the decoder has emitted frame `target`.
     fn advance_to(&mut self, target: usize) -> Result<RgbFrame, SourceError> {
-        let mut cur = self.cursor.take().ok_or_else(|| self.decode_error(target, "decoder not started"))?;
+        let mut cur =
+            self.cursor.take().ok_or_else(|| self.decode_error(target, "decoder not started"))?;
         let result = self.advance_cursor(&mut cur, target);
         if result.is_ok() {
             self.cursor = Some(cur);
@@ -303,21 +333,27 @@ impl Mp4Source {
                 return Ok(f);
             }
             if cur.drained {
-                return Err(self.decode_error(target, "the stream ended before this frame was decoded"));
+                return Err(
+                    self.decode_error(target, "the stream ended before this frame was decoded")
+                );
             }
             let emitted: Vec<RgbFrame> = if cur.next_sample >= n {
                 // End of stream: drain what the decoder still holds.
                 cur.drained = true;
-                let frames = cur.decoder.flush_remaining().map_err(|e| self.decode_error(target, e))?;
+                let frames =
+                    cur.decoder.flush_remaining().map_err(|e| self.decode_error(target, e))?;
                 frames.iter().map(to_rgb).collect()
             } else {
                 let i = cur.next_sample;
                 cur.next_sample += 1;
-                let packet = read_annex_b(&mut self.reader, &mut self.buf, &self.index, i, &self.info.path)?;
+                let packet =
+                    read_annex_b(&mut self.reader, &mut self.buf, &self.index, i, &self.info.path)?;
                 let options = DecodeOptions::new().flush_after_decode(Flush::NoFlush);
                 match cur.decoder.decode_with_options(&packet, options) {
                     // Pictures before the target need no colour conversion.
-                    Ok(Some(_)) if cur.next_pres < target => vec![RgbFrame { width: 0, height: 0, data: Vec::new() }],
+                    Ok(Some(_)) if cur.next_pres < target => {
+                        vec![RgbFrame { width: 0, height: 0, data: Vec::new() }]
+                    }
                     Ok(Some(yuv)) => vec![to_rgb(&yuv)],
                     Ok(None) => Vec::new(),
                     Err(e) => return Err(self.decode_error(target, e)),
@@ -391,8 +427,13 @@ impl FrameSource for Mp4Source {
         if frame.data.is_empty() {
             return Err(self.decode_error(index, "no picture"));
         }
-        if self.info.width != 0 && (frame.width != self.info.width || frame.height != self.info.height) {
-            return Err(self.decode_error(index, format!("picture size changed to {}x{}", frame.width, frame.height)));
+        if self.info.width != 0
+            && (frame.width != self.info.width || frame.height != self.info.height)
+        {
+            return Err(self.decode_error(
+                index,
+                format!("picture size changed to {}x{}", frame.width, frame.height),
+            ));
         }
         Ok(frame)
     }
@@ -402,7 +443,8 @@ impl FrameSource for Mp4Source {
     }
 
     fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
-        let file = File::open(&self.info.path).map_err(|e| SourceError::Io { path: self.info.path.clone(), source: e })?;
+        let file = File::open(&self.info.path)
+            .map_err(|e| SourceError::Io { path: self.info.path.clone(), source: e })?;
         Ok(Box::new(Self {
             info: self.info.clone(),
             index: self.index.clone(),

@@ -6,7 +6,9 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use openh264::OpenH264API;
-use openh264::encoder::{Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, QpRange, RateControlMode};
+use openh264::encoder::{
+    Encoder, EncoderConfig, FrameRate, FrameType, IntraFramePeriod, QpRange, RateControlMode,
+};
 use openh264::formats::{RgbSliceU8, YUVBuffer};
 
 use crate::pipeline::frame::RgbFrame;
@@ -18,7 +20,14 @@ pub enum WriteError {
     #[error("{path}: H.264 needs even frame sizes, got {width}x{height}")]
     OddSize { path: PathBuf, width: usize, height: usize },
     #[error("{path}: frame {index} is {got_w}x{got_h}, the video is {want_w}x{want_h}")]
-    SizeChanged { path: PathBuf, index: usize, got_w: usize, got_h: usize, want_w: usize, want_h: usize },
+    SizeChanged {
+        path: PathBuf,
+        index: usize,
+        got_w: usize,
+        got_h: usize,
+        want_w: usize,
+        want_h: usize,
+    },
     #[error("{path}: H.264 encoding failed at frame {index}: {reason}")]
     Encode { path: PathBuf, index: usize, reason: String },
 }
@@ -44,11 +53,21 @@ impl Mp4Encoder {
     ///
     /// # Errors
     /// [`WriteError`] naming the file.
-    pub fn create(path: &Path, width: usize, height: usize, fps: f64, max_qp: u8, gop: u32) -> Result<Self, WriteError> {
+    pub fn create(
+        path: &Path,
+        width: usize,
+        height: usize,
+        fps: f64,
+        max_qp: u8,
+        gop: u32,
+    ) -> Result<Self, WriteError> {
         if width % 2 == 1 || height % 2 == 1 || width == 0 || height == 0 {
             return Err(WriteError::OddSize { path: path.to_path_buf(), width, height });
         }
-        let io = |e: &dyn std::fmt::Display| WriteError::Io { path: path.to_path_buf(), reason: e.to_string() };
+        let io = |e: &dyn std::fmt::Display| WriteError::Io {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        };
         let max_qp = max_qp.min(51);
         let config = EncoderConfig::new()
             .max_frame_rate(FrameRate::from_hz(fps as f32))
@@ -56,7 +75,8 @@ impl Mp4Encoder {
             .skip_frames(false)
             .rate_control_mode(RateControlMode::Bufferbased)
             .qp(QpRange::new(max_qp.saturating_sub(14), max_qp));
-        let encoder = Encoder::with_api_config(OpenH264API::from_source(), config).map_err(|e| io(&e))?;
+        let encoder =
+            Encoder::with_api_config(OpenH264API::from_source(), config).map_err(|e| io(&e))?;
         let file = File::create(path).map_err(|e| io(&e))?;
         Ok(Self {
             path: path.to_path_buf(),
@@ -75,7 +95,10 @@ impl Mp4Encoder {
     /// # Errors
     /// [`WriteError`] when the frame size changes or encoding or writing fails.
     pub fn push(&mut self, frame: &RgbFrame) -> Result<(), WriteError> {
-        if frame.width != self.width || frame.height != self.height || frame.data.len() != self.width * self.height * 3 {
+        if frame.width != self.width
+            || frame.height != self.height
+            || frame.data.len() != self.width * self.height * 3
+        {
             return Err(WriteError::SizeChanged {
                 path: self.path.clone(),
                 index: self.index,
@@ -90,7 +113,8 @@ impl Mp4Encoder {
             index,
             reason: e.to_string(),
         };
-        let yuv = YUVBuffer::from_rgb8_source(RgbSliceU8::new(&frame.data, (frame.width, frame.height)));
+        let yuv =
+            YUVBuffer::from_rgb8_source(RgbSliceU8::new(&frame.data, (frame.width, frame.height)));
         let bits = self.encoder.encode(&yuv).map_err(|e| enc_err(&e, self.index))?;
         let is_sync = matches!(bits.frame_type(), FrameType::IDR | FrameType::I);
         let (mut sps, mut pps, mut sample) = (None, None, Vec::new());
@@ -163,7 +187,10 @@ impl Mp4Encoder {
     /// [`WriteError`] when nothing was written or the index cannot be written.
     pub fn finish(mut self) -> Result<(), WriteError> {
         let path = self.path.clone();
-        let io = |e: &dyn std::fmt::Display| WriteError::Io { path: path.clone(), reason: e.to_string() };
+        let io = |e: &dyn std::fmt::Display| WriteError::Io {
+            path: path.clone(),
+            reason: e.to_string(),
+        };
         let Some(mut w) = self.writer.take() else {
             return Err(io(&"no frames were written"));
         };

@@ -15,7 +15,8 @@ pub enum NpyError {
 /// # Errors
 /// [`NpyError::Io`] naming the file.
 pub fn write_f32(path: &Path, width: usize, height: usize, data: &[f32]) -> Result<(), NpyError> {
-    let mut header = format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({height}, {width}), }}");
+    let mut header =
+        format!("{{'descr': '<f4', 'fortran_order': False, 'shape': ({height}, {width}), }}");
     // Magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64.
     while (10 + header.len() + 1) % 64 != 0 {
         header.push(' ');
@@ -36,17 +37,23 @@ pub fn write_f32(path: &Path, width: usize, height: usize, data: &[f32]) -> Resu
 /// # Errors
 /// [`NpyError`] naming the file.
 pub fn read_f32(path: &Path) -> Result<(usize, usize, Vec<f32>), NpyError> {
-    let bytes = std::fs::read(path).map_err(|e| NpyError::Io { path: path.to_path_buf(), source: e })?;
+    let bytes =
+        std::fs::read(path).map_err(|e| NpyError::Io { path: path.to_path_buf(), source: e })?;
     let bad = |r: &str| NpyError::Format { path: path.to_path_buf(), reason: r.to_string() };
     if bytes.len() < 10 || &bytes[..6] != b"\x93NUMPY" || bytes[6] != 1 {
         return Err(bad("missing NUMPY v1 magic"));
     }
     let hlen = usize::from(u16::from_le_bytes([bytes[8], bytes[9]]));
-    let header = std::str::from_utf8(bytes.get(10..10 + hlen).ok_or_else(|| bad("short header"))?).map_err(|_| bad("header"))?;
+    let header = std::str::from_utf8(bytes.get(10..10 + hlen).ok_or_else(|| bad("short header"))?)
+        .map_err(|_| bad("header"))?;
     if !header.contains("'<f4'") || header.contains("'fortran_order': True") {
         return Err(bad("expected '<f4' in C order"));
     }
-    let shape = header.split("'shape': (").nth(1).and_then(|s| s.split(')').next()).ok_or_else(|| bad("no shape"))?;
+    let shape = header
+        .split("'shape': (")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .ok_or_else(|| bad("no shape"))?;
     let dims: Vec<usize> = shape.split(',').filter_map(|s| s.trim().parse().ok()).collect();
     let [h, w] = dims.as_slice() else { return Err(bad("expected a 2D shape")) };
     let body = &bytes[10 + hlen..];

@@ -18,9 +18,9 @@
 //!
 //! Sessions come from [`super::onnx_runtime`], which picks the backend once per process.
 
-use std::path::{Path, PathBuf};
 use ort::session::Session;
 use ort::value::{Tensor, ValueType};
+use std::path::{Path, PathBuf};
 
 use super::onnx_runtime::{ModelError, backend, open_session};
 use crate::pipeline::camera::Camera;
@@ -54,12 +54,17 @@ pub struct OnnxDepth {
 
 impl std::fmt::Debug for OnnxDepth {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("OnnxDepth").field("path", &self.path).field("size", &self.size).field("backend", &backend()).finish()
+        f.debug_struct("OnnxDepth")
+            .field("path", &self.path)
+            .field("size", &self.size)
+            .field("backend", &backend())
+            .finish()
     }
 }
 
 fn fmt_shape(s: &[i64]) -> String {
-    let v: Vec<String> = s.iter().map(|&d| if d < 0 { "?".into() } else { d.to_string() }).collect();
+    let v: Vec<String> =
+        s.iter().map(|&d| if d < 0 { "?".into() } else { d.to_string() }).collect();
     format!("[{}]", v.join(", "))
 }
 
@@ -86,35 +91,69 @@ impl OnnxDepth {
 
         let input_err = |what: String| OnnxError::Input { path: p(), what };
         let [input] = session.inputs() else {
-            return Err(input_err(format!("expected exactly one input, found {}", session.inputs().len())));
+            return Err(input_err(format!(
+                "expected exactly one input, found {}",
+                session.inputs().len()
+            )));
         };
-        let shape = tensor_f32(input.dtype()).ok_or_else(|| input_err(format!("input `{}` is not a float32 tensor", input.name())))?;
+        let shape = tensor_f32(input.dtype()).ok_or_else(|| {
+            input_err(format!("input `{}` is not a float32 tensor", input.name()))
+        })?;
         let [n, c, h, w] = *shape else {
-            return Err(input_err(format!("input `{}` has shape {}, expected rank 4 [1, 3, H, W]", input.name(), fmt_shape(shape))));
+            return Err(input_err(format!(
+                "input `{}` has shape {}, expected rank 4 [1, 3, H, W]",
+                input.name(),
+                fmt_shape(shape)
+            )));
         };
         if !fits(n, 1) || !fits(c, 3) {
-            return Err(input_err(format!("input `{}` has shape {}, expected [1, 3, H, W] (RGB, NCHW)", input.name(), fmt_shape(shape))));
+            return Err(input_err(format!(
+                "input `{}` has shape {}, expected [1, 3, H, W] (RGB, NCHW)",
+                input.name(),
+                fmt_shape(shape)
+            )));
         }
-        let dim = |d: i64, default: usize| if d > 0 { usize::try_from(d).unwrap_or(default) } else { default };
+        let dim = |d: i64, default: usize| {
+            if d > 0 { usize::try_from(d).unwrap_or(default) } else { default }
+        };
         let size = (dim(h, DEFAULT_SIZE.0), dim(w, DEFAULT_SIZE.1));
 
         let output_err = |what: String| OnnxError::Output { path: p(), what };
-        let first = session.outputs().first().ok_or_else(|| output_err("the model has no outputs".into()))?;
-        let shape = tensor_f32(first.dtype()).ok_or_else(|| output_err(format!("output `{}` is not a float32 tensor", first.name())))?;
+        let first = session
+            .outputs()
+            .first()
+            .ok_or_else(|| output_err("the model has no outputs".into()))?;
+        let shape = tensor_f32(first.dtype()).ok_or_else(|| {
+            output_err(format!("output `{}` is not a float32 tensor", first.name()))
+        })?;
         let depth_hw = match *shape {
             [n, c, h, w] if fits(n, 1) && fits(c, 1) => (h, w),
-            _ => return Err(output_err(format!("output `{}` has shape {}, expected depth [1, 1, h, w]", first.name(), fmt_shape(shape)))),
+            _ => {
+                return Err(output_err(format!(
+                    "output `{}` has shape {}, expected depth [1, 1, h, w]",
+                    first.name(),
+                    fmt_shape(shape)
+                )));
+            }
         };
         let depth_output = first.name().to_string();
         let mut albedo_output = false;
         if let Some(albedo) = session.outputs().iter().skip(1).find(|o| o.name() == "albedo") {
             let ok = tensor_f32(albedo.dtype()).is_some_and(|s| match *s {
-                [n, c, h, w] => fits(n, 1) && fits(c, 3) && (h < 0 || depth_hw.0 < 0 || h == depth_hw.0) && (w < 0 || depth_hw.1 < 0 || w == depth_hw.1),
+                [n, c, h, w] => {
+                    fits(n, 1)
+                        && fits(c, 3)
+                        && (h < 0 || depth_hw.0 < 0 || h == depth_hw.0)
+                        && (w < 0 || depth_hw.1 < 0 || w == depth_hw.1)
+                }
                 _ => false,
             });
             if !ok {
-                let s = tensor_f32(albedo.dtype()).map_or_else(|| "a non-float32 type".to_string(), fmt_shape);
-                return Err(output_err(format!("output `albedo` has {s}, expected float32 [1, 3, h, w] matching the depth")));
+                let s = tensor_f32(albedo.dtype())
+                    .map_or_else(|| "a non-float32 type".to_string(), fmt_shape);
+                return Err(output_err(format!(
+                    "output `albedo` has {s}, expected float32 [1, 3, h, w] matching the depth"
+                )));
             }
             albedo_output = true;
         }
@@ -138,20 +177,30 @@ impl OnnxDepth {
         let input = Tensor::from_array(([1usize, 3, h, w], nchw)).map_err(model)?;
         let outputs = self.session.run(ort::inputs![input]).map_err(model)?;
         let bad = |what: String| DepthError::BadOutput { what };
-        let value = outputs.get(&self.depth_output).ok_or_else(|| bad(format!("no output `{}`", self.depth_output)))?;
-        let (shape, data) = value
-            .try_extract_tensor::<f32>()
-            .map_err(|e| bad(format!("output `{}` that is not a float32 tensor ({e})", self.depth_output)))?;
+        let value = outputs
+            .get(&self.depth_output)
+            .ok_or_else(|| bad(format!("no output `{}`", self.depth_output)))?;
+        let (shape, data) = value.try_extract_tensor::<f32>().map_err(|e| {
+            bad(format!("output `{}` that is not a float32 tensor ({e})", self.depth_output))
+        })?;
         let (dh, dw) = match **shape {
             [1, 1, dh, dw] if dh > 0 && dw > 0 => (dh, dw),
-            _ => return Err(bad(format!("depth of shape {}, expected [1, 1, h, w]", fmt_shape(shape)))),
+            _ => {
+                return Err(bad(format!(
+                    "depth of shape {}, expected [1, 1, h, w]",
+                    fmt_shape(shape)
+                )));
+            }
         };
         if self.albedo_output
             && let Some(albedo) = outputs.get("albedo")
         {
             let s = albedo.try_extract_tensor::<f32>().map(|(s, _)| s.to_vec()).unwrap_or_default();
             if s != [1, 3, dh, dw] {
-                return Err(bad(format!("albedo of shape {}, expected [1, 3, {dh}, {dw}]", fmt_shape(&s))));
+                return Err(bad(format!(
+                    "albedo of shape {}, expected [1, 3, {dh}, {dw}]",
+                    fmt_shape(&s)
+                )));
             }
         }
         let (dh, dw) = (usize::try_from(dh).unwrap_or(0), usize::try_from(dw).unwrap_or(0));
@@ -183,7 +232,8 @@ fn to_nchw(frame: &RgbFrame, h: usize, w: usize) -> Vec<f32> {
     let (fw, fh) = (frame.width, frame.height);
     let mut out = vec![0.0f32; 3 * h * w];
     for c in 0..3 {
-        let plane: Vec<f32> = frame.data.iter().skip(c).step_by(3).map(|&v| f32::from(v) / 255.0).collect();
+        let plane: Vec<f32> =
+            frame.data.iter().skip(c).step_by(3).map(|&v| f32::from(v) / 255.0).collect();
         let dst = &mut out[c * h * w..(c + 1) * h * w];
         if (fw, fh) == (w, h) {
             dst.copy_from_slice(&plane);
@@ -200,14 +250,32 @@ fn to_nchw(frame: &RgbFrame, h: usize, w: usize) -> Vec<f32> {
 
 impl DepthEstimator for OnnxDepth {
     fn name(&self) -> String {
-        let file = self.path.file_name().map_or_else(|| self.path.display().to_string(), |f| f.to_string_lossy().into_owned());
+        let file = self
+            .path
+            .file_name()
+            .map_or_else(|| self.path.display().to_string(), |f| f.to_string_lossy().into_owned());
         format!("{file} ({})", backend())
     }
 
-    fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError> {
+    fn estimate(
+        &mut self,
+        frame: &RgbFrame,
+        camera: &Camera,
+        fov: &FovMask,
+    ) -> Result<DepthMap, DepthError> {
         let (w, h) = (frame.width, frame.height);
-        if (w, h) != (camera.width, camera.height) || (w, h) != (fov.width, fov.height) || frame.data.len() != w * h * 3 || w == 0 || h == 0 {
-            return Err(DepthError::SizeMismatch { got_w: w, got_h: h, want_w: camera.width, want_h: camera.height });
+        if (w, h) != (camera.width, camera.height)
+            || (w, h) != (fov.width, fov.height)
+            || frame.data.len() != w * h * 3
+            || w == 0
+            || h == 0
+        {
+            return Err(DepthError::SizeMismatch {
+                got_w: w,
+                got_h: h,
+                want_w: camera.width,
+                want_h: camera.height,
+            });
         }
         let (mh, mw) = self.size;
         let (dw, dh, raw) = self.run(to_nchw(frame, mh, mw))?;
@@ -215,12 +283,18 @@ impl DepthEstimator for OnnxDepth {
         for y in 0..h {
             let (a, b) = fov.span(y);
             for x in a..b.min(w) {
-                z[y * w + x] = if (dw, dh) == (w, h) { raw[y * w + x] } else { bilinear(&raw, dw, dh, w, h, x, y) };
+                z[y * w + x] = if (dw, dh) == (w, h) {
+                    raw[y * w + x]
+                } else {
+                    bilinear(&raw, dw, dh, w, h, x, y)
+                };
             }
         }
         let map = DepthMap { width: w, height: h, z };
         depth::validate(&map, fov).map_err(|e| match e {
-            DepthError::BadOutput { what } => DepthError::BadOutput { what: format!("{what} ({})", self.path.display()) },
+            DepthError::BadOutput { what } => {
+                DepthError::BadOutput { what: format!("{what} ({})", self.path.display()) }
+            }
             other => other,
         })?;
         Ok(map)

@@ -41,10 +41,13 @@ fn load_onnxruntime() -> Result<ort::sys::OrtApi, String> {
         _ => format!("{}onnxruntime{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX),
     };
     // SAFETY: loading ONNX Runtime runs its initialisers, which have no preconditions.
-    let lib = unsafe { libloading::Library::new(&path) }.map_err(|e| format!("cannot load {path}: {e}"))?;
+    let lib = unsafe { libloading::Library::new(&path) }
+        .map_err(|e| format!("cannot load {path}: {e}"))?;
     // SAFETY: the symbol has this signature in every ONNX Runtime release.
-    let get_base = unsafe { lib.get::<unsafe extern "C" fn() -> *const ort::sys::OrtApiBase>(b"OrtGetApiBase\0") }
-        .map_err(|e| format!("{path} has no OrtGetApiBase: {e}"))?;
+    let get_base = unsafe {
+        lib.get::<unsafe extern "C" fn() -> *const ort::sys::OrtApiBase>(b"OrtGetApiBase\0")
+    }
+    .map_err(|e| format!("{path} has no OrtGetApiBase: {e}"))?;
     // SAFETY: OrtGetApiBase returns a pointer to a static table (or null), and GetApi
     // returns a static OrtApi for a supported version, null otherwise.
     let api = unsafe {
@@ -54,7 +57,10 @@ fn load_onnxruntime() -> Result<ort::sys::OrtApi, String> {
         }
         let api = ((*base).GetApi)(ort::sys::ORT_API_VERSION);
         if api.is_null() {
-            return Err(format!("{path} does not offer ONNX Runtime API version {}", ort::sys::ORT_API_VERSION));
+            return Err(format!(
+                "{path} does not offer ONNX Runtime API version {}",
+                ort::sys::ORT_API_VERSION
+            ));
         }
         (*api).clone()
     };
@@ -71,7 +77,11 @@ fn runtime() -> &'static Runtime {
         };
         // `false` means another caller set an API first; it is the one in use either way.
         let _ = ort::set_api(api);
-        let env = ort::init().with_name("stenoscope").with_telemetry(false).build().map_err(|e| e.to_string());
+        let env = ort::init()
+            .with_name("stenoscope")
+            .with_telemetry(false)
+            .build()
+            .map_err(|e| e.to_string());
         Runtime { backend, note, env }
     })
 }
@@ -97,8 +107,14 @@ pub fn open_session(path: &Path, what: &'static str) -> Result<Session, ModelErr
         return Err(ModelError::Missing { what, path: p() });
     }
     let rt = runtime();
-    let env = rt.env.as_ref().map_err(|e| ModelError::Backend { what, path: p(), backend: rt.backend, reason: e.clone() })?;
-    let backend_err = |reason: String| ModelError::Backend { what, path: p(), backend: rt.backend, reason };
+    let env = rt.env.as_ref().map_err(|e| ModelError::Backend {
+        what,
+        path: p(),
+        backend: rt.backend,
+        reason: e.clone(),
+    })?;
+    let backend_err =
+        |reason: String| ModelError::Backend { what, path: p(), backend: rt.backend, reason };
     Session::builder(env)
         .map_err(|e| backend_err(e.to_string()))?
         .with_optimization_level(GraphOptimizationLevel::Level3)
@@ -106,4 +122,3 @@ pub fn open_session(path: &Path, what: &'static str) -> Result<Session, ModelErr
         .commit_from_file(path)
         .map_err(|e| ModelError::NotOnnx { what, path: p(), reason: e.to_string() })
 }
-

@@ -69,7 +69,15 @@ mod tests {
 
     #[test]
     fn header_counts_match_the_body() {
-        let cam = Camera { model: LensModel::Pinhole, width: 4, height: 3, fx: 5.0, fy: 5.0, cx: 1.5, cy: 1.0 };
+        let cam = Camera {
+            model: LensModel::Pinhole,
+            width: 4,
+            height: 3,
+            fx: 5.0,
+            fy: 5.0,
+            cx: 1.5,
+            cy: 1.0,
+        };
         let mut z = vec![10.0f32; 12];
         z[5] = f32::NAN;
         let cloud = Cloud::from_depth(&DepthMap { width: 4, height: 3, z }, &cam);
@@ -80,7 +88,15 @@ mod tests {
         let text = String::from_utf8_lossy(&bytes);
         let header_end = text.find("end_header\n").unwrap() + "end_header\n".len();
         assert!(text.contains("element vertex 11\n"));
-        let faces: usize = text.split("element face ").nth(1).unwrap().split('\n').next().unwrap().parse().unwrap();
+        let faces: usize = text
+            .split("element face ")
+            .nth(1)
+            .unwrap()
+            .split('\n')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
         assert_eq!(bytes.len() - header_end, 11 * 15 + faces * 13);
         assert!(faces > 0);
     }

@@ -84,7 +84,10 @@ impl Sam {
     fn preprocess(frame: &RgbFrame) -> (Vec<f32>, f32) {
         let (w, h) = (frame.width, frame.height);
         let scale = SIDE as f32 / w.max(h).max(1) as f32;
-        let (nw, nh) = (((w as f32 * scale).round() as usize).min(SIDE), ((h as f32 * scale).round() as usize).min(SIDE));
+        let (nw, nh) = (
+            ((w as f32 * scale).round() as usize).min(SIDE),
+            ((h as f32 * scale).round() as usize).min(SIDE),
+        );
         let mut out = vec![0f32; 3 * SIDE * SIDE];
         for y in 0..nh {
             let sy = ((y as f32 + 0.5) / scale) as usize;
@@ -106,15 +109,20 @@ impl Sam {
     pub fn segment(&mut self, frame: &RgbFrame, point: (i64, i64)) -> Result<Vec<bool>, SamError> {
         let enc_err = |what: String| SamError::Run { path: self.encoder_path.clone(), what };
         let (img, scale) = Self::preprocess(frame);
-        let input = Tensor::from_array(([1usize, 3, SIDE, SIDE], img)).map_err(|e| enc_err(e.to_string()))?;
+        let input = Tensor::from_array(([1usize, 3, SIDE, SIDE], img))
+            .map_err(|e| enc_err(e.to_string()))?;
         let out = self.encoder.run(ort::inputs![input]).map_err(|e| enc_err(e.to_string()))?;
-        let (shape, emb) = out[0].try_extract_tensor::<f32>().map_err(|e| enc_err(e.to_string()))?;
-        let emb_shape: Vec<usize> = shape.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect();
+        let (shape, emb) =
+            out[0].try_extract_tensor::<f32>().map_err(|e| enc_err(e.to_string()))?;
+        let emb_shape: Vec<usize> =
+            shape.iter().map(|&d| usize::try_from(d).unwrap_or(0)).collect();
         let emb = emb.to_vec();
         drop(out);
         let dec_path = self.decoder_path.clone();
         let dec_err = |what: String| SamError::Run { path: dec_path.clone(), what };
-        let t = |shape: Vec<usize>, v: Vec<f32>| Tensor::from_array((shape, v)).map_err(|e| dec_err(e.to_string()));
+        let t = |shape: Vec<usize>, v: Vec<f32>| {
+            Tensor::from_array((shape, v)).map_err(|e| dec_err(e.to_string()))
+        };
         let (px, py) = (point.0 as f32 * scale, point.1 as f32 * scale);
         let n = &self.names;
         let inputs = ort::inputs![
@@ -126,8 +134,11 @@ impl Sam {
             n.orig_im_size.as_str() => t(vec![2], vec![frame.height as f32, frame.width as f32])?,
         ];
         let out = self.decoder.run(inputs).map_err(|e| dec_err(e.to_string()))?;
-        let masks = out.get(&self.names.masks).ok_or_else(|| dec_err(format!("no output `{}`", self.names.masks)))?;
-        let (mshape, mdata) = masks.try_extract_tensor::<f32>().map_err(|e| dec_err(e.to_string()))?;
+        let masks = out
+            .get(&self.names.masks)
+            .ok_or_else(|| dec_err(format!("no output `{}`", self.names.masks)))?;
+        let (mshape, mdata) =
+            masks.try_extract_tensor::<f32>().map_err(|e| dec_err(e.to_string()))?;
         let (k, mh, mw) = match **mshape {
             [1, k, mh, mw] if k > 0 => (k as usize, mh as usize, mw as usize),
             _ => return Err(dec_err(format!("masks of shape {mshape:?}, expected [1, K, H, W]"))),
@@ -142,12 +153,18 @@ impl Sam {
         let best = match out.get(&self.names.iou_predictions) {
             Some(v) => {
                 let (_, iou) = v.try_extract_tensor::<f32>().map_err(|e| dec_err(e.to_string()))?;
-                iou.iter().take(k).enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(i, _)| i)
+                iou.iter()
+                    .take(k)
+                    .enumerate()
+                    .max_by(|a, b| a.1.total_cmp(b.1))
+                    .map_or(0, |(i, _)| i)
             }
             None => 0,
         };
         let plane = mh * mw;
-        let m = mdata.get(best * plane..(best + 1) * plane).ok_or_else(|| dec_err("too few mask values".into()))?;
+        let m = mdata
+            .get(best * plane..(best + 1) * plane)
+            .ok_or_else(|| dec_err("too few mask values".into()))?;
         if full {
             return Ok(m.iter().map(|&v| v > 0.0).collect());
         }
@@ -156,7 +173,10 @@ impl Sam {
         let mut out = Vec::with_capacity(frame.width * frame.height);
         for y in 0..frame.height {
             for x in 0..frame.width {
-                let (mx, my) = ((((x as f32 + 0.5) * k) as usize).min(mw - 1), (((y as f32 + 0.5) * k) as usize).min(mh - 1));
+                let (mx, my) = (
+                    (((x as f32 + 0.5) * k) as usize).min(mw - 1),
+                    (((y as f32 + 0.5) * k) as usize).min(mh - 1),
+                );
                 out.push(m[my * mw + mx] > 0.0);
             }
         }
@@ -174,5 +194,6 @@ pub fn mask_box(mask: &[bool], width: usize) -> Option<BoxXywh> {
         x1 = x1.max(x);
         y1 = y1.max(y);
     }
-    (x0 != usize::MAX).then(|| BoxXywh::new(x0 as i64, y0 as i64, (x1 - x0 + 1) as i64, (y1 - y0 + 1) as i64))
+    (x0 != usize::MAX)
+        .then(|| BoxXywh::new(x0 as i64, y0 as i64, (x1 - x0 + 1) as i64, (y1 - y0 + 1) as i64))
 }

@@ -35,8 +35,17 @@ pub enum SourceError {
     Decode { path: PathBuf, frame: usize, reason: String },
     #[error("{path}: the folder holds no PNG or JPEG frames")]
     NoFrames { path: PathBuf },
-    #[error("{path}: frame {index} is {got_w}x{got_h}, but the sequence is {want_w}x{want_h}; all frames must have one size")]
-    MixedSizes { path: PathBuf, index: usize, got_w: usize, got_h: usize, want_w: usize, want_h: usize },
+    #[error(
+        "{path}: frame {index} is {got_w}x{got_h}, but the sequence is {want_w}x{want_h}; all frames must have one size"
+    )]
+    MixedSizes {
+        path: PathBuf,
+        index: usize,
+        got_w: usize,
+        got_h: usize,
+        want_w: usize,
+        want_h: usize,
+    },
     #[error("{path}: cannot decode image: {reason}")]
     BadImage { path: PathBuf, reason: String },
     #[error(
@@ -45,7 +54,9 @@ pub enum SourceError {
     FfmpegMissing { path: PathBuf },
     #[error("{path}: ffmpeg could not read the file: {reason}")]
     Ffmpeg { path: PathBuf, reason: String },
-    #[error("{path}: frame {index} is out of range (the video has {frames} frames, indexed from 0)")]
+    #[error(
+        "{path}: frame {index} is out of range (the video has {frames} frames, indexed from 0)"
+    )]
     OutOfRange { path: PathBuf, index: usize, frames: usize },
     #[error("{path}: the video has no frames")]
     NoVideoFrames { path: PathBuf },

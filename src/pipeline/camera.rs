@@ -29,7 +29,9 @@ pub enum LensModel {
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum CameraError {
-    #[error("the video is {video_w}x{video_h} but the calibration is for {calib_w}x{calib_h}, which is not a uniform rescale (same aspect ratio)")]
+    #[error(
+        "the video is {video_w}x{video_h} but the calibration is for {calib_w}x{calib_h}, which is not a uniform rescale (same aspect ratio)"
+    )]
     SizeMismatch { video_w: usize, video_h: usize, calib_w: usize, calib_h: usize },
 }
 
@@ -39,7 +41,9 @@ impl Camera {
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
         let [x, y, z] = p;
         match self.model {
-            LensModel::Pinhole => (z > 1e-12).then(|| [self.fx * x / z + self.cx, self.fy * y / z + self.cy]),
+            LensModel::Pinhole => {
+                (z > 1e-12).then(|| [self.fx * x / z + self.cx, self.fy * y / z + self.cy])
+            }
             LensModel::KannalaBrandt { k } => {
                 let r = x.hypot(y);
                 let theta = r.atan2(z);
@@ -95,8 +99,17 @@ impl Camera {
         }
         let sx = width as f64 / self.width as f64;
         let sy = height as f64 / self.height as f64;
-        let err = CameraError::SizeMismatch { video_w: width, video_h: height, calib_w: self.width, calib_h: self.height };
-        if width == 0 || height == 0 || (sx * self.height as f64 - height as f64).abs() > 0.5 + 1e-9 || (sy - sx).abs() > 0.01 {
+        let err = CameraError::SizeMismatch {
+            video_w: width,
+            video_h: height,
+            calib_w: self.width,
+            calib_h: self.height,
+        };
+        if width == 0
+            || height == 0
+            || (sx * self.height as f64 - height as f64).abs() > 0.5 + 1e-9
+            || (sy - sx).abs() > 0.01
+        {
             return Err(err);
         }
         // Pixel centres at integers: u' + 0.5 = s (u + 0.5).
@@ -134,7 +147,8 @@ fn solve_theta(td: f64, k: &[f64; 4]) -> Option<f64> {
             break;
         }
     }
-    (theta.is_finite() && (theta_distorted(theta, k) - td).abs() < 1e-8 && theta >= 0.0).then_some(theta)
+    (theta.is_finite() && (theta_distorted(theta, k) - td).abs() < 1e-8 && theta >= 0.0)
+        .then_some(theta)
 }
 
 #[cfg(test)]
@@ -171,7 +185,10 @@ mod tests {
                 let (u, v) = (i as f64 * 32.0, j as f64 * 25.6);
                 let d = c.unproject([u, v]).unwrap();
                 let uv = c.project(d).unwrap();
-                assert!((uv[0] - u).abs() < 1e-7 && (uv[1] - v).abs() < 1e-7, "({u},{v}) -> {uv:?}");
+                assert!(
+                    (uv[0] - u).abs() < 1e-7 && (uv[1] - v).abs() < 1e-7,
+                    "({u},{v}) -> {uv:?}"
+                );
             }
         }
         // A ray 60° off axis (a 120° field of view) projects and comes back.

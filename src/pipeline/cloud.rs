@@ -71,7 +71,8 @@ impl Cloud {
         };
         for y in 0..h.saturating_sub(1) {
             for x in 0..w.saturating_sub(1) {
-                let (i00, i10, i01, i11) = (y * w + x, y * w + x + 1, (y + 1) * w + x, (y + 1) * w + x + 1);
+                let (i00, i10, i01, i11) =
+                    (y * w + x, y * w + x + 1, (y + 1) * w + x, (y + 1) * w + x + 1);
                 if ok(i00, i10) && ok(i10, i01) && ok(i01, i00) {
                     tris.push([i00 as u32, i01 as u32, i10 as u32]);
                 }
@@ -89,9 +90,13 @@ impl Cloud {
         let mut out = vec![[0.0f32; 3]; w * h];
         for y in 1..h.saturating_sub(1) {
             for x in 1..w.saturating_sub(1) {
-                let (Some(c), Some(l), Some(r), Some(u), Some(d)) =
-                    (self.point(x, y), self.point(x - 1, y), self.point(x + 1, y), self.point(x, y - 1), self.point(x, y + 1))
-                else {
+                let (Some(c), Some(l), Some(r), Some(u), Some(d)) = (
+                    self.point(x, y),
+                    self.point(x - 1, y),
+                    self.point(x + 1, y),
+                    self.point(x, y - 1),
+                    self.point(x, y + 1),
+                ) else {
                     continue;
                 };
                 if ![l, r, u, d].iter().all(|&q| Self::joined(c, q)) {
@@ -99,7 +104,11 @@ impl Cloud {
                 }
                 let a = [r[0] - l[0], r[1] - l[1], r[2] - l[2]];
                 let b = [d[0] - u[0], d[1] - u[1], d[2] - u[2]];
-                let mut n = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+                let mut n = [
+                    a[1] * b[2] - a[2] * b[1],
+                    a[2] * b[0] - a[0] * b[2],
+                    a[0] * b[1] - a[1] * b[0],
+                ];
                 let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
                 if len > 0.0 {
                     // Face the camera: n · c < 0.
@@ -121,7 +130,15 @@ mod tests {
     use crate::pipeline::camera::LensModel;
 
     fn cam() -> Camera {
-        Camera { model: LensModel::Pinhole, width: 8, height: 6, fx: 10.0, fy: 10.0, cx: 3.5, cy: 2.5 }
+        Camera {
+            model: LensModel::Pinhole,
+            width: 8,
+            height: 6,
+            fx: 10.0,
+            fy: 10.0,
+            cx: 3.5,
+            cy: 2.5,
+        }
     }
 
     #[test]

@@ -67,7 +67,12 @@ pub trait DepthEstimator: Send {
     ///
     /// # Errors
     /// [`DepthError`] when sizes disagree or a model misbehaves.
-    fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError>;
+    fn estimate(
+        &mut self,
+        frame: &RgbFrame,
+        camera: &Camera,
+        fov: &FovMask,
+    ) -> Result<DepthMap, DepthError>;
 
     /// An independent copy for another thread, when the estimator can make one
     /// cheaply; `None` keeps the work on this one.
@@ -104,7 +109,14 @@ pub struct Photometric {
 
 impl Photometric {
     pub fn new(light: LightParams) -> Self {
-        Self { light, saturation: 250, dark_floor: 6, cosine: Cosine::Solved, albedo_exponent: 0.45, rays: None }
+        Self {
+            light,
+            saturation: 250,
+            dark_floor: 6,
+            cosine: Cosine::Solved,
+            albedo_exponent: 0.45,
+            rays: None,
+        }
     }
 
     /// The naive closed form (cos θ = 1, no albedo correction), for comparison.
@@ -145,7 +157,11 @@ fn correct_albedo(frame: &RgbFrame, fov: &FovMask, light: &LightParams, k: f64, 
         }
     }
     let (r, g) = (box_blur(w, h, &r, 2), box_blur(w, h, &g, 2));
-    let ratio: Vec<f32> = r.iter().zip(&g).map(|(&r, &g)| if r > 0.0 && g > 0.0 { g / r } else { f32::NAN }).collect();
+    let ratio: Vec<f32> = r
+        .iter()
+        .zip(&g)
+        .map(|(&r, &g)| if r > 0.0 && g > 0.0 { g / r } else { f32::NAN })
+        .collect();
     let mut sorted: Vec<f32> = ratio.iter().copied().filter(|v| v.is_finite()).collect();
     if sorted.is_empty() {
         return;
@@ -229,7 +245,11 @@ fn box_blur(w: usize, h: usize, v: &[f32], r: usize) -> Vec<f32> {
                     continue;
                 }
                 let (mut s, mut n) = (0.0f32, 0.0f32);
-                let (lo, hi, fixed) = if horizontal { (x.saturating_sub(r), (x + r + 1).min(w), y) } else { (y.saturating_sub(r), (y + r + 1).min(h), x) };
+                let (lo, hi, fixed) = if horizontal {
+                    (x.saturating_sub(r), (x + r + 1).min(w), y)
+                } else {
+                    (y.saturating_sub(r), (y + r + 1).min(h), x)
+                };
                 for k in lo..hi {
                     let val = if horizontal { src[fixed * w + k] } else { src[k * w + fixed] };
                     if val.is_finite() {
@@ -297,7 +317,12 @@ fn solve_cosine(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]], closed: &[f3
         let (a, b) = fov.span(y);
         for x in a..b {
             let i = y * w + x;
-            let rim = x == a || x + 1 == b || y == 0 || y + 1 == h || !fov.contains(x, y - 1) || !fov.contains(x, y + 1);
+            let rim = x == a
+                || x + 1 == b
+                || y == 0
+                || y + 1 == h
+                || !fov.contains(x, y - 1)
+                || !fov.contains(x, y + 1);
             if rim && closed[i].is_finite() {
                 seeds.push((i, tube(i)));
             }
@@ -325,10 +350,20 @@ impl DepthEstimator for Photometric {
         Some(Box::new(self.clone()))
     }
 
-    fn estimate(&mut self, frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<DepthMap, DepthError> {
+    fn estimate(
+        &mut self,
+        frame: &RgbFrame,
+        camera: &Camera,
+        fov: &FovMask,
+    ) -> Result<DepthMap, DepthError> {
         let (w, h) = (frame.width, frame.height);
         if (w, h) != (camera.width, camera.height) || (w, h) != (fov.width, fov.height) {
-            return Err(DepthError::SizeMismatch { got_w: w, got_h: h, want_w: camera.width, want_h: camera.height });
+            return Err(DepthError::SizeMismatch {
+                got_w: w,
+                got_h: h,
+                want_w: camera.width,
+                want_h: camera.height,
+            });
         }
         let light = self.light;
         let (sat, floor) = (self.saturation, self.dark_floor);
@@ -358,7 +393,10 @@ impl DepthEstimator for Photometric {
             correct_albedo(frame, fov, &light, self.albedo_exponent, &mut q);
         }
         // The closed form d = 1/√q (cos θ = 1), highlights filled, then filtered.
-        let mut logd: Vec<f32> = q.iter().map(|&v| if v > 0.0 && v.is_finite() { -0.5 * v.ln() } else { f32::NAN }).collect();
+        let mut logd: Vec<f32> = q
+            .iter()
+            .map(|&v| if v > 0.0 && v.is_finite() { -0.5 * v.ln() } else { f32::NAN })
+            .collect();
         fill_holes(w, h, &mut logd, &saturated);
         median5(w, h, &mut logd);
         if self.cosine == Cosine::Solved {
@@ -399,7 +437,11 @@ pub fn validate(depth: &DepthMap, fov: &FovMask) -> Result<(), DepthError> {
         }
     }
     if bad > 0 {
-        return Err(DepthError::BadOutput { what: format!("{bad} NaN, infinite or non-positive depth values inside the field of view") });
+        return Err(DepthError::BadOutput {
+            what: format!(
+                "{bad} NaN, infinite or non-positive depth values inside the field of view"
+            ),
+        });
     }
     if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return Err(DepthError::BadOutput { what: "a constant depth map".into() });
@@ -413,7 +455,15 @@ mod tests {
     use crate::pipeline::camera::LensModel;
 
     fn camera(w: usize, h: usize) -> Camera {
-        Camera { model: LensModel::Pinhole, width: w, height: h, fx: 30.0, fy: 30.0, cx: (w as f64 - 1.0) / 2.0, cy: (h as f64 - 1.0) / 2.0 }
+        Camera {
+            model: LensModel::Pinhole,
+            width: w,
+            height: h,
+            fx: 30.0,
+            fy: 30.0,
+            cx: (w as f64 - 1.0) / 2.0,
+            cy: (h as f64 - 1.0) / 2.0,
+        }
     }
 
     /// Renders a tube of radius 1 seen from its axis with the light model (wall
@@ -470,7 +520,9 @@ mod tests {
                 f.set(x, y, [1, 0, 0]);
             }
         }
-        let d = Photometric::new(LightParams::default()).estimate(&f, &camera(w, h), &FovMask::full(w, h)).unwrap();
+        let d = Photometric::new(LightParams::default())
+            .estimate(&f, &camera(w, h), &FovMask::full(w, h))
+            .unwrap();
         assert!(d.get(10, 10).is_some(), "highlight filled from neighbours");
         assert!(d.get(22, 22).is_none(), "the dark lumen carries no depth");
     }
@@ -484,8 +536,10 @@ mod tests {
         assert!(validate(&d, &fov).unwrap_err().to_string().contains("NaN"));
         d.z = vec![2.0; 16];
         assert!(validate(&d, &fov).unwrap_err().to_string().contains("constant"));
-        assert!(Photometric::new(LightParams::default())
-            .estimate(&RgbFrame::filled(4, 4, [9, 9, 9]), &camera(5, 4), &FovMask::full(4, 4))
-            .is_err());
+        assert!(
+            Photometric::new(LightParams::default())
+                .estimate(&RgbFrame::filled(4, 4, [9, 9, 9]), &camera(5, 4), &FovMask::full(4, 4))
+                .is_err()
+        );
     }
 }

@@ -46,7 +46,9 @@ pub enum FovSpec {
 pub enum FovError {
     #[error("invalid field-of-view spec '{0}': expected auto, none or circle:cx,cy,r")]
     BadSpec(String),
-    #[error("field-of-view circle (cx {cx}, cy {cy}, r {r}) does not overlap the {width}x{height} frame")]
+    #[error(
+        "field-of-view circle (cx {cx}, cy {cy}, r {r}) does not overlap the {width}x{height} frame"
+    )]
     Empty { cx: f64, cy: f64, r: f64, width: usize, height: usize },
     #[error("no frames to detect the field of view from")]
     NoFrames,
@@ -68,7 +70,9 @@ impl std::str::FromStr for FovSpec {
                     .map(|t| t.trim().parse::<f64>().map_err(|_| bad()))
                     .collect::<Result<_, _>>()?;
                 match v.as_slice() {
-                    [cx, cy, r] if cx.is_finite() && cy.is_finite() && r.is_finite() && *r > 0.0 => {
+                    [cx, cy, r]
+                        if cx.is_finite() && cy.is_finite() && r.is_finite() && *r > 0.0 =>
+                    {
                         Ok(Self::Circle { cx: *cx, cy: *cy, r: *r })
                     }
                     _ => Err(bad()),
@@ -120,7 +124,12 @@ impl FovMask {
     }
 
     /// Builds the mask the user asked for; `Auto` needs frames, see [`detect`].
-    pub fn from_spec(spec: FovSpec, width: usize, height: usize, frames: &[GrayPlane]) -> Result<Self, FovError> {
+    pub fn from_spec(
+        spec: FovSpec,
+        width: usize,
+        height: usize,
+        frames: &[GrayPlane],
+    ) -> Result<Self, FovError> {
         match spec {
             FovSpec::None => Ok(Self::full(width, height)),
             FovSpec::Circle { cx, cy, r } => Self::circle(width, height, cx, cy, r),
@@ -144,13 +153,19 @@ impl FovMask {
 
     /// The smallest box that holds the mask.
     pub fn bbox(&self) -> BoxXywh {
-        let rows: Vec<(usize, &(u32, u32))> = self.spans.iter().enumerate().filter(|(_, s)| s.1 > s.0).collect();
+        let rows: Vec<(usize, &(u32, u32))> =
+            self.spans.iter().enumerate().filter(|(_, s)| s.1 > s.0).collect();
         let (Some(first), Some(last)) = (rows.first(), rows.last()) else {
             return BoxXywh::new(0, 0, 0, 0);
         };
         let x0 = rows.iter().map(|(_, s)| s.0).min().unwrap_or(0);
         let x1 = rows.iter().map(|(_, s)| s.1).max().unwrap_or(0);
-        BoxXywh::new(i64::from(x0), first.0 as i64, i64::from(x1 - x0), (last.0 - first.0 + 1) as i64)
+        BoxXywh::new(
+            i64::from(x0),
+            first.0 as i64,
+            i64::from(x1 - x0),
+            (last.0 - first.0 + 1) as i64,
+        )
     }
 
     pub fn report(&self) -> FovReport {
@@ -162,7 +177,12 @@ impl FovMask {
         if width == self.width && height == self.height {
             Ok(())
         } else {
-            Err(FovError::SizeMismatch { got_w: width, got_h: height, want_w: self.width, want_h: self.height })
+            Err(FovError::SizeMismatch {
+                got_w: width,
+                got_h: height,
+                want_w: self.width,
+                want_h: self.height,
+            })
         }
     }
 
@@ -212,7 +232,12 @@ pub fn detect(frames: &[GrayPlane]) -> Result<FovMask, FovError> {
     let mut max = first.data.clone();
     for f in &frames[1..] {
         if f.width != w || f.height != h {
-            return Err(FovError::SizeMismatch { got_w: f.width, got_h: f.height, want_w: w, want_h: h });
+            return Err(FovError::SizeMismatch {
+                got_w: f.width,
+                got_h: f.height,
+                want_w: w,
+                want_h: h,
+            });
         }
         for (m, &v) in max.iter_mut().zip(&f.data) {
             *m = (*m).max(v);
@@ -310,10 +335,14 @@ fn classify(hull: &[(i64, i64)], mask: &FovMask) -> FovKind {
     // Circles that touch the frame edge are cut: only count points off the frame edge.
     let inner: Vec<(f64, f64)> = pts
         .into_iter()
-        .filter(|&(x, y)| x > 1.0 && y > 1.0 && x < (mask.width - 2) as f64 && y < (mask.height - 2) as f64)
+        .filter(|&(x, y)| {
+            x > 1.0 && y > 1.0 && x < (mask.width - 2) as f64 && y < (mask.height - 2) as f64
+        })
         .collect();
     if let Some((cx, cy, r)) = fit_circle(&inner) {
-        let rms = (inner.iter().map(|&(x, y)| ((x - cx).hypot(y - cy) - r).powi(2)).sum::<f64>() / inner.len() as f64).sqrt();
+        let rms = (inner.iter().map(|&(x, y)| ((x - cx).hypot(y - cy) - r).powi(2)).sum::<f64>()
+            / inner.len() as f64)
+            .sqrt();
         if rms < 0.015 * r && fill < 0.9 {
             return FovKind::Circle;
         }
@@ -328,8 +357,10 @@ pub fn fit_circle(pts: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
         return None;
     }
     let n = pts.len() as f64;
-    let (mx, my) = (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
-    let (mut suu, mut svv, mut suv, mut suuu, mut svvv, mut suvv, mut svuu) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mx, my) =
+        (pts.iter().map(|p| p.0).sum::<f64>() / n, pts.iter().map(|p| p.1).sum::<f64>() / n);
+    let (mut suu, mut svv, mut suv, mut suuu, mut svvv, mut suvv, mut svuu) =
+        (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for &(x, y) in pts {
         let (u, v) = (x - mx, y - my);
         suu += u * u;
@@ -359,7 +390,9 @@ fn convex_hull(mut pts: Vec<(i64, i64)>) -> Vec<(i64, i64)> {
     if pts.len() < 3 {
         return pts;
     }
-    let cross = |o: (i64, i64), a: (i64, i64), b: (i64, i64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+    let cross = |o: (i64, i64), a: (i64, i64), b: (i64, i64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
     let mut lower: Vec<(i64, i64)> = Vec::new();
     for &p in &pts {
         while lower.len() >= 2 && cross(lower[lower.len() - 2], lower[lower.len() - 1], p) <= 0 {
@@ -389,7 +422,10 @@ fn fill_convex(poly: &[(i64, i64)], width: usize, height: usize, margin: f64) ->
         return spans;
     }
     let n = poly.len() as f64;
-    let (mx, my) = (poly.iter().map(|p| p.0 as f64).sum::<f64>() / n, poly.iter().map(|p| p.1 as f64).sum::<f64>() / n);
+    let (mx, my) = (
+        poly.iter().map(|p| p.0 as f64).sum::<f64>() / n,
+        poly.iter().map(|p| p.1 as f64).sum::<f64>() / n,
+    );
     let (wmax, hmax) = (width as i64 - 1, height as i64 - 1);
     // Constraints a·x + b·y ≤ c.
     let mut cons: Vec<(f64, f64, f64)> = Vec::with_capacity(poly.len());
@@ -405,7 +441,8 @@ fn fill_convex(poly: &[(i64, i64)], width: usize, height: usize, margin: f64) ->
         if a * mx + b * my > c {
             (a, b, c) = (-a, -b, -c);
         }
-        let on_border = (p.0 == q.0 && (p.0 == 0 || p.0 == wmax)) || (p.1 == q.1 && (p.1 == 0 || p.1 == hmax));
+        let on_border =
+            (p.0 == q.0 && (p.0 == 0 || p.0 == wmax)) || (p.1 == q.1 && (p.1 == 0 || p.1 == hmax));
         cons.push((a, b, if on_border { c + 0.5 } else { c - margin }));
     }
     for (y, span) in spans.iter_mut().enumerate() {
@@ -440,14 +477,24 @@ mod tests {
 
     /// Draws a frame: `inside` pixels get a textured bright image with a dark
     /// lumen blob, the rest is black with white text-like bars in the corners.
-    fn draw(w: usize, h: usize, inside: impl Fn(f64, f64) -> bool, lumen: (f64, f64), text: bool) -> GrayPlane {
+    fn draw(
+        w: usize,
+        h: usize,
+        inside: impl Fn(f64, f64) -> bool,
+        lumen: (f64, f64),
+        text: bool,
+    ) -> GrayPlane {
         let mut data = vec![0u8; w * h];
         for y in 0..h {
             for x in 0..w {
                 let (xf, yf) = (x as f64, y as f64);
                 let v = if inside(xf, yf) {
                     let d = (xf - lumen.0).hypot(yf - lumen.1);
-                    if d < 30.0 { 3 } else { (90.0 + 60.0 * ((xf * 0.13).sin() * (yf * 0.07).cos())) as u8 }
+                    if d < 30.0 {
+                        3
+                    } else {
+                        (90.0 + 60.0 * ((xf * 0.13).sin() * (yf * 0.07).cos())) as u8
+                    }
                 } else if text && y > 8 && y < 20 && (x % 9 < 5) && x < 70 {
                     230 // a patient-name-like overlay in the border
                 } else if text && y > h - 14 && y < h - 10 && x > w - 90 && x < w - 20 {
@@ -506,7 +553,8 @@ mod tests {
         let (w, h) = (320, 256);
         // Fills the frame top to bottom with rounded (black) corners.
         let inside = |x: f64, y: f64| {
-            let (dx, dy) = (((x - 159.5).abs() - 120.0).max(0.0), ((y - 127.5).abs() - 88.0).max(0.0));
+            let (dx, dy) =
+                (((x - 159.5).abs() - 120.0).max(0.0), ((y - 127.5).abs() - 88.0).max(0.0));
             (x - 159.5).abs() <= 150.0 && dx.hypot(dy) <= 40.0
         };
         let m = detect(&frames(w, h, &inside, false)).unwrap();
@@ -539,7 +587,10 @@ mod tests {
     fn spec_parses_and_rejects() {
         assert_eq!("auto".parse::<FovSpec>().unwrap(), FovSpec::Auto);
         assert_eq!("none".parse::<FovSpec>().unwrap(), FovSpec::None);
-        assert_eq!("circle:10,20,30".parse::<FovSpec>().unwrap(), FovSpec::Circle { cx: 10.0, cy: 20.0, r: 30.0 });
+        assert_eq!(
+            "circle:10,20,30".parse::<FovSpec>().unwrap(),
+            FovSpec::Circle { cx: 10.0, cy: 20.0, r: 30.0 }
+        );
         assert!("circle:10,20".parse::<FovSpec>().is_err());
         assert!("circle:1,2,-3".parse::<FovSpec>().is_err());
         assert!("square".parse::<FovSpec>().is_err());

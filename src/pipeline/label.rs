@@ -192,7 +192,8 @@ mod tests {
         for _ in 0..50 {
             let cells: Vec<bool> = (0..w * h)
                 .map(|_| {
-                    state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    state =
+                        state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
                     (state >> 33) % 100 < 45
                 })
                 .collect();

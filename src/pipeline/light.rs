@@ -45,7 +45,8 @@ impl LightParams {
     /// Linear irradiance reaching the sensor for unit albedo and gain:
     /// spot(cos ψ) · cos(α)^k · (n·ωi) / (π d²), with ψ = α for a co-located light.
     pub fn linear(&self, d: f64, cos_psi: f64, n_dot_l: f64) -> f64 {
-        self.spot(cos_psi) * self.vignetting(cos_psi) * n_dot_l.max(0.0) / (std::f64::consts::PI * d * d)
+        self.spot(cos_psi) * self.vignetting(cos_psi) * n_dot_l.max(0.0)
+            / (std::f64::consts::PI * d * d)
     }
 
     /// The camera response: (x)^(1/γ) for x in [0, 1], in [0, 1].

@@ -36,7 +36,9 @@ impl Plane {
 
     fn signed(&self, p: [f32; 3]) -> f64 {
         let n = self.normal;
-        n[0] * (f64::from(p[0]) - self.point[0]) + n[1] * (f64::from(p[1]) - self.point[1]) + n[2] * (f64::from(p[2]) - self.point[2])
+        n[0] * (f64::from(p[0]) - self.point[0])
+            + n[1] * (f64::from(p[1]) - self.point[1])
+            + n[2] * (f64::from(p[2]) - self.point[2])
     }
 
     /// An orthonormal basis (u, v) of the plane.
@@ -100,7 +102,10 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
                 break;
             }
             let t = (d - f64::from(p[2])) / f64::from(q[2] - p[2]);
-            out[k].push([f64::from(p[0]) + t * f64::from(q[0] - p[0]), f64::from(p[1]) + t * f64::from(q[1] - p[1])]);
+            out[k].push([
+                f64::from(p[0]) + t * f64::from(q[0] - p[0]),
+                f64::from(p[1]) + t * f64::from(q[1] - p[1]),
+            ]);
         }
     }
     out
@@ -129,7 +134,8 @@ fn sector_radii(pts: &[[f64; 2]], c: [f64; 2], sectors: usize) -> Vec<Option<f64
     for p in pts {
         let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
         let a = dy.atan2(dx);
-        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * sectors as f64) as usize).min(sectors - 1);
+        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * sectors as f64) as usize)
+            .min(sectors - 1);
         sum[k] += dx.hypot(dy);
         n[k] += 1;
     }
@@ -164,7 +170,12 @@ fn fill_sectors(r: &[Option<f64>]) -> Option<Vec<f64>> {
 
 fn polygon(c: [f64; 2], r: &[f64]) -> Vec<[f64; 2]> {
     let n = r.len();
-    r.iter().enumerate().map(|(k, &rk)| [c[0] + rk * sector_angle(k, n).cos(), c[1] + rk * sector_angle(k, n).sin()]).collect()
+    r.iter()
+        .enumerate()
+        .map(|(k, &rk)| {
+            [c[0] + rk * sector_angle(k, n).cos(), c[1] + rk * sector_angle(k, n).sin()]
+        })
+        .collect()
 }
 
 /// Shoelace area and centroid of a closed polygon.
@@ -190,7 +201,12 @@ fn area_centroid(poly: &[[f64; 2]]) -> (f64, [f64; 2]) {
 /// * `complete` - coverage at or above which the polygon is used as it is.
 /// * `min_coverage` - coverage at or above which an incomplete section is
 ///   completed with an ellipse fitted to its visible arc; below, `None`.
-pub fn measure(pts: &[[f64; 2]], centre_hint: [f64; 2], complete: f64, min_coverage: f64) -> Option<SectionStats> {
+pub fn measure(
+    pts: &[[f64; 2]],
+    centre_hint: [f64; 2],
+    complete: f64,
+    min_coverage: f64,
+) -> Option<SectionStats> {
     if pts.len() < 8 {
         return None;
     }
@@ -209,13 +225,27 @@ pub fn measure(pts: &[[f64; 2]], centre_hint: [f64; 2], complete: f64, min_cover
     }
     let coverage = radii.iter().filter(|r| r.is_some()).count() as f64 / sectors as f64;
     let visible: Vec<[f64; 2]> = (0..sectors)
-        .filter_map(|k| radii[k].map(|r| [c[0] + r * sector_angle(k, sectors).cos(), c[1] + r * sector_angle(k, sectors).sin()]))
+        .filter_map(|k| {
+            radii[k].map(|r| {
+                [
+                    c[0] + r * sector_angle(k, sectors).cos(),
+                    c[1] + r * sector_angle(k, sectors).sin(),
+                ]
+            })
+        })
         .collect();
     let circle = fit_circle_geometric(&visible)?;
     if coverage >= complete {
         let filled = fill_sectors(&radii)?;
         let (area, _) = area_centroid(&polygon(c, &filled));
-        return Some(SectionStats { area, coverage, centre: c, circle_diameter: 2.0 * circle.2, completed: false, points: pts.len() });
+        return Some(SectionStats {
+            area,
+            coverage,
+            centre: c,
+            circle_diameter: 2.0 * circle.2,
+            completed: false,
+            points: pts.len(),
+        });
     }
     if coverage < min_coverage {
         return None;
@@ -268,9 +298,13 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<(f64, f64, f64, f64)> {
     }
     // Centre and scale for conditioning.
     let n = pts.len() as f64;
-    let (mx, my) = (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
-    let s = (pts.iter().map(|p| (p[0] - mx).powi(2) + (p[1] - my).powi(2)).sum::<f64>() / n).sqrt().max(1e-12);
-    let (mut s1, mut s2, mut s3) = (Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros());
+    let (mx, my) =
+        (pts.iter().map(|p| p[0]).sum::<f64>() / n, pts.iter().map(|p| p[1]).sum::<f64>() / n);
+    let s = (pts.iter().map(|p| (p[0] - mx).powi(2) + (p[1] - my).powi(2)).sum::<f64>() / n)
+        .sqrt()
+        .max(1e-12);
+    let (mut s1, mut s2, mut s3) =
+        (Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros(), Matrix3::<f64>::zeros());
     for p in pts {
         let (x, y) = ((p[0] - mx) / s, (p[1] - my) / s);
         let d1 = Vector3::new(x * x, x * y, y * y);
@@ -291,7 +325,11 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<(f64, f64, f64, f64)> {
         }
         let a = m - Matrix3::identity() * lambda.re;
         // Null vector: the largest cross product of two rows.
-        let cands = [a.row(0).transpose().cross(&a.row(1).transpose()), a.row(0).transpose().cross(&a.row(2).transpose()), a.row(1).transpose().cross(&a.row(2).transpose())];
+        let cands = [
+            a.row(0).transpose().cross(&a.row(1).transpose()),
+            a.row(0).transpose().cross(&a.row(2).transpose()),
+            a.row(1).transpose().cross(&a.row(2).transpose()),
+        ];
         let v = cands.iter().max_by(|p, q| p.norm().total_cmp(&q.norm()))?;
         if v.norm() < 1e-300 {
             continue;
@@ -325,7 +363,15 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<(f64, f64, f64, f64)> {
 mod tests {
     use super::*;
 
-    fn ellipse_pts(cx: f64, cy: f64, a: f64, b: f64, from: f64, to: f64, n: usize) -> Vec<[f64; 2]> {
+    fn ellipse_pts(
+        cx: f64,
+        cy: f64,
+        a: f64,
+        b: f64,
+        from: f64,
+        to: f64,
+        n: usize,
+    ) -> Vec<[f64; 2]> {
         (0..n)
             .map(|i| {
                 let t = from + (to - from) * i as f64 / (n - 1) as f64;
@@ -365,7 +411,12 @@ mod tests {
         let pts = ellipse_pts(-1.0, 2.0, 7.0, 3.0, 0.0, std::f64::consts::TAU, 300);
         let (x, y, a, b) = fit_ellipse(&pts).unwrap();
         let (a, b) = (a.max(b), a.min(b));
-        assert!((x + 1.0).abs() < 1e-6 && (y - 2.0).abs() < 1e-6 && (a - 7.0).abs() < 1e-6 && (b - 3.0).abs() < 1e-6);
+        assert!(
+            (x + 1.0).abs() < 1e-6
+                && (y - 2.0).abs() < 1e-6
+                && (a - 7.0).abs() < 1e-6
+                && (b - 3.0).abs() < 1e-6
+        );
     }
 
     #[test]
@@ -373,7 +424,15 @@ mod tests {
         use crate::pipeline::camera::{Camera, LensModel};
         use crate::pipeline::depth::DepthMap;
         // A cylinder of radius 5 along the optical axis, seen from inside.
-        let cam = Camera { model: LensModel::Pinhole, width: 120, height: 120, fx: 40.0, fy: 40.0, cx: 59.5, cy: 59.5 };
+        let cam = Camera {
+            model: LensModel::Pinhole,
+            width: 120,
+            height: 120,
+            fx: 40.0,
+            fy: 40.0,
+            cx: 59.5,
+            cy: 59.5,
+        };
         let z: Vec<f32> = (0..120 * 120)
             .map(|i| {
                 let (u, v) = ((i % 120) as f64, (i / 120) as f64);

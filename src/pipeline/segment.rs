@@ -103,7 +103,11 @@ pub fn stretch_lut(min: u8, max: u8) -> [u8; 256] {
 ///
 /// # Errors
 /// [`SegmentError::Fov`] when the frame and the mask differ in size.
-pub fn lumen_gray(gray: &GrayPlane, fov: &FovMask, params: &SegmentParams) -> Result<Segmentation, SegmentError> {
+pub fn lumen_gray(
+    gray: &GrayPlane,
+    fov: &FovMask,
+    params: &SegmentParams,
+) -> Result<Segmentation, SegmentError> {
     fov.check_size(gray.width, gray.height)?;
     let w = gray.width;
     // Min, max and first minimum inside the FOV, row-major.
@@ -150,7 +154,9 @@ pub fn lumen_gray(gray: &GrayPlane, fov: &FovMask, params: &SegmentParams) -> Re
     let mut darkest_runs = Vec::new();
     for c in &components {
         let holds = c.runs.iter().filter_map(|&i| runs.get(i)).any(|r| {
-            i64::from(r.y) == darkest_px.1 && i64::from(r.x0) <= darkest_px.0 && darkest_px.0 < i64::from(r.x1)
+            i64::from(r.y) == darkest_px.1
+                && i64::from(r.x0) <= darkest_px.0
+                && darkest_px.0 < i64::from(r.x1)
         });
         if holds {
             darkest_runs.extend(c.runs.iter().filter_map(|&i| runs.get(i).copied()));
@@ -166,7 +172,11 @@ pub fn lumen_gray(gray: &GrayPlane, fov: &FovMask, params: &SegmentParams) -> Re
 }
 
 /// Segments the lumen of an RGB frame; see [`lumen_gray`].
-pub fn lumen(frame: &RgbFrame, fov: &FovMask, params: &SegmentParams) -> Result<Segmentation, SegmentError> {
+pub fn lumen(
+    frame: &RgbFrame,
+    fov: &FovMask,
+    params: &SegmentParams,
+) -> Result<Segmentation, SegmentError> {
     lumen_gray(&gray(frame), fov, params)
 }
 
@@ -221,7 +231,12 @@ mod tests {
                 (10..=59, 10..=59) => v,
                 _ => 200,
             });
-            let s = lumen_gray(&g2, &FovMask::full(100, 100), &SegmentParams { threshold: 50, min_area_fraction: 0.1 }).unwrap();
+            let s = lumen_gray(
+                &g2,
+                &FovMask::full(100, 100),
+                &SegmentParams { threshold: 50, min_area_fraction: 0.1 },
+            )
+            .unwrap();
             assert_eq!(s.detections.len(), expect, "value {v}");
         }
     }
@@ -259,12 +274,17 @@ mod tests {
     #[test]
     fn area_fraction_is_strictly_greater() {
         // 1120×800 frame: the paper's 10 000 px limit exactly.
-        assert_eq!(qualifying_area(1120 * 800, SegmentParams::default().min_area_fraction), 10_000.0);
+        assert_eq!(
+            qualifying_area(1120 * 800, SegmentParams::default().min_area_fraction),
+            10_000.0
+        );
         let (w, h) = (200usize, 100usize); // 20 000 px; fraction 0.05 → 1000 px
         let params = SegmentParams { threshold: 50, min_area_fraction: 0.05 };
         for (side_w, expect) in [(10usize, 0usize), (11, 1)] {
             // A 100×side_w blob: 1000 px does not qualify, 1100 does.
-            let g = plane(w, h, |x, y| if x < side_w && y < 100 { if (x, y) == (0, 0) { 0 } else { 10 } } else { 255 });
+            let g = plane(w, h, |x, y| {
+                if x < side_w && y < 100 { if (x, y) == (0, 0) { 0 } else { 10 } } else { 255 }
+            });
             let s = lumen_gray(&g, &FovMask::full(w, h), &params).unwrap();
             assert_eq!(s.detections.len(), expect, "blob width {side_w}");
         }

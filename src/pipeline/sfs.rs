@@ -75,7 +75,8 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
         (v - (e - 1.0), dv + 4.0 * e)
     };
     let (mut lo, mut hi) = (lo0, w_cf);
-    let mut w = lo0 + 0.5 * upwind.iter().map(|u| u.1).fold(f64::INFINITY, f64::min).min(w_cf - lo0);
+    let mut w =
+        lo0 + 0.5 * upwind.iter().map(|u| u.1).fold(f64::INFINITY, f64::min).min(w_cf - lo0);
     for _ in 0..40 {
         let (v, dv) = g(w);
         if v > 0.0 {
@@ -97,7 +98,13 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
 
 /// Propagates w = ln d − ½ ln k over the pixels where `log_q` is finite, from
 /// the `seeds` (pixel, w) inwards. Pixels the front cannot reach stay NaN.
-pub fn propagate(width: usize, height: usize, log_q: &[f32], rays: &[[f32; 3]], seeds: &[(usize, f32)]) -> Vec<f32> {
+pub fn propagate(
+    width: usize,
+    height: usize,
+    log_q: &[f32],
+    rays: &[[f32; 3]],
+    seeds: &[(usize, f32)],
+) -> Vec<f32> {
     let n = width * height;
     let mut w = vec![f32::INFINITY; n];
     let mut known = vec![false; n];
@@ -109,14 +116,20 @@ pub fn propagate(width: usize, height: usize, log_q: &[f32], rays: &[[f32; 3]], 
         }
     }
     // Angular steps to the right and downward neighbour.
-    let hx: Vec<f64> = (0..n).map(|i| if i % width + 1 < width { angle(rays[i], rays[i + 1]) } else { 0.0 }).collect();
-    let hy: Vec<f64> = (0..n).map(|i| if i + width < n { angle(rays[i], rays[i + width]) } else { 0.0 }).collect();
+    let hx: Vec<f64> = (0..n)
+        .map(|i| if i % width + 1 < width { angle(rays[i], rays[i + 1]) } else { 0.0 })
+        .collect();
+    let hy: Vec<f64> =
+        (0..n).map(|i| if i + width < n { angle(rays[i], rays[i + width]) } else { 0.0 }).collect();
     // Neighbours along x and along y, each with the angle to it.
     let axes = |i: usize| -> [[Option<(usize, f64)>; 2]; 2] {
         let (x, y) = (i % width, i / width);
         [
             [(x > 0).then(|| (i - 1, hx[i - 1])), (x + 1 < width).then(|| (i + 1, hx[i]))],
-            [(y > 0).then(|| (i - width, hy[i - width])), (y + 1 < height).then(|| (i + width, hy[i]))],
+            [
+                (y > 0).then(|| (i - width, hy[i - width])),
+                (y + 1 < height).then(|| (i + width, hy[i])),
+            ],
         ]
     };
     let mut upwind: Vec<(f64, f64)> = Vec::with_capacity(2);
@@ -163,7 +176,10 @@ mod tests {
         let mut v = Vec::new();
         for y in 0..h {
             for x in 0..w {
-                let (u, vv) = ((x as f32 - (w as f32 - 1.0) / 2.0) / f, (y as f32 - (h as f32 - 1.0) / 2.0) / f);
+                let (u, vv) = (
+                    (x as f32 - (w as f32 - 1.0) / 2.0) / f,
+                    (y as f32 - (h as f32 - 1.0) / 2.0) / f,
+                );
                 let n = (u * u + vv * vv + 1.0).sqrt();
                 v.push([u / n, vv / n, 1.0 / n]);
             }
@@ -178,7 +194,8 @@ mod tests {
     fn recovers_a_tube_seen_from_its_axis() {
         let (w, h, f) = (96usize, 96usize, 40.0f32);
         let r = rays(w, h, f);
-        let truth: Vec<f32> = r.iter().map(|r| 1.0 / (1.0 - r[2] * r[2]).sqrt().max(1e-6)).collect();
+        let truth: Vec<f32> =
+            r.iter().map(|r| 1.0 / (1.0 - r[2] * r[2]).sqrt().max(1e-6)).collect();
         let log_q: Vec<f32> = r
             .iter()
             .map(|r| {

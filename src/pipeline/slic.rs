@@ -138,7 +138,12 @@ fn enforce_connectivity(w: usize, h: usize, label: &[usize], min_size: u64) -> V
 
 /// The SLIC baseline's detection: the box of the superpixel holding the darkest
 /// pixel (step 1's darkest pixel, inside the FOV), with its pixel count.
-pub fn darkest_segment(frame: &RgbFrame, fov: &FovMask, darkest: (i64, i64), p: &SlicParams) -> Option<(BoxXywh, u64)> {
+pub fn darkest_segment(
+    frame: &RgbFrame,
+    fov: &FovMask,
+    darkest: (i64, i64),
+    p: &SlicParams,
+) -> Option<(BoxXywh, u64)> {
     let labels = superpixels(frame, p);
     let w = frame.width;
     let k = *labels.get(usize::try_from(darkest.1).ok()? * w + usize::try_from(darkest.0).ok()?)?;
@@ -153,7 +158,9 @@ pub fn darkest_segment(frame: &RgbFrame, fov: &FovMask, darkest: (i64, i64), p: 
             n += 1;
         }
     }
-    (n > 0).then(|| (BoxXywh::new(x0 as i64, y0 as i64, (x1 - x0 + 1) as i64, (y1 - y0 + 1) as i64), n))
+    (n > 0).then(|| {
+        (BoxXywh::new(x0 as i64, y0 as i64, (x1 - x0 + 1) as i64, (y1 - y0 + 1) as i64), n)
+    })
 }
 
 #[cfg(test)]
@@ -171,7 +178,8 @@ mod tests {
                 }
             }
         }
-        let (b, n) = darkest_segment(&f, &FovMask::full(w, h), (40, 30), &SlicParams::default()).unwrap();
+        let (b, n) =
+            darkest_segment(&f, &FovMask::full(w, h), (40, 30), &SlicParams::default()).unwrap();
         // Superpixels are ~48 px here, so the disc (≈ 314 px) splits into a few; the
         // darkest pixel's superpixel stays inside the disc: it does not leak into the background.
         assert!(b.holds_point(40, 30));

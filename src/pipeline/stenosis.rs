@@ -50,7 +50,13 @@ pub struct MeasureParams {
 
 impl Default for MeasureParams {
     fn default() -> Self {
-        Self { reading: Reading::Profile, planes: 160, complete_coverage: 0.9, min_coverage: 0.6, closed_fraction: 0.02 }
+        Self {
+            reading: Reading::Profile,
+            planes: 160,
+            complete_coverage: 0.9,
+            min_coverage: 0.6,
+            closed_fraction: 0.02,
+        }
     }
 }
 
@@ -166,7 +172,11 @@ fn contour_points(cloud: &Cloud, dark: &DarkRegion) -> Vec<[f64; 3]> {
             let near = (1..=3i64).any(|d| {
                 [(d, 0), (-d, 0), (0, d), (0, -d)].iter().any(|&(dx, dy)| {
                     let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                    nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h && inside[ny as usize * w + nx as usize]
+                    nx >= 0
+                        && ny >= 0
+                        && (nx as usize) < w
+                        && (ny as usize) < h
+                        && inside[ny as usize * w + nx as usize]
                 })
             });
             if near && let Some(p) = cloud.point(x, y) {
@@ -193,11 +203,24 @@ fn dark_ray(dark: &DarkRegion, camera: &Camera) -> Option<[f64; 3]> {
 }
 
 fn chosen(depth: f64, s: &SectionStats, rule: &str) -> ChosenSection {
-    ChosenSection { depth, area: s.area, coverage: s.coverage, diameter: s.circle_diameter, completed: s.completed, rule: rule.to_string() }
+    ChosenSection {
+        depth,
+        area: s.area,
+        coverage: s.coverage,
+        diameter: s.circle_diameter,
+        completed: s.completed,
+        rule: rule.to_string(),
+    }
 }
 
 /// The constant-depth area profile from `z0` to `z1`.
-fn profile(cloud: &Cloud, ray: [f64; 3], z0: f64, z1: f64, p: &MeasureParams) -> Vec<(f64, Option<SectionStats>)> {
+fn profile(
+    cloud: &Cloud,
+    ray: [f64; 3],
+    z0: f64,
+    z1: f64,
+    p: &MeasureParams,
+) -> Vec<(f64, Option<SectionStats>)> {
     let n = p.planes.max(2);
     let depths: Vec<f64> = (0..n).map(|k| z0 + (z1 - z0) * k as f64 / (n - 1) as f64).collect();
     let cuts = section::cut_at_depths(cloud, &depths);
@@ -251,12 +274,18 @@ fn finish(
 ///
 /// # Errors
 /// [`MeasureError`] saying why the keyframe is not measurable.
-pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasureParams) -> Result<Measurement, MeasureError> {
+pub fn measure(
+    cloud: &Cloud,
+    dark: &DarkRegion,
+    camera: &Camera,
+    p: &MeasureParams,
+) -> Result<Measurement, MeasureError> {
     let ray = dark_ray(dark, camera).ok_or(MeasureError::NoDarkRegion)?;
     let contour = contour_points(cloud, dark);
     let mut cz: Vec<f64> = contour.iter().map(|q| q[2]).collect();
     let z_dark = percentile(&mut cz, 0.5).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
-    let mut all: Vec<f64> = cloud.points.iter().filter(|q| q[2].is_finite()).map(|q| f64::from(q[2])).collect();
+    let mut all: Vec<f64> =
+        cloud.points.iter().filter(|q| q[2].is_finite()).map(|q| f64::from(q[2])).collect();
     let z_near = percentile(&mut all, 0.01).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
     // The throat of a long or severe stenosis is itself dark: search up to the
     // depths inside the dark region too, not only to its contour.
@@ -280,7 +309,11 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
             // than the narrowest before the contour, so that the noisy far tail of a
             // healthy airway does not.
             let split = prof.partition_point(|(z, _)| *z <= z_dark * 1.05);
-            let near_min = prof[..split].iter().filter_map(|(_, s)| s.filter(|s| !s.completed)).map(|s| s.area).fold(f64::INFINITY, f64::min);
+            let near_min = prof[..split]
+                .iter()
+                .filter_map(|(_, s)| s.filter(|s| !s.completed))
+                .map(|s| s.area)
+                .fold(f64::INFINITY, f64::min);
             let mut best: Option<(f64, usize, usize)> = None; // (ratio A_s/A_r, sten, ref)
             let mut widest: Option<usize> = None;
             // The narrowest candidate left out because nothing widens behind it.
@@ -290,9 +323,13 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
                 if let Some(s) = prof[k].1 {
                     let eligible = !s.completed && (k < split || s.area < FAR_DIP * near_min);
                     if eligible {
-                        let r = widest.filter(|&r| prof[r].1.is_some_and(|w| w.area > s.area)).unwrap_or(k);
+                        let r = widest
+                            .filter(|&r| prof[r].1.is_some_and(|w| w.area > s.area))
+                            .unwrap_or(k);
                         let ratio = prof[r].1.map_or(1.0, |w| s.area / w.area);
-                        let rewidens = prof[k + 1..].iter().any(|(_, b)| b.is_some_and(|b| b.area >= REWIDEN * s.area));
+                        let rewidens = prof[k + 1..]
+                            .iter()
+                            .any(|(_, b)| b.is_some_and(|b| b.area >= REWIDEN * s.area));
                         let narrowing = ratio >= 1.0 || rewidens || ratio <= TERMINAL_MAX;
                         if narrowing && best.is_none_or(|b| ratio < b.0) {
                             best = Some((ratio, k, r));
@@ -300,7 +337,8 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
                         if !narrowing && unwidened.is_none_or(|u| ratio < u) {
                             unwidened = Some(ratio);
                         }
-                        if widest_candidate.and_then(|w| prof[w].1).is_none_or(|w| s.area > w.area) {
+                        if widest_candidate.and_then(|w| prof[w].1).is_none_or(|w| s.area > w.area)
+                        {
                             widest_candidate = Some(k);
                         }
                     }
@@ -344,17 +382,26 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
             let pts3 = section::cut(cloud, &plane);
             let pts: Vec<[f64; 2]> = pts3.iter().map(|&q| plane.to_2d(q)).collect();
             let along = section::dot(ray, plane.normal).abs().max(1e-9);
-            let t = section::dot(plane.point, plane.normal) / (along * section::dot(ray, plane.normal).signum());
+            let t = section::dot(plane.point, plane.normal)
+                / (along * section::dot(ray, plane.normal).signum());
             let hint = plane.to_2d([ray[0] * t, ray[1] * t, ray[2] * t]);
-            let ss = section::measure(&pts, hint, p.complete_coverage, p.min_coverage).ok_or(MeasureError::PaperPlane)?;
+            let ss = section::measure(&pts, hint, p.complete_coverage, p.min_coverage)
+                .ok_or(MeasureError::PaperPlane)?;
             let zs = plane.point[2];
-            let sten = chosen(zs, &ss, "plane fitted to the 3D contour of the dark region (paper §3.3)");
+            let sten =
+                chosen(zs, &ss, "plane fitted to the 3D contour of the dark region (paper §3.3)");
             let reference = prof
                 .iter()
                 .filter(|(z, _)| *z < zs)
                 .filter_map(|(z, s)| s.map(|s| (*z, s)))
                 .max_by(|a, b| a.1.area.total_cmp(&b.1.area))
-                .map(|(z, s)| chosen(z, &s, "widest constant-depth section in front of the contour plane (paper §3.3)"))
+                .map(|(z, s)| {
+                    chosen(
+                        z,
+                        &s,
+                        "widest constant-depth section in front of the contour plane (paper §3.3)",
+                    )
+                })
                 .ok_or(MeasureError::NoReference)?;
             Ok(finish(Reading::Paper, sten, reference, plane, &prof, p))
         }
@@ -366,7 +413,12 @@ pub fn measure(cloud: &Cloud, dark: &DarkRegion, camera: &Camera, p: &MeasurePar
 ///
 /// # Errors
 /// [`MeasureError::NoCompleteSection`] when no measured section lies near an override.
-pub fn with_overrides(m: &Measurement, stenosis_depth: Option<f64>, reference_depth: Option<f64>, p: &MeasureParams) -> Result<Measurement, MeasureError> {
+pub fn with_overrides(
+    m: &Measurement,
+    stenosis_depth: Option<f64>,
+    reference_depth: Option<f64>,
+    p: &MeasureParams,
+) -> Result<Measurement, MeasureError> {
     let pick = |d: f64, rule: &str| -> Result<ChosenSection, MeasureError> {
         let e = m
             .area_profile
@@ -391,7 +443,8 @@ pub fn with_overrides(m: &Measurement, stenosis_depth: Option<f64>, reference_de
         Some(d) => pick(d, "chosen by the clinician on the area profile")?,
         None => m.reference.clone(),
     };
-    let plane = if stenosis_depth.is_some() { Plane::at_depth(sten.depth) } else { m.stenosis_plane };
+    let plane =
+        if stenosis_depth.is_some() { Plane::at_depth(sten.depth) } else { m.stenosis_plane };
     let prof: Vec<(f64, Option<SectionStats>)> = Vec::new();
     let mut out = finish(m.reading, sten, reference, plane, &prof, p);
     out.area_profile = m.area_profile.clone();
@@ -431,7 +484,15 @@ mod tests {
     /// rendered as exact z-depth; rays that reach t = 12 unhit see the dark lumen.
     fn revolution(r: impl Fn(f64) -> f64) -> (Cloud, DarkRegion, Camera) {
         let n = 240;
-        let cam = Camera { model: LensModel::Pinhole, width: n, height: n, fx: 100.0, fy: 100.0, cx: 119.5, cy: 119.5 };
+        let cam = Camera {
+            model: LensModel::Pinhole,
+            width: n,
+            height: n,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 119.5,
+            cy: 119.5,
+        };
         let mut z = vec![f32::NAN; n * n];
         let mut runs = Vec::new();
         for y in 0..n {
@@ -471,7 +532,8 @@ mod tests {
     fn a_slow_narrowing_into_the_dark_lumen_is_not_a_stenosis() {
         // Radius 1 up to t = 3, then falling steadily to 0.75 at t = 12 with nothing
         // wider behind: the far tail of a healthy airway in estimated depth.
-        let (cloud, dark, cam) = revolution(|t| if t < 3.0 { 1.0 } else { 1.0 - 0.25 * (t - 3.0) / 9.0 });
+        let (cloud, dark, cam) =
+            revolution(|t| if t < 3.0 { 1.0 } else { 1.0 - 0.25 * (t - 3.0) / 9.0 });
         let m = measure(&cloud, &dark, &cam, &MeasureParams::default()).unwrap();
         assert!(m.psa.abs() < 1.0, "PSA {}", m.psa);
         assert!(m.stenosis.rule.contains("not counted"), "{}", m.stenosis.rule);

@@ -69,14 +69,13 @@ impl IouTracker {
         let mut first_iou = None;
         let max_lost = self.params.max_lost;
         for track in &mut self.tracks {
-            let best = remaining
-                .iter()
-                .enumerate()
-                .map(|(i, d)| (i, track.bbox.iou(d)))
-                .fold(None, |acc: Option<(usize, f64)>, (i, v)| match acc {
+            let best = remaining.iter().enumerate().map(|(i, d)| (i, track.bbox.iou(d))).fold(
+                None,
+                |acc: Option<(usize, f64)>, (i, v)| match acc {
                     Some((_, bv)) if bv >= v => acc, // first maximum wins ties
                     _ => Some((i, v)),
-                });
+                },
+            );
             let iou = best.map_or(0.0, |b| b.1);
             first_iou.get_or_insert(iou);
             match best {
@@ -122,7 +121,12 @@ pub struct FrameStep {
 
 impl KeyframeSelector {
     pub fn new(params: TrackParams) -> Self {
-        Self { tracker: IouTracker::new(params), last_detections: Vec::new(), ever_tracked: false, keyframe: None }
+        Self {
+            tracker: IouTracker::new(params),
+            last_detections: Vec::new(),
+            ever_tracked: false,
+            keyframe: None,
+        }
     }
 
     /// Feeds frame `index` with its own detections.
@@ -135,7 +139,8 @@ impl KeyframeSelector {
         if !self.tracker.tracks().is_empty() {
             self.ever_tracked = true;
         }
-        let is_keyframe = self.keyframe.is_none() && self.ever_tracked && self.tracker.tracks().is_empty();
+        let is_keyframe =
+            self.keyframe.is_none() && self.ever_tracked && self.tracker.tracks().is_empty();
         if is_keyframe {
             self.keyframe = Some(index);
         }

@@ -52,10 +52,7 @@ pub struct PassFormat {
 
 impl Default for PassFormat {
     fn default() -> Self {
-        Self {
-            depth_stencil_format: None,
-            msaa_samples: 1,
-        }
+        Self { depth_stencil_format: None, msaa_samples: 1 }
     }
 }
 
@@ -69,11 +66,7 @@ pub fn register(render_state: &egui_wgpu::RenderState) {
 /// As [`register`], for an egui pass with a depth buffer or multisampling.
 pub fn register_with_pass(render_state: &egui_wgpu::RenderState, pass: PassFormat) {
     let resources = ViewResources::new(&render_state.device, render_state.target_format, pass);
-    render_state
-        .renderer
-        .write()
-        .callback_resources
-        .insert(resources);
+    render_state.renderer.write().callback_resources.insert(resources);
 }
 
 /// The paint callback that draws `scene` from `view` into `rect`. Add it with
@@ -85,15 +78,7 @@ pub fn paint_callback(
     scene_id: u64,
     view: View,
 ) -> egui::PaintCallback {
-    egui_wgpu::Callback::new_paint_callback(
-        rect,
-        ViewCallback {
-            rect,
-            scene,
-            scene_id,
-            view,
-        },
-    )
+    egui_wgpu::Callback::new_paint_callback(rect, ViewCallback { rect, scene, scene_id, view })
 }
 
 /// The error of the last frame's 3D view, if it drew nothing; `None` before [`register`].
@@ -197,15 +182,10 @@ impl ViewResources {
             screen.size_in_pixels,
         );
         let (width, height) = (px.width_px.max(0) as u32, px.height_px.max(0) as u32);
-        self.renderer
-            .prepare(device, queue, width, height, &request.view)?;
+        self.renderer.prepare(device, queue, width, height, &request.view)?;
         self.renderer.draw(encoder)?;
         let target = self.renderer.target().ok_or(RenderError::NoScene)?;
-        if self
-            .picture
-            .as_ref()
-            .is_none_or(|(_, g)| *g != target.generation())
-        {
+        if self.picture.as_ref().is_none_or(|(_, g)| *g != target.generation()) {
             let bind_group = self.blit.bind(device, target.color_view());
             self.picture = Some((bind_group, target.generation()));
         }
@@ -252,20 +232,14 @@ impl Blit {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let depth_stencil = pass
-            .depth_stencil_format
-            .map(|format| wgpu::DepthStencilState {
-                format,
-                depth_write_enabled: Some(false),
-                depth_compare: Some(wgpu::CompareFunction::Always),
-                stencil: Default::default(),
-                bias: Default::default(),
-            });
-        let fragment_entry = if target_format.is_srgb() {
-            "fs_blit_srgb"
-        } else {
-            "fs_blit"
-        };
+        let depth_stencil = pass.depth_stencil_format.map(|format| wgpu::DepthStencilState {
+            format,
+            depth_write_enabled: Some(false),
+            depth_compare: Some(wgpu::CompareFunction::Always),
+            stencil: Default::default(),
+            bias: Default::default(),
+        });
+        let fragment_entry = if target_format.is_srgb() { "fs_blit_srgb" } else { "fs_blit" };
         let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("3D view blit pipeline"),
             layout: Some(&pipeline_layout),
@@ -298,11 +272,7 @@ impl Blit {
             label: Some("3D view blit sampler"),
             ..Default::default()
         });
-        Self {
-            pipeline,
-            layout,
-            sampler,
-        }
+        Self { pipeline, layout, sampler }
     }
 
     fn bind(&self, device: &wgpu::Device, picture: &wgpu::TextureView) -> wgpu::BindGroup {

@@ -77,9 +77,7 @@ pub(crate) fn frame(
     let view = Isometry3::look_at_rh(&eye, &centre, &up).to_homogeneous();
     let view_proj = perspective_zo(tan_y, aspect, near, far) * view;
     if view_proj.iter().any(|v| !v.is_finite()) {
-        return Err(RenderError::InvalidScene(
-            "the scene cannot be framed".into(),
-        ));
+        return Err(RenderError::InvalidScene("the scene cannot be framed".into()));
     }
     Ok(Camera {
         eye,

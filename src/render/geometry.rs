@@ -25,20 +25,13 @@ pub(crate) fn mesh_vertices(scene: &Scene) -> Vec<Vertex> {
         .positions
         .iter()
         .zip(&scene.colors)
-        .map(|(p, c)| Vertex {
-            position: *p,
-            color: [c[0], c[1], c[2], 255],
-        })
+        .map(|(p, c)| Vertex { position: *p, color: [c[0], c[1], c[2], 255] })
         .collect()
 }
 
 /// The most vertices [`ring_vertices`] writes for these rings: six per segment.
 pub(crate) fn ring_vertex_capacity(rings: &[Ring]) -> usize {
-    rings
-        .iter()
-        .filter(|r| r.points.len() >= 2)
-        .map(|r| 6 * r.points.len())
-        .sum()
+    rings.iter().filter(|r| r.points.len() >= 2).map(|r| 6 * r.points.len()).sum()
 }
 
 /// Writes into `out` (cleared first) a triangle list of camera-facing quads, one per ring
@@ -70,10 +63,7 @@ pub(crate) fn ring_vertices(rings: &[Ring], camera: &Camera, out: &mut Vec<Verte
             let off = side * (half / side_len);
             let (a, b) = (a - dir * half, b + dir * half);
             let quad = [a - off, a + off, b + off, a - off, b + off, b - off];
-            out.extend(quad.iter().map(|p| Vertex {
-                position: [p.x, p.y, p.z],
-                color,
-            }));
+            out.extend(quad.iter().map(|p| Vertex { position: [p.x, p.y, p.z], color }));
         }
     }
 }

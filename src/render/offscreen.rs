@@ -51,15 +51,10 @@ pub fn render_view(
         *guard = Some(Headless::new()?);
     }
     let Some(context) = guard.as_mut() else {
-        return Err(RenderError::Device(
-            "the shared render context is missing".into(),
-        ));
+        return Err(RenderError::Device("the shared render context is missing".into()));
     };
     let result = context.render(scene, width, height, view);
-    if matches!(
-        result,
-        Err(RenderError::Device(_) | RenderError::Readback(_))
-    ) {
+    if matches!(result, Err(RenderError::Device(_) | RenderError::Readback(_))) {
         *guard = None;
     }
     result
@@ -107,13 +102,7 @@ impl Headless {
         }
         let info = adapter.get_info();
         let adapter_summary = format!("{} ({:?}, {:?})", info.name, info.backend, info.device_type);
-        Ok(Self {
-            device,
-            queue,
-            renderer,
-            adapter_summary,
-            readback: None,
-        })
+        Ok(Self { device, queue, renderer, adapter_summary, readback: None })
     }
 
     /// Uploads `scene` (see [`Renderer::set_scene`]).
@@ -201,23 +190,16 @@ impl Headless {
         view: &View,
         copy: bool,
     ) -> Result<wgpu::CommandBuffer, RenderError> {
-        self.renderer
-            .prepare(&self.device, &self.queue, width, height, view)?;
-        let mut encoder = self
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("offscreen encoder"),
-            });
+        self.renderer.prepare(&self.device, &self.queue, width, height, view)?;
+        let mut encoder = self.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
+            label: Some("offscreen encoder"),
+        });
         self.renderer.draw(&mut encoder)?;
         if copy {
             let target = self.renderer.target().ok_or(RenderError::NoScene)?;
             let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
                 * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-            if self
-                .readback
-                .as_ref()
-                .is_none_or(|r| (r.1, r.2) != (padded_row, height))
-            {
+            if self.readback.as_ref().is_none_or(|r| (r.1, r.2) != (padded_row, height)) {
                 let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
                     label: Some("offscreen readback buffer"),
                     size: u64::from(padded_row) * u64::from(height),
@@ -239,11 +221,7 @@ impl Headless {
                         rows_per_image: Some(height),
                     },
                 },
-                wgpu::Extent3d {
-                    width,
-                    height,
-                    depth_or_array_layers: 1,
-                },
+                wgpu::Extent3d { width, height, depth_or_array_layers: 1 },
             );
         }
         Ok(encoder.finish())
@@ -271,9 +249,8 @@ impl Headless {
         let row = (width * 4) as usize;
         let mut pixels = Vec::with_capacity(row * *height as usize);
         {
-            let mapped = buffer
-                .get_mapped_range(..)
-                .map_err(|e| RenderError::Readback(e.to_string()))?;
+            let mapped =
+                buffer.get_mapped_range(..).map_err(|e| RenderError::Readback(e.to_string()))?;
             for chunk in mapped.chunks(*padded_row as usize).take(*height as usize) {
                 pixels.extend(chunk.iter().take(row));
             }

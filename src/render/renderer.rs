@@ -45,12 +45,7 @@ impl Uniforms {
 }
 
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-const BACKGROUND: wgpu::Color = wgpu::Color {
-    r: 0.04,
-    g: 0.04,
-    b: 0.06,
-    a: 1.0,
-};
+const BACKGROUND: wgpu::Color = wgpu::Color { r: 0.04, g: 0.04, b: 0.06, a: 1.0 };
 
 /// Shader, layouts, pipelines and uniform buffer (built once), the current scene's buffers and
 /// the render target.
@@ -241,12 +236,8 @@ impl Renderer {
             );
             (buffer, plane_vertices.len() as u32)
         });
-        let rings: Vec<Ring> = scene
-            .rings
-            .iter()
-            .filter(|r| r.points.len() >= 2)
-            .cloned()
-            .collect();
+        let rings: Vec<Ring> =
+            scene.rings.iter().filter(|r| r.points.len() >= 2).cloned().collect();
         let capacity = geometry::ring_vertex_capacity(&rings);
         let ring_buffer = (capacity > 0).then(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
@@ -299,11 +290,7 @@ impl Renderer {
         if let (Some(buffer), false) = (&scene.ring_buffer, scene.ring_scratch.is_empty()) {
             queue.write_buffer(buffer, 0, bytemuck::cast_slice(&scene.ring_scratch));
         }
-        if self
-            .target
-            .as_ref()
-            .is_none_or(|t| t.size() != (width, height))
-        {
+        if self.target.as_ref().is_none_or(|t| t.size() != (width, height)) {
             self.targets_created += 1;
             self.target = Some(self.create_target(device, width, height));
         }
@@ -366,11 +353,7 @@ impl Renderer {
     }
 
     fn create_target(&self, device: &wgpu::Device, width: u32, height: u32) -> Target {
-        let size = wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        };
+        let size = wgpu::Extent3d { width, height, depth_or_array_layers: 1 };
         let texture = |label, format, usage| {
             device.create_texture(&wgpu::TextureDescriptor {
                 label: Some(label),
@@ -390,11 +373,8 @@ impl Renderer {
                 | wgpu::TextureUsages::TEXTURE_BINDING
                 | wgpu::TextureUsages::COPY_SRC,
         );
-        let depth = texture(
-            "airway depth target",
-            DEPTH_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+        let depth =
+            texture("airway depth target", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT);
         let color_view = color.create_view(&wgpu::TextureViewDescriptor {
             label: Some("airway colour target view"),
             ..Default::default()
@@ -403,14 +383,7 @@ impl Renderer {
             label: Some("airway depth target view"),
             ..Default::default()
         });
-        Target {
-            color,
-            color_view,
-            depth_view,
-            width,
-            height,
-            generation: self.targets_created,
-        }
+        Target { color, color_view, depth_view, width, height, generation: self.targets_created }
     }
 }
 
@@ -433,49 +406,42 @@ impl PipelineSpec<'_> {
     fn build(self) -> wgpu::RenderPipeline {
         let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Unorm8x4];
         let (depth_test, depth_write) = self.depth;
-        let compare = if depth_test {
-            wgpu::CompareFunction::Less
-        } else {
-            wgpu::CompareFunction::Always
-        };
-        self.device
-            .create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-                label: Some(self.label),
-                layout: Some(self.layout),
-                vertex: wgpu::VertexState {
-                    module: self.shader,
-                    entry_point: Some("vs_main"),
-                    compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: size_of::<Vertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attributes,
-                    })],
-                },
-                primitive: wgpu::PrimitiveState {
-                    cull_mode: None,
-                    ..Default::default()
-                },
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
-                    depth_write_enabled: Some(depth_write),
-                    depth_compare: Some(compare),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
-                multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: self.shader,
-                    entry_point: Some(self.fragment_entry),
-                    compilation_options: Default::default(),
-                    targets: &[Some(wgpu::ColorTargetState {
-                        format: self.color_format,
-                        blend: self.blend,
-                        write_mask: wgpu::ColorWrites::ALL,
-                    })],
-                }),
-                multiview_mask: None,
-                cache: None,
-            })
+        let compare =
+            if depth_test { wgpu::CompareFunction::Less } else { wgpu::CompareFunction::Always };
+        self.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(self.label),
+            layout: Some(self.layout),
+            vertex: wgpu::VertexState {
+                module: self.shader,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &[Some(wgpu::VertexBufferLayout {
+                    array_stride: size_of::<Vertex>() as u64,
+                    step_mode: wgpu::VertexStepMode::Vertex,
+                    attributes: &attributes,
+                })],
+            },
+            primitive: wgpu::PrimitiveState { cull_mode: None, ..Default::default() },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(depth_write),
+                depth_compare: Some(compare),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module: self.shader,
+                entry_point: Some(self.fragment_entry),
+                compilation_options: Default::default(),
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: self.color_format,
+                    blend: self.blend,
+                    write_mask: wgpu::ColorWrites::ALL,
+                })],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
     }
 }

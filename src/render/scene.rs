@@ -35,11 +35,7 @@ pub enum RenderError {
     #[error("invalid scene: {0}")]
     InvalidScene(String),
     #[error("invalid image size {width}x{height}: {reason}")]
-    InvalidSize {
-        width: u32,
-        height: u32,
-        reason: String,
-    },
+    InvalidSize { width: u32, height: u32, reason: String },
     #[error("reading the rendered image back from the GPU failed: {0}")]
     Readback(String),
 }
@@ -61,31 +57,18 @@ pub struct View {
 
 impl Default for View {
     fn default() -> Self {
-        Self {
-            yaw_deg: TILT_Y_DEG,
-            pitch_deg: TILT_X_DEG,
-            zoom: 1.0,
-            pan: [0.0, 0.0],
-        }
+        Self { yaw_deg: TILT_Y_DEG, pitch_deg: TILT_X_DEG, zoom: 1.0, pan: [0.0, 0.0] }
     }
 }
 
 pub(crate) fn size_error(width: u32, height: u32, reason: &str) -> RenderError {
-    RenderError::InvalidSize {
-        width,
-        height,
-        reason: reason.to_owned(),
-    }
+    RenderError::InvalidSize { width, height, reason: reason.to_owned() }
 }
 
 /// Checks an image size against the device's largest texture side.
 pub(crate) fn check_size(width: u32, height: u32, max_side: u32) -> Result<(), RenderError> {
     if width == 0 || height == 0 {
-        return Err(size_error(
-            width,
-            height,
-            "width and height must be at least 1",
-        ));
+        return Err(size_error(width, height, "width and height must be at least 1"));
     }
     if width > max_side || height > max_side {
         return Err(size_error(
@@ -117,25 +100,16 @@ pub(crate) fn validate(scene: &Scene) -> Result<Vec<[f32; 3]>, RenderError> {
         )));
     }
     let n = scene.positions.len();
-    if let Some(t) = scene
-        .triangles
-        .iter()
-        .find(|t| t.iter().any(|&i| i as usize >= n))
-    {
+    if let Some(t) = scene.triangles.iter().find(|t| t.iter().any(|&i| i as usize >= n)) {
         return Err(RenderError::InvalidScene(format!(
             "triangle {t:?} indexes past {n} positions"
         )));
     }
-    let mut points: Vec<[f32; 3]> = if scene.triangles.is_empty() {
-        Vec::new()
-    } else {
-        scene.positions.clone()
-    };
+    let mut points: Vec<[f32; 3]> =
+        if scene.triangles.is_empty() { Vec::new() } else { scene.positions.clone() };
     points.extend(rings_drawn.flat_map(|r| r.points.iter().copied()));
     if points.iter().flatten().any(|c| !c.is_finite()) {
-        return Err(RenderError::InvalidScene(
-            "a coordinate is not finite".into(),
-        ));
+        return Err(RenderError::InvalidScene("a coordinate is not finite".into()));
     }
     Ok(points)
 }

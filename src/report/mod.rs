@@ -34,14 +34,20 @@ pub fn calibration_summary(c: &Calibration) -> String {
     let cam = &c.camera;
     let model = match cam.model {
         LensModel::Pinhole => "pinhole".to_string(),
-        LensModel::KannalaBrandt { k } => format!("Kannala-Brandt k = [{:.4}, {:.4}, {:.4}, {:.4}]", k[0], k[1], k[2], k[3]),
+        LensModel::KannalaBrandt { k } => {
+            format!("Kannala-Brandt k = [{:.4}, {:.4}, {:.4}, {:.4}]", k[0], k[1], k[2], k[3])
+        }
     };
-    format!("{model}, {}x{}, fx {:.1}, fy {:.1}, cx {:.1}, cy {:.1}", cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy)
+    format!(
+        "{model}, {}x{}, fx {:.1}, fy {:.1}, cx {:.1}, cy {:.1}",
+        cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy
+    )
 }
 
 fn png(img: image::DynamicImage) -> Result<Vec<u8>, ReportError> {
     let mut out = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut out, image::ImageFormat::Png).map_err(|e| ReportError::Image(e.to_string()))?;
+    img.write_to(&mut out, image::ImageFormat::Png)
+        .map_err(|e| ReportError::Image(e.to_string()))?;
     Ok(out.into_inner())
 }
 
@@ -52,7 +58,10 @@ fn png(img: image::DynamicImage) -> Result<Vec<u8>, ReportError> {
 /// # Errors
 /// [`ReportError`] when nothing was measured, or an image or the PDF cannot be
 /// produced; a 3D view that cannot be rendered is reported on the page instead.
-pub fn build(a: &ProcedureAnalysis, meta: &ReportMeta<'_>) -> Result<(Vec<u8>, String), ReportError> {
+pub fn build(
+    a: &ProcedureAnalysis,
+    meta: &ReportMeta<'_>,
+) -> Result<(Vec<u8>, String), ReportError> {
     let measured = a.measured.as_ref().ok_or(ReportError::NoKeyframe)?;
     let (Some(fa), Some((keyframe, source))) = (measured.frame.as_ref(), measured.keyframe) else {
         return Err(ReportError::NoKeyframe);
@@ -60,16 +69,24 @@ pub fn build(a: &ProcedureAnalysis, meta: &ReportMeta<'_>) -> Result<(Vec<u8>, S
     let seg = &fa.segmentation;
     let drawn = overlay::draw(
         &fa.frame,
-        &overlay::Overlay { lumen: &seg.lumen_runs, detection: seg.detections.first().copied(), track: None, darkest: seg.darkest, fov: Some(&a.fov) },
+        &overlay::Overlay {
+            lumen: &seg.lumen_runs,
+            detection: seg.detections.first().copied(),
+            track: None,
+            darkest: seg.darkest,
+            fov: Some(&a.fov),
+        },
     );
-    let rgb = image::RgbImage::from_raw(drawn.width as u32, drawn.height as u32, drawn.data).ok_or_else(|| ReportError::Image("bad frame buffer".into()))?;
+    let rgb = image::RgbImage::from_raw(drawn.width as u32, drawn.height as u32, drawn.data)
+        .ok_or_else(|| ReportError::Image("bad frame buffer".into()))?;
     let keyframe_png = png(image::DynamicImage::ImageRgb8(rgb))?;
     let m = fa.measurement.as_ref().ok();
     let calibration = a.calibration.as_ref().map(|c| &c.1);
     let sc = scene::build(&fa.cloud, &fa.frame, m, false, calibration.map(|c| &c.camera));
     let model_png = match crate::render::offscreen::render(&sc, 640, 480) {
         Ok(rgba) => {
-            let img = image::RgbaImage::from_raw(640, 480, rgba).ok_or_else(|| ReportError::Image("bad render buffer".into()))?;
+            let img = image::RgbaImage::from_raw(640, 480, rgba)
+                .ok_or_else(|| ReportError::Image("bad render buffer".into()))?;
             Ok(png(image::DynamicImage::ImageRgba8(img))?)
         }
         Err(e) => Err(e.to_string()),
@@ -84,8 +101,15 @@ pub fn build(a: &ProcedureAnalysis, meta: &ReportMeta<'_>) -> Result<(Vec<u8>, S
         keyframe: Some(keyframe),
         keyframe_source: source.name().to_string(),
         depth_model: measured.depth_model.clone(),
-        result: fa.measurement.as_ref().map(|m| (m.psa, m.psd, m.myer_cotton.label().to_string())).map_err(|e| e.to_string()),
-        band: measured.band.as_ref().map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
+        result: fa
+            .measurement
+            .as_ref()
+            .map(|m| (m.psa, m.psd, m.myer_cotton.label().to_string()))
+            .map_err(|e| e.to_string()),
+        band: measured
+            .band
+            .as_ref()
+            .map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
         profile: m.map(|m| m.area_profile.clone()).unwrap_or_default(),
         stenosis_depth: m.map(|m| m.stenosis.depth),
         reference_depth: m.map(|m| m.reference.depth),

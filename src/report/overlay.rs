@@ -78,7 +78,16 @@ mod tests {
     fn draws_each_layer() {
         let f = RgbFrame::filled(40, 30, [100, 100, 100]);
         let runs = [Run { y: 10, x0: 5, x1: 15 }];
-        let out = draw(&f, &Overlay { lumen: &runs, detection: Some(BoxXywh::new(20, 5, 10, 10)), track: None, darkest: Some((30, 20)), fov: None });
+        let out = draw(
+            &f,
+            &Overlay {
+                lumen: &runs,
+                detection: Some(BoxXywh::new(20, 5, 10, 10)),
+                track: None,
+                darkest: Some((30, 20)),
+                fov: None,
+            },
+        );
         assert_ne!(out.get(7, 10), f.get(7, 10), "lumen tinted");
         assert_eq!(out.get(20, 5), Some([255, 220, 0]), "box corner");
         assert_eq!(out.get(30, 20), Some([255, 40, 40]), "darkest marker");

@@ -58,7 +58,11 @@ const H: f32 = 842.0;
 const MARGIN: f32 = 40.0;
 
 fn fill(c: (u8, u8, u8)) -> Option<Fill> {
-    Some(Fill { paint: rgb::Color::new(c.0, c.1, c.2).into(), opacity: NormalizedF32::ONE, rule: Default::default() })
+    Some(Fill {
+        paint: rgb::Color::new(c.0, c.1, c.2).into(),
+        opacity: NormalizedF32::ONE,
+        rule: Default::default(),
+    })
 }
 
 fn stroke(c: (u8, u8, u8), width: f32) -> Option<Stroke> {
@@ -93,7 +97,12 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     let settings = PageSettings::from_wh(W, H).ok_or_else(|| PdfError::Pdf("page size".into()))?;
     let mut page = doc.start_page_with(settings);
     let mut s = page.surface();
-    let mut text = |s: &mut krilla::surface::Surface<'_>, x: f32, y: f32, size: f32, color: (u8, u8, u8), t: &str| {
+    let mut text = |s: &mut krilla::surface::Surface<'_>,
+                    x: f32,
+                    y: f32,
+                    size: f32,
+                    color: (u8, u8, u8),
+                    t: &str| {
         s.set_stroke(None);
         s.set_fill(fill(color));
         s.draw_text(Point::from_xy(x, y), font.clone(), size, t, false, TextDirection::Auto);
@@ -101,7 +110,14 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     let ink = (20, 20, 20);
     let grey = (90, 90, 90);
     text(&mut s, MARGIN, 48.0, 17.0, ink, "Stenoscope — subglottic stenosis measurement");
-    text(&mut s, MARGIN, 68.0, 10.0, ink, &format!("Procedure: {}    Operator: {}    Date: {}", c.label, c.operator, c.date));
+    text(
+        &mut s,
+        MARGIN,
+        68.0,
+        10.0,
+        ink,
+        &format!("Procedure: {}    Operator: {}    Date: {}", c.label, c.operator, c.date),
+    );
     text(&mut s, MARGIN, 82.0, 8.0, grey, &format!("Software: stenoscope {}", c.version));
     let mut y = 93.0;
     for line in wrap(&format!("Calibration: {}", c.calibration), 118) {
@@ -118,45 +134,86 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     // Images: keyframe with overlay (left), 3D model (right).
     let img_top = y + 8.0;
     let box_w = (W - 2.0 * MARGIN - 15.0) / 2.0;
-    let draw_png = |s: &mut krilla::surface::Surface<'_>, png: &[u8], x: f32| -> Result<f32, PdfError> {
-        let img = Image::from_png(png.to_vec().into(), true).map_err(PdfError::Image)?;
-        let (iw, ih) = img.size();
-        let h = box_w * ih as f32 / iw.max(1) as f32;
-        let size = Size::from_wh(box_w, h).ok_or_else(|| PdfError::Image("empty image".into()))?;
-        s.push_transform(&Transform::from_translate(x, img_top));
-        s.draw_image(img, size);
-        s.pop();
-        Ok(h)
-    };
+    let draw_png =
+        |s: &mut krilla::surface::Surface<'_>, png: &[u8], x: f32| -> Result<f32, PdfError> {
+            let img = Image::from_png(png.to_vec().into(), true).map_err(PdfError::Image)?;
+            let (iw, ih) = img.size();
+            let h = box_w * ih as f32 / iw.max(1) as f32;
+            let size =
+                Size::from_wh(box_w, h).ok_or_else(|| PdfError::Image("empty image".into()))?;
+            s.push_transform(&Transform::from_translate(x, img_top));
+            s.draw_image(img, size);
+            s.pop();
+            Ok(h)
+        };
     let h1 = draw_png(&mut s, &c.keyframe_png, MARGIN)?;
     let h2 = match &c.model_png {
         Ok(png) => draw_png(&mut s, png, MARGIN + box_w + 15.0)?,
         Err(why) => {
             text(&mut s, MARGIN + box_w + 15.0, img_top + 20.0, 8.0, grey, "3D view unavailable:");
             for (i, line) in wrap(why, 60).iter().enumerate() {
-                text(&mut s, MARGIN + box_w + 15.0, img_top + 32.0 + 10.0 * i as f32, 8.0, grey, line);
+                text(
+                    &mut s,
+                    MARGIN + box_w + 15.0,
+                    img_top + 32.0 + 10.0 * i as f32,
+                    8.0,
+                    grey,
+                    line,
+                );
             }
             h1
         }
     };
     let cap_y = img_top + h1.max(h2) + 12.0;
-    let kf = c.keyframe.map_or("none".to_string(), |k| format!("frame {k} ({})", c.keyframe_source));
-    text(&mut s, MARGIN, cap_y, 7.5, grey, &format!("Keyframe, {kf}: lumen (cyan), detection (yellow),"));
+    let kf =
+        c.keyframe.map_or("none".to_string(), |k| format!("frame {k} ({})", c.keyframe_source));
+    text(
+        &mut s,
+        MARGIN,
+        cap_y,
+        7.5,
+        grey,
+        &format!("Keyframe, {kf}: lumen (cyan), detection (yellow),"),
+    );
     text(&mut s, MARGIN, cap_y + 9.0, 7.5, grey, "darkest pixel (red), field of view (white)");
     text(&mut s, MARGIN + box_w + 15.0, cap_y, 7.5, grey, "3D model: stenosis section (green),");
-    text(&mut s, MARGIN + box_w + 15.0, cap_y + 9.0, 7.5, grey, "reference section (blue), camera field of view (grey)");
+    text(
+        &mut s,
+        MARGIN + box_w + 15.0,
+        cap_y + 9.0,
+        7.5,
+        grey,
+        "reference section (blue), camera field of view (grey)",
+    );
     let cap_y = cap_y + 12.0;
     // Area profile plot.
-    let plot = Rect::from_xywh(MARGIN + 30.0, cap_y + 24.0, W - 2.0 * MARGIN - 40.0, 150.0).ok_or_else(|| PdfError::Pdf("plot".into()))?;
+    let plot = Rect::from_xywh(MARGIN + 30.0, cap_y + 24.0, W - 2.0 * MARGIN - 40.0, 150.0)
+        .ok_or_else(|| PdfError::Pdf("plot".into()))?;
     draw_profile(&mut s, &mut text, plot, c);
     // Results.
     let mut ry = plot.bottom() + 40.0;
     match &c.result {
         Ok((psa, psd, grade)) => {
-            text(&mut s, MARGIN, ry, 15.0, ink, &format!("PSA {psa:.1} %    PSD {psd:.1} %    Myer-Cotton grade {grade}"));
+            text(
+                &mut s,
+                MARGIN,
+                ry,
+                15.0,
+                ink,
+                &format!("PSA {psa:.1} %    PSD {psd:.1} %    Myer-Cotton grade {grade}"),
+            );
             ry += 18.0;
             if let Some((lo, med, hi, a, b)) = c.band {
-                text(&mut s, MARGIN, ry, 9.5, ink, &format!("Repeatability: PSA median {med:.1} % (range {lo:.1}–{hi:.1} %) over frames {a}–{b}"));
+                text(
+                    &mut s,
+                    MARGIN,
+                    ry,
+                    9.5,
+                    ink,
+                    &format!(
+                        "Repeatability: PSA median {med:.1} % (range {lo:.1}–{hi:.1} %) over frames {a}–{b}"
+                    ),
+                );
                 ry += 14.0;
             }
         }
@@ -169,20 +226,52 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     }
     text(&mut s, MARGIN, ry, 9.5, ink, &format!("Keyframe: {kf}    Depth: {}", c.depth_model));
     ry += 14.0;
-    text(&mut s, MARGIN, ry, 9.5, ink, "Areas are in relative units (depth is known up to scale); PSA and PSD are ratios.");
-    text(&mut s, MARGIN, H - 30.0, 7.5, grey, &format!("{NOTICE}  Generated by stenoscope {}.", c.version));
+    text(
+        &mut s,
+        MARGIN,
+        ry,
+        9.5,
+        ink,
+        "Areas are in relative units (depth is known up to scale); PSA and PSD are ratios.",
+    );
+    text(
+        &mut s,
+        MARGIN,
+        H - 30.0,
+        7.5,
+        grey,
+        &format!("{NOTICE}  Generated by stenoscope {}.", c.version),
+    );
     s.finish();
     page.finish();
     doc.finish().map_err(|e| PdfError::Pdf(format!("{e:?}")))
 }
 
-type TextFn<'a> = dyn FnMut(&mut krilla::surface::Surface<'_>, f32, f32, f32, (u8, u8, u8), &str) + 'a;
+type TextFn<'a> =
+    dyn FnMut(&mut krilla::surface::Surface<'_>, f32, f32, f32, (u8, u8, u8), &str) + 'a;
 
-fn draw_profile(s: &mut krilla::surface::Surface<'_>, text: &mut TextFn<'_>, r: Rect, c: &ReportContent) {
-    let pts: Vec<(f64, f64, f64)> = c.profile.iter().filter_map(|e| e.area.map(|a| (e.depth, a, e.coverage))).collect();
+fn draw_profile(
+    s: &mut krilla::surface::Surface<'_>,
+    text: &mut TextFn<'_>,
+    r: Rect,
+    c: &ReportContent,
+) {
+    let pts: Vec<(f64, f64, f64)> =
+        c.profile.iter().filter_map(|e| e.area.map(|a| (e.depth, a, e.coverage))).collect();
     let grey = (90, 90, 90);
-    text(s, r.left() - 30.0, r.top() - 10.0, 9.0, (20, 20, 20), "Area profile A(z): cross-sections perpendicular to the camera (grey bars: angular coverage)");
-    let (Some(z0), Some(z_end)) = (c.profile.first().map(|e| e.depth), c.profile.last().map(|e| e.depth)) else { return };
+    text(
+        s,
+        r.left() - 30.0,
+        r.top() - 10.0,
+        9.0,
+        (20, 20, 20),
+        "Area profile A(z): cross-sections perpendicular to the camera (grey bars: angular coverage)",
+    );
+    let (Some(z0), Some(z_end)) =
+        (c.profile.first().map(|e| e.depth), c.profile.last().map(|e| e.depth))
+    else {
+        return;
+    };
     // Show the camera-to-stenosis part and a little beyond, where the measurement lives.
     let z1 = c.stenosis_depth.map_or(z_end, |d| (z0 + 1.6 * (d - z0)).min(z_end));
     let pts: Vec<(f64, f64, f64)> = pts.into_iter().filter(|p| p.0 <= z1).collect();
@@ -226,7 +315,10 @@ fn draw_profile(s: &mut krilla::surface::Surface<'_>, text: &mut TextFn<'_>, r: 
         s.set_stroke(stroke((30, 30, 30), 1.2));
         s.draw_path(&p);
     }
-    for (depth, color, name) in [(c.stenosis_depth, (40, 180, 80), "stenosis"), (c.reference_depth, (50, 110, 230), "reference")] {
+    for (depth, color, name) in [
+        (c.stenosis_depth, (40, 180, 80), "stenosis"),
+        (c.reference_depth, (50, 110, 230), "reference"),
+    ] {
         let Some(d) = depth else { continue };
         let mut pb = PathBuilder::new();
         pb.move_to(x(d), r.top());
@@ -240,13 +332,22 @@ fn draw_profile(s: &mut krilla::surface::Surface<'_>, text: &mut TextFn<'_>, r: 
     }
     text(s, r.left(), r.bottom() + 12.0, 8.0, grey, &format!("{z0:.2}"));
     text(s, r.right() - 20.0, r.bottom() + 12.0, 8.0, grey, &format!("{z1:.2}"));
-    text(s, r.left() + r.width() / 2.0 - 90.0, r.bottom() + 12.0, 8.0, grey, "depth along the camera axis (relative)");
+    text(
+        s,
+        r.left() + r.width() / 2.0 - 90.0,
+        r.bottom() + 12.0,
+        8.0,
+        grey,
+        "depth along the camera axis (relative)",
+    );
     text(s, r.left() - 30.0, r.top() + 4.0, 8.0, grey, &format!("{amax:.2}"));
 }
 
 /// Today's date (UTC) as YYYY-MM-DD.
 pub fn today() -> String {
-    let days = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs() / 86_400) as i64;
+    let days = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() / 86_400) as i64;
     // Civil from days (Howard Hinnant's algorithm).
     let z = days + 719_468;
     let era = z.div_euclid(146_097);

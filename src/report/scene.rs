@@ -27,7 +27,8 @@ pub fn ring(cloud: &Cloud, plane: &Plane, color: [u8; 3]) -> Option<Ring> {
     for p in &pts {
         let d = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
         let a = section::dot(d, v).atan2(section::dot(d, u));
-        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * sectors as f64) as usize).min(sectors - 1);
+        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * sectors as f64) as usize)
+            .min(sectors - 1);
         for (a, v) in acc[k].0.iter_mut().zip(p) {
             *a += v;
         }
@@ -36,7 +37,9 @@ pub fn ring(cloud: &Cloud, plane: &Plane, color: [u8; 3]) -> Option<Ring> {
     let points: Vec<[f32; 3]> = acc
         .iter()
         .filter(|(_, n)| *n > 0)
-        .map(|(s, n)| [(s[0] / *n as f64) as f32, (s[1] / *n as f64) as f32, (s[2] / *n as f64) as f32])
+        .map(|(s, n)| {
+            [(s[0] / *n as f64) as f32, (s[1] / *n as f64) as f32, (s[2] / *n as f64) as f32]
+        })
         .collect();
     (points.len() >= 8).then_some(Ring { points, color })
 }
@@ -44,7 +47,11 @@ pub fn ring(cloud: &Cloud, plane: &Plane, color: [u8; 3]) -> Option<Ring> {
 /// Colours by depth: near warm, far cool.
 fn depth_color(z: f32, lo: f32, hi: f32) -> [u8; 3] {
     let t = ((z - lo) / (hi - lo).max(1e-6)).clamp(0.0, 1.0);
-    [(255.0 * (1.0 - t)) as u8, (80.0 + 100.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8, (255.0 * t) as u8]
+    [
+        (255.0 * (1.0 - t)) as u8,
+        (80.0 + 100.0 * (1.0 - (2.0 * t - 1.0).abs())) as u8,
+        (255.0 * t) as u8,
+    ]
 }
 
 /// The camera's field of view as five outlines (four sides and the far end) at
@@ -64,7 +71,9 @@ pub fn frustum(camera: &Camera, depth: f64) -> Vec<Ring> {
         return Vec::new();
     }
     let grey = [150, 150, 150];
-    let mut rings: Vec<Ring> = (0..4).map(|i| Ring { points: vec![[0.0; 3], corners[i], corners[(i + 1) % 4]], color: grey }).collect();
+    let mut rings: Vec<Ring> = (0..4)
+        .map(|i| Ring { points: vec![[0.0; 3], corners[i], corners[(i + 1) % 4]], color: grey })
+        .collect();
     rings.push(Ring { points: corners, color: grey });
     rings
 }
@@ -73,7 +82,13 @@ pub fn frustum(camera: &Camera, depth: f64) -> Vec<Ring> {
 /// triangles between them, and the two sections as rings. With a measurement,
 /// only the airway up to a little beyond the stenosis is kept (the far lumen
 /// would otherwise shrink the part that matters to a speck).
-pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth: bool, camera: Option<&Camera>) -> Scene {
+pub fn build(
+    cloud: &Cloud,
+    frame: &RgbFrame,
+    m: Option<&Measurement>,
+    by_depth: bool,
+    camera: Option<&Camera>,
+) -> Scene {
     let mut index = vec![u32::MAX; cloud.points.len()];
     let mut positions = Vec::new();
     let mut colors = Vec::new();
@@ -86,7 +101,8 @@ pub fn build(cloud: &Cloud, frame: &RgbFrame, m: Option<&Measurement>, by_depth:
         if p[2].is_finite() && p[2] <= z_max {
             index[i] = positions.len() as u32;
             positions.push(*p);
-            let c = frame.data.get(i * 3..i * 3 + 3).map_or([128, 128, 128], |c| [c[0], c[1], c[2]]);
+            let c =
+                frame.data.get(i * 3..i * 3 + 3).map_or([128, 128, 128], |c| [c[0], c[1], c[2]]);
             colors.push(if by_depth { depth_color(p[2], lo, hi) } else { c });
         }
     }

@@ -161,7 +161,9 @@ impl Airway {
         let gx = 2.0 * (p[0] - s.cx) / (s.a * s.a);
         let gy = 2.0 * (p[1] - s.cy) / (s.b * s.b);
         let h = 1e-3;
-        let gz = (self.implicit([p[0], p[1], p[2] + h], open) - self.implicit([p[0], p[1], p[2] - h], open)) / (2.0 * h);
+        let gz = (self.implicit([p[0], p[1], p[2] + h], open)
+            - self.implicit([p[0], p[1], p[2] - h], open))
+            / (2.0 * h);
         let n = (gx * gx + gy * gy + gz * gz).sqrt().max(1e-12);
         [gx / n, gy / n, gz / n]
     }
@@ -221,12 +223,17 @@ impl Airway {
         let w = vessel.max(vessel2);
         c = [lerp(c[0], 0.45, w), lerp(c[1], 0.08, w), lerp(c[2], 0.10, w)];
         // Vocal cords: whitish folds on the left and right of the glottis.
-        let cord = (1.0 - smoothstep(self.glottis_half * 0.6, self.glottis_half + 0.8, (z - self.cords_z).abs()))
-            * smoothstep(0.35, 0.75, phi.cos().abs());
+        let cord =
+            (1.0 - smoothstep(
+                self.glottis_half * 0.6,
+                self.glottis_half + 0.8,
+                (z - self.cords_z).abs(),
+            )) * smoothstep(0.35, 0.75, phi.cos().abs());
         c = [lerp(c[0], 0.93, cord), lerp(c[1], 0.86, cord), lerp(c[2], 0.80, cord)];
         // Tracheal cartilage rings, absent on the posterior membranous wall (y > 0).
         if z > self.trachea_z() {
-            let ring = (std::f64::consts::TAU * (z - self.trachea_z()) / 4.0).cos().max(0.0).powi(2);
+            let ring =
+                (std::f64::consts::TAU * (z - self.trachea_z()) / 4.0).cos().max(0.0).powi(2);
             let anterior = 1.0 - smoothstep(0.4, 0.8, phi.sin());
             let r = 0.55 * ring * anterior * (0.8 + 0.2 * value_noise(arc * 0.3, z, seed + 5));
             c = [lerp(c[0], 0.95, r), lerp(c[1], 0.78, r), lerp(c[2], 0.72, r)];

@@ -91,10 +91,22 @@ pub struct Phantom {
 /// Smooth tremor: a sum of two sinusoids of random frequency and phase.
 fn tremor_track(rng: &mut Rng, frames: usize, amplitude: f64) -> Vec<f64> {
     let comps: Vec<(f64, f64, f64)> = (0..2)
-        .map(|k| (0.015 + 0.05 * rng.uniform(), std::f64::consts::TAU * rng.uniform(), if k == 0 { 0.7 } else { 0.3 }))
+        .map(|k| {
+            (
+                0.015 + 0.05 * rng.uniform(),
+                std::f64::consts::TAU * rng.uniform(),
+                if k == 0 { 0.7 } else { 0.3 },
+            )
+        })
         .collect();
     (0..frames)
-        .map(|i| amplitude * comps.iter().map(|(f, ph, w)| w * (std::f64::consts::TAU * f * i as f64 + ph).sin()).sum::<f64>())
+        .map(|i| {
+            amplitude
+                * comps
+                    .iter()
+                    .map(|(f, ph, w)| w * (std::f64::consts::TAU * f * i as f64 + ph).sin())
+                    .sum::<f64>()
+        })
         .collect()
 }
 
@@ -125,13 +137,22 @@ impl Phantom {
     pub fn plan(params: &SynthParams) -> Result<Self, SynthError> {
         let p = params;
         if p.frames < 60 {
-            return Err(SynthError::Invalid(format!("--frames must be at least 60, got {}", p.frames)));
+            return Err(SynthError::Invalid(format!(
+                "--frames must be at least 60, got {}",
+                p.frames
+            )));
         }
         if p.width < 64 || p.height < 64 || p.width % 2 == 1 || p.height % 2 == 1 {
-            return Err(SynthError::Invalid(format!("--size must be even and at least 64x64, got {}x{}", p.width, p.height)));
+            return Err(SynthError::Invalid(format!(
+                "--size must be even and at least 64x64, got {}x{}",
+                p.width, p.height
+            )));
         }
         if !(60.0..=160.0).contains(&p.fov_deg) {
-            return Err(SynthError::Invalid(format!("--fov-deg must be in 60..160, got {}", p.fov_deg)));
+            return Err(SynthError::Invalid(format!(
+                "--fov-deg must be in 60..160, got {}",
+                p.fov_deg
+            )));
         }
         if let Some(s) = &p.stenosis {
             let ok = (0.05..=1.0).contains(&s.ax)
@@ -152,7 +173,10 @@ impl Phantom {
         let half = (p.fov_deg / 2.0).to_radians();
         let (model, f) = match p.lens {
             Lens::Pinhole => (LensModel::Pinhole, (p.width as f64 / 2.0) / half.tan()),
-            Lens::Fisheye => (LensModel::KannalaBrandt { k: FISHEYE_K }, (p.width as f64 / 2.0) / theta_distorted(half, &FISHEYE_K)),
+            Lens::Fisheye => (
+                LensModel::KannalaBrandt { k: FISHEYE_K },
+                (p.width as f64 / 2.0) / theta_distorted(half, &FISHEYE_K),
+            ),
         };
         let camera = Camera {
             model,
@@ -165,7 +189,13 @@ impl Phantom {
         };
         let fov_circle =
             p.fov_border.then(|| [camera.cx, camera.cy, 0.5 * p.width.min(p.height) as f64 - 2.0]);
-        let optics = Optics { light: LightParams::default(), specular: 0.12, shininess: 30.0, noise: p.noise, fov_circle };
+        let optics = Optics {
+            light: LightParams::default(),
+            specular: 0.12,
+            shininess: 30.0,
+            noise: p.noise,
+            fov_circle,
+        };
         // Path: from 10 mm before the cords to 3 mm before the narrowing, easing out.
         let z0 = airway.cords_z - 10.0;
         let z1 = airway.narrowing_begin_z - 3.0;
@@ -181,7 +211,10 @@ impl Phantom {
         for i in 0..n {
             let z = path_z(i as f64, z0, z1, airway.cords_z + 3.0);
             let r = Rotation3::from_euler_angles(pitch[i], yaw[i], roll[i]);
-            poses.push(Pose { world_from_camera: *r.matrix(), centre: Vector3::new(tx[i], ty[i], z) });
+            poses.push(Pose {
+                world_from_camera: *r.matrix(),
+                centre: Vector3::new(tx[i], ty[i], z),
+            });
             let t = ((z - (airway.cords_z - 10.0)) / 7.0).clamp(0.0, 1.0);
             opens.push(t * t * (3.0 - 2.0 * t));
         }
@@ -213,11 +246,15 @@ impl Phantom {
 
     /// PSA = (1 − A_sten/A_ref)·100 with the reference above the stenosis (0 when healthy).
     pub fn psa(&self) -> f64 {
-        self.airway.stenosis_area().map_or(0.0, |s| (1.0 - s / self.airway.reference_area()) * 100.0)
+        self.airway
+            .stenosis_area()
+            .map_or(0.0, |s| (1.0 - s / self.airway.reference_area()) * 100.0)
     }
 
     /// PSD = (1 − √(A_sten/A_ref))·100.
     pub fn psd(&self) -> f64 {
-        self.airway.stenosis_area().map_or(0.0, |s| (1.0 - (s / self.airway.reference_area()).sqrt()) * 100.0)
+        self.airway
+            .stenosis_area()
+            .map_or(0.0, |s| (1.0 - (s / self.airway.reference_area()).sqrt()) * 100.0)
     }
 }

@@ -31,7 +31,9 @@ impl Rng {
 }
 
 fn hash2(ix: i64, iy: i64, seed: u64) -> f64 {
-    let mut h = (ix as u64).wrapping_mul(0x8DA6_B343) ^ (iy as u64).wrapping_mul(0xD816_3841) ^ seed.wrapping_mul(0xCB1A_B31F);
+    let mut h = (ix as u64).wrapping_mul(0x8DA6_B343)
+        ^ (iy as u64).wrapping_mul(0xD816_3841)
+        ^ seed.wrapping_mul(0xCB1A_B31F);
     h ^= h >> 13;
     h = h.wrapping_mul(0x5bd1_e995);
     h ^= h >> 15;
@@ -55,7 +57,9 @@ pub fn value_noise(x: f64, y: f64, seed: u64) -> f64 {
 
 /// Three octaves of value noise, in [0, 1].
 pub fn fbm(x: f64, y: f64, seed: u64) -> f64 {
-    (value_noise(x, y, seed) * 0.57 + value_noise(2.0 * x, 2.0 * y, seed + 1) * 0.29 + value_noise(4.0 * x, 4.0 * y, seed + 2) * 0.14)
+    (value_noise(x, y, seed) * 0.57
+        + value_noise(2.0 * x, 2.0 * y, seed + 1) * 0.29
+        + value_noise(4.0 * x, 4.0 * y, seed + 2) * 0.14)
         .clamp(0.0, 1.0)
 }
 

@@ -47,7 +47,12 @@ pub fn depth_frames(interval: Option<(usize, usize)>) -> Vec<usize> {
 ///
 /// # Errors
 /// [`OutputError`] naming the file that could not be written.
-pub fn write(out: &Path, params: &SynthParams, max_qp: u8, progress: &dyn Fn(usize, usize)) -> Result<Written, OutputError> {
+pub fn write(
+    out: &Path,
+    params: &SynthParams,
+    max_qp: u8,
+    progress: &dyn Fn(usize, usize),
+) -> Result<Written, OutputError> {
     let ph = Phantom::plan(params)?;
     let frames_dir = out.join("frames");
     let depth_dir = out.join("depth");
@@ -61,26 +66,42 @@ pub fn write(out: &Path, params: &SynthParams, max_qp: u8, progress: &dyn Fn(usi
     for i in 0..params.frames {
         let r = ph.render(i, &rays);
         let png = frames_dir.join(format!("{i:06}.png"));
-        image::RgbImage::from_raw(r.frame.width as u32, r.frame.height as u32, r.frame.data.clone())
-            .ok_or_else(|| io_err(&png, "bad frame buffer"))?
-            .save(&png)
-            .map_err(|e| io_err(&png, e))?;
+        image::RgbImage::from_raw(
+            r.frame.width as u32,
+            r.frame.height as u32,
+            r.frame.data.clone(),
+        )
+        .ok_or_else(|| io_err(&png, "bad frame buffer"))?
+        .save(&png)
+        .map_err(|e| io_err(&png, e))?;
         enc.push(&r.frame)?;
         if with_depth.contains(&i) {
-            npy::write_f32(&depth_dir.join(format!("{i:06}.npy")), params.width, params.height, &r.depth)?;
+            npy::write_f32(
+                &depth_dir.join(format!("{i:06}.npy")),
+                params.width,
+                params.height,
+                &r.depth,
+            )?;
         }
         progress(i + 1, params.frames);
     }
     enc.finish()?;
-    let cal = Calibration { camera: ph.camera, light: ph.optics.light, fov_circle: ph.optics.fov_circle };
+    let cal =
+        Calibration { camera: ph.camera, light: ph.optics.light, fov_circle: ph.optics.fov_circle };
     let calib_path = out.join("calib.json");
-    let text = serde_json::to_string_pretty(&calib::to_json(&cal)).map_err(|e| io_err(&calib_path, e))?;
+    let text =
+        serde_json::to_string_pretty(&calib::to_json(&cal)).map_err(|e| io_err(&calib_path, e))?;
     std::fs::write(&calib_path, text + "\n").map_err(|e| io_err(&calib_path, e))?;
     let gt_path = out.join("gt.json");
     let gt = gt_json(&ph, &with_depth);
     let text = serde_json::to_string_pretty(&gt).map_err(|e| io_err(&gt_path, e))?;
     std::fs::write(&gt_path, text + "\n").map_err(|e| io_err(&gt_path, e))?;
-    Ok(Written { dir: out.to_path_buf(), frames: params.frames, interval: ph.interval, psa: ph.psa() })
+    Ok(Written {
+        dir: out.to_path_buf(),
+        frames: params.frames,
+        interval: ph.interval,
+        psa: ph.psa(),
+    })
 }
 
 /// The ground truth as `gt.json`.
@@ -117,8 +138,8 @@ pub fn gt_json(ph: &Phantom, depth_frames: &[usize]) -> serde_json::Value {
 /// patients A–K, with patients B (sequences 2–4), D (6–8) and E (9–10)
 /// repeated on different trajectories and noise, and G, H, I healthy.
 pub fn dataset_plan(base: &SynthParams) -> Vec<(String, SynthParams)> {
-    use super::airway::Stenosis;
     use super::Lens;
+    use super::airway::Stenosis;
     let st = |ax, ay, ox, oy, length_mm| Some(Stenosis { ax, ay, ox, oy, length_mm });
     let patients: [(&str, Option<Stenosis>, Lens); 11] = [
         ("A", st(0.5, 0.55, 0.0, 0.0, 5.5), Lens::Pinhole),
@@ -133,7 +154,8 @@ pub fn dataset_plan(base: &SynthParams) -> Vec<(String, SynthParams)> {
         ("J", st(0.4, 0.45, -0.1, 0.0, 6.0), Lens::Fisheye),
         ("K", st(0.65, 0.6, 0.0, 0.1, 5.0), Lens::Pinhole),
     ];
-    let sequences = ["A", "B", "B", "B", "C", "D", "D", "D", "E", "E", "F", "G", "H", "I", "J", "K"];
+    let sequences =
+        ["A", "B", "B", "B", "C", "D", "D", "D", "E", "E", "F", "G", "H", "I", "J", "K"];
     sequences
         .iter()
         .enumerate()

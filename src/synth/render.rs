@@ -80,7 +80,9 @@ pub fn render(
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
     let rows_per = h.div_ceil(threads);
     std::thread::scope(|s| {
-        for (chunk, (lin, dep)) in linear.chunks_mut(rows_per * w).zip(depth.chunks_mut(rows_per * w)).enumerate() {
+        for (chunk, (lin, dep)) in
+            linear.chunks_mut(rows_per * w).zip(depth.chunks_mut(rows_per * w)).enumerate()
+        {
             s.spawn(move || {
                 for (k, (l, d)) in lin.iter_mut().zip(dep.iter_mut()).enumerate() {
                     let i = chunk * rows_per * w + k;
@@ -103,7 +105,8 @@ pub fn render(
                     let cos_psi = ray[2];
                     let e = optics.light.linear(t.max(0.5), cos_psi, 1.0);
                     let alb = airway.albedo(p, open);
-                    let spec = optics.specular * n_dot_l.powf(optics.shininess) * e * std::f64::consts::PI;
+                    let spec =
+                        optics.specular * n_dot_l.powf(optics.shininess) * e * std::f64::consts::PI;
                     for c in 0..3 {
                         l[c] = (alb[c] * n_dot_l * e + spec) as f32;
                     }
@@ -112,7 +115,8 @@ pub fn render(
         }
     });
     // Auto-exposure: the 98th percentile of the brightest channel maps to 0.85 before gamma.
-    let mut peaks: Vec<f32> = linear.iter().map(|l| l[0].max(l[1]).max(l[2])).filter(|&v| v > 0.0).collect();
+    let mut peaks: Vec<f32> =
+        linear.iter().map(|l| l[0].max(l[1]).max(l[2])).filter(|&v| v > 0.0).collect();
     let gain = if peaks.is_empty() {
         1.0
     } else {
@@ -125,7 +129,8 @@ pub fn render(
     for (i, l) in linear.iter().enumerate() {
         let mut px = [0u8; 3];
         for c in 0..3 {
-            let y = optics.light.response(f64::from(l[c]) * gain) * 255.0 + optics.noise * rng.normal();
+            let y =
+                optics.light.response(f64::from(l[c]) * gain) * 255.0 + optics.noise * rng.normal();
             px[c] = y.round().clamp(0.0, 255.0) as u8;
         }
         frame.data[i * 3..i * 3 + 3].copy_from_slice(&px);

@@ -134,7 +134,11 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
                     diameter_fit: "geometric least-squares circle (Kåsa fit refined by Gauss-Newton) through the section's sector polygon",
                 },
                 stenosis_plane: &r.stenosis_plane,
-                area_profile: r.area_profile.iter().map(|e| (e.depth, e.area, e.coverage)).collect(),
+                area_profile: r
+                    .area_profile
+                    .iter()
+                    .map(|e| (e.depth, e.area, e.coverage))
+                    .collect(),
             };
             (true, None, Some(result))
         }

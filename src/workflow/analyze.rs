@@ -13,7 +13,9 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::keyframe::{self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter};
+use super::keyframe::{
+    self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter,
+};
 use super::measure::{self, Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
 use crate::io::calib::{self, CalibError, Calibration};
 use crate::io::onnx_depth::{OnnxDepth, OnnxError};
@@ -45,7 +47,9 @@ impl DepthChoice {
         }
         let path = Path::new(spec);
         if path.extension().and_then(|e| e.to_str()) != Some("onnx") {
-            return Err(format!("--depth must be 'photometric' or a path to an .onnx model, got '{spec}'"));
+            return Err(format!(
+                "--depth must be 'photometric' or a path to an .onnx model, got '{spec}'"
+            ));
         }
         Ok(Self::Onnx(path.to_path_buf()))
     }
@@ -55,7 +59,10 @@ impl DepthChoice {
 ///
 /// # Errors
 /// [`OnnxError`] naming the model file when it cannot be loaded.
-pub fn depth_estimator(choice: &DepthChoice, cal: &Calibration) -> Result<Box<dyn DepthEstimator>, OnnxError> {
+pub fn depth_estimator(
+    choice: &DepthChoice,
+    cal: &Calibration,
+) -> Result<Box<dyn DepthEstimator>, OnnxError> {
     Ok(match choice {
         DepthChoice::Photometric => Box::new(Photometric::new(cal.light)),
         DepthChoice::Onnx(path) => Box::new(OnnxDepth::load(path)?),
@@ -156,7 +163,13 @@ pub trait ChooseKeyframe {
     ///
     /// # Errors
     /// A message saying what failed.
-    fn choose(&mut self, source: &mut dyn FrameSource, fov: &FovMask, params: &KeyframeParams, start: usize) -> Result<Option<usize>, String>;
+    fn choose(
+        &mut self,
+        source: &mut dyn FrameSource,
+        fov: &FovMask,
+        params: &KeyframeParams,
+        start: usize,
+    ) -> Result<Option<usize>, String>;
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -250,15 +263,24 @@ impl ProcedureAnalysis {
 
 /// The calibration for `req`, at the video's size: `None` only when none is
 /// needed and none was found.
-fn calibration_for(req: &Request, info: &SourceInfo) -> Result<Option<(PathBuf, Calibration)>, AnalysisError> {
+fn calibration_for(
+    req: &Request,
+    info: &SourceInfo,
+) -> Result<Option<(PathBuf, Calibration)>, AnalysisError> {
     let path = if req.measure {
-        Some(calib::find_for(&req.input, req.calibration.as_deref()).ok_or_else(|| AnalysisError::NoCalibration { input: req.input.clone() })?)
+        Some(
+            calib::find_for(&req.input, req.calibration.as_deref())
+                .ok_or_else(|| AnalysisError::NoCalibration { input: req.input.clone() })?,
+        )
     } else {
         req.calibration.clone()
     };
     let Some(path) = path else { return Ok(None) };
     let cal = calib::load(&path)?;
-    let camera = cal.camera.for_size(info.width, info.height).map_err(|source| AnalysisError::CalibrationFit { path: path.clone(), source })?;
+    let camera = cal
+        .camera
+        .for_size(info.width, info.height)
+        .map_err(|source| AnalysisError::CalibrationFit { path: path.clone(), source })?;
     Ok(Some((path, Calibration { camera, ..cal })))
 }
 
@@ -272,7 +294,11 @@ fn ms(t: Instant) -> f64 {
 /// # Errors
 /// [`AnalysisError`] naming the file and the problem; an unmeasurable keyframe
 /// is not an error but a reason in the result.
-pub fn analyze(req: &Request, progress: &Progress<'_>, cancel: &AtomicBool) -> Result<ProcedureAnalysis, AnalysisError> {
+pub fn analyze(
+    req: &Request,
+    progress: &Progress<'_>,
+    cancel: &AtomicBool,
+) -> Result<ProcedureAnalysis, AnalysisError> {
     analyze_with(req, None, progress, cancel)
 }
 
@@ -280,7 +306,12 @@ pub fn analyze(req: &Request, progress: &Progress<'_>, cancel: &AtomicBool) -> R
 ///
 /// # Errors
 /// As [`analyze`].
-pub fn analyze_with(req: &Request, method: Option<&mut dyn ChooseKeyframe>, progress: &Progress<'_>, cancel: &AtomicBool) -> Result<ProcedureAnalysis, AnalysisError> {
+pub fn analyze_with(
+    req: &Request,
+    method: Option<&mut dyn ChooseKeyframe>,
+    progress: &Progress<'_>,
+    cancel: &AtomicBool,
+) -> Result<ProcedureAnalysis, AnalysisError> {
     let mut source = fio::open_with(&req.input, req.decoder)?;
     let info = source.info().clone();
     let calibration = calibration_for(req, &info)?;
@@ -296,11 +327,28 @@ pub fn analyze_with(req: &Request, method: Option<&mut dyn ChooseKeyframe>, prog
     if let Some(k) = req.keyframe
         && k >= info.frames
     {
-        return Err(AnalysisError::KeyframeOutOfRange { path: info.path.clone(), keyframe: k, frames: info.frames });
+        return Err(AnalysisError::KeyframeOutOfRange {
+            path: info.path.clone(),
+            keyframe: k,
+            frames: info.frames,
+        });
     }
-    let opts = KeyframeOptions { start: req.start, stop_at_keyframe: !req.to_end, threads: req.threads, fov, segmenter: req.segmenter };
+    let opts = KeyframeOptions {
+        start: req.start,
+        stop_at_keyframe: !req.to_end,
+        threads: req.threads,
+        fov,
+        segmenter: req.segmenter,
+    };
     let t0 = Instant::now();
-    let pass = keyframe::run(source.as_mut(), &req.params, &opts, &|d, t| progress(Stage::Keyframe, d, t), cancel).map_err(|e| match e {
+    let pass = keyframe::run(
+        source.as_mut(),
+        &req.params,
+        &opts,
+        &|d, t| progress(Stage::Keyframe, d, t),
+        cancel,
+    )
+    .map_err(|e| match e {
         KeyframeError::Cancelled => AnalysisError::Cancelled,
         e => e.into(),
     })?;
@@ -316,7 +364,9 @@ pub fn analyze_with(req: &Request, method: Option<&mut dyn ChooseKeyframe>, prog
         measured: None,
         timings,
     };
-    let (Some(depth), Some((_, cal))) = (depth.as_mut(), out.calibration.as_ref()) else { return Ok(out) };
+    let (Some(depth), Some((_, cal))) = (depth.as_mut(), out.calibration.as_ref()) else {
+        return Ok(out);
+    };
     let camera = cal.camera;
     // Random access: the pass may have streamed through ffmpeg.
     let mut frames = fio::open(&req.input)?;
@@ -331,25 +381,38 @@ pub fn analyze_with(req: &Request, method: Option<&mut dyn ChooseKeyframe>, prog
         None => chosen.map(|k| (k, KeyframeSource::Auto)),
     };
     let params = MeasureParams { reading: req.reading, ..MeasureParams::default() };
-    let mut measured = Measured { keyframe, depth_model: depth.name(), params, frame: None, band: None };
+    let mut measured =
+        Measured { keyframe, depth_model: depth.name(), params, frame: None, band: None };
     if let Some((k, _)) = keyframe {
-        let ctx = MeasureContext { camera: &camera, fov: &out.fov, segment: &req.params.segment, measure: &params };
+        let ctx = MeasureContext {
+            camera: &camera,
+            fov: &out.fov,
+            segment: &req.params.segment,
+            measure: &params,
+        };
         progress(Stage::Measure, 0, 1);
         let mut fa = measure::measure_frame(frames.as_mut(), k, &ctx, depth.as_mut())?;
         progress(Stage::Measure, 1, 1);
         if let Ok(m) = &fa.measurement
             && !req.sections.is_empty()
         {
-            fa.measurement = stenosis::with_overrides(m, req.sections.stenosis_depth, req.sections.reference_depth, &params);
+            fa.measurement = stenosis::with_overrides(
+                m,
+                req.sections.stenosis_depth,
+                req.sections.reference_depth,
+                &params,
+            );
         }
         timings.measure = Some(fa.timings);
         if req.band > 0 && fa.measurement.is_ok() {
             let t2 = Instant::now();
             let report = |d, t| progress(Stage::Band, d, t);
-            measured.band = measure::band(frames.as_mut(), k, req.band, &ctx, depth.as_mut(), &report, cancel).map_err(|e| match e {
-                FrameError::Cancelled => AnalysisError::Cancelled,
-                e => e.into(),
-            })?;
+            measured.band =
+                measure::band(frames.as_mut(), k, req.band, &ctx, depth.as_mut(), &report, cancel)
+                    .map_err(|e| match e {
+                        FrameError::Cancelled => AnalysisError::Cancelled,
+                        e => e.into(),
+                    })?;
             timings.band = Some(ms(t2));
         } else {
             timings.band = Some(0.0);

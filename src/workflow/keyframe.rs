@@ -50,7 +50,13 @@ pub struct KeyframeOptions {
 
 impl Default for KeyframeOptions {
     fn default() -> Self {
-        Self { start: 0, stop_at_keyframe: true, threads: 0, fov: FovSpec::Auto, segmenter: Segmenter::Intensity }
+        Self {
+            start: 0,
+            stop_at_keyframe: true,
+            threads: 0,
+            fov: FovSpec::Auto,
+            segmenter: Segmenter::Intensity,
+        }
     }
 }
 
@@ -71,7 +77,11 @@ fn detect(
         // The superpixel is the detection as it is: the area rule belongs to the
         // intensity segmentation, and ~100 superpixels are each about 1 % of the frame.
         Segmenter::Slic(p) => {
-            let dets = s.darkest.and_then(|d| slic::darkest_segment(frame, fov, d, &p)).map(|(b, _)| vec![b]).unwrap_or_default();
+            let dets = s
+                .darkest
+                .and_then(|d| slic::darkest_segment(frame, fov, d, &p))
+                .map(|(b, _)| vec![b])
+                .unwrap_or_default();
             Ok((dets, s.darkest))
         }
     }
@@ -110,7 +120,9 @@ pub enum KeyframeError {
     Fov { path: std::path::PathBuf, source: FovError },
     #[error("{path}: {source}")]
     Segment { path: std::path::PathBuf, source: SegmentError },
-    #[error("{path}: tracking start {start} is out of range (the video has {frames} frames, indexed from 0)")]
+    #[error(
+        "{path}: tracking start {start} is out of range (the video has {frames} frames, indexed from 0)"
+    )]
     StartOutOfRange { path: std::path::PathBuf, start: usize, frames: usize },
     #[error("{path}: {reason}")]
     Prompted { path: std::path::PathBuf, reason: String },
@@ -123,7 +135,11 @@ pub enum KeyframeError {
 ///
 /// # Errors
 /// Decoding or FOV errors, naming the file.
-pub fn field_of_view(source: &mut dyn FrameSource, spec: FovSpec, start: usize) -> Result<FovMask, KeyframeError> {
+pub fn field_of_view(
+    source: &mut dyn FrameSource,
+    spec: FovSpec,
+    start: usize,
+) -> Result<FovMask, KeyframeError> {
     let info = source.info().clone();
     let fov_err = |source| KeyframeError::Fov { path: info.path.clone(), source };
     if spec != FovSpec::Auto {
@@ -168,11 +184,16 @@ pub fn run(
     let t0 = std::time::Instant::now();
     let info = source.info().clone();
     if opts.start >= info.frames {
-        return Err(KeyframeError::StartOutOfRange { path: info.path.clone(), start: opts.start, frames: info.frames });
+        return Err(KeyframeError::StartOutOfRange {
+            path: info.path.clone(),
+            start: opts.start,
+            frames: info.frames,
+        });
     }
     let fov = field_of_view(source, opts.fov, opts.start)?;
     // Chunks [a, b) covering start..frames.
-    let mut bounds: Vec<usize> = source.chunk_starts().into_iter().filter(|&s| s > opts.start && s < info.frames).collect();
+    let mut bounds: Vec<usize> =
+        source.chunk_starts().into_iter().filter(|&s| s > opts.start && s < info.frames).collect();
     bounds.insert(0, opts.start);
     bounds.push(info.frames);
     let chunks: Vec<(usize, usize)> = bounds.windows(2).map(|w| (w[0], w[1])).collect();
@@ -202,13 +223,16 @@ pub fn run(
                     break;
                 }
             };
-            let (chunks, next_chunk, stop, fov, seg) = (&chunks, &next_chunk, &stop, &fov, &params.segment);
+            let (chunks, next_chunk, stop, fov, seg) =
+                (&chunks, &next_chunk, &stop, &fov, &params.segment);
             let segmenter = opts.segmenter;
             let path = info.path.clone();
             handles.push(scope.spawn(move || {
                 let mut src = handle;
-                let mut gray = crate::pipeline::frame::GrayPlane { width: 0, height: 0, data: Vec::new() };
-                let mut frame = crate::pipeline::frame::RgbFrame { width: 0, height: 0, data: Vec::new() };
+                let mut gray =
+                    crate::pipeline::frame::GrayPlane { width: 0, height: 0, data: Vec::new() };
+                let mut frame =
+                    crate::pipeline::frame::RgbFrame { width: 0, height: 0, data: Vec::new() };
                 loop {
                     let c = next_chunk.fetch_add(1, Ordering::SeqCst);
                     let Some(&(a, b)) = chunks.get(c) else { break };
@@ -216,12 +240,18 @@ pub fn run(
                         if stop.load(Ordering::Relaxed) {
                             return;
                         }
-                        let msg = src.frame_into(f, &mut frame).map_err(KeyframeError::from).and_then(|()| {
-                            segment::gray_into(&frame, &mut gray);
-                            detect(&frame, &gray, fov, seg, segmenter)
-                                .map(|(d, k)| (f, d, k))
-                                .map_err(|source| KeyframeError::Segment { path: path.clone(), source })
-                        });
+                        let msg = src
+                            .frame_into(f, &mut frame)
+                            .map_err(KeyframeError::from)
+                            .and_then(|()| {
+                                segment::gray_into(&frame, &mut gray);
+                                detect(&frame, &gray, fov, seg, segmenter)
+                                    .map(|(d, k)| (f, d, k))
+                                    .map_err(|source| KeyframeError::Segment {
+                                        path: path.clone(),
+                                        source,
+                                    })
+                            });
                         let failed = msg.is_err();
                         if tx.send(msg).is_err() || failed {
                             return;
@@ -284,7 +314,12 @@ pub fn run(
     if per_frame.len() < total && selector.keyframe().is_none() {
         // A worker stopped without an error message: treat as a decoding failure.
         let frame = opts.start + per_frame.len();
-        return Err(SourceError::Decode { path: info.path, frame, reason: "decoding stopped".into() }.into());
+        return Err(SourceError::Decode {
+            path: info.path,
+            frame,
+            reason: "decoding stopped".into(),
+        }
+        .into());
     }
     Ok(KeyframeResult {
         fov,
@@ -319,9 +354,11 @@ pub fn run_prompted(
     for f in start..source.info().frames {
         if (f - start).is_multiple_of(stride) {
             let frame = source.frame(f)?;
-            let s = segment::lumen(&frame, fov, &params.segment).map_err(|e| KeyframeError::Segment { path: path.clone(), source: e })?;
+            let s = segment::lumen(&frame, fov, &params.segment)
+                .map_err(|e| KeyframeError::Segment { path: path.clone(), source: e })?;
             last = match s.darkest {
-                Some(d) => boxes(&frame, d).map_err(|reason| KeyframeError::Prompted { path: path.clone(), reason })?,
+                Some(d) => boxes(&frame, d)
+                    .map_err(|reason| KeyframeError::Prompted { path: path.clone(), reason })?,
                 None => Vec::new(),
             };
         }

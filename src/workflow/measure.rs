@@ -92,10 +92,15 @@ pub fn measure_frame(
     let frame = source.frame(index)?;
     t.decode = ms(t0);
     let t0 = Instant::now();
-    let s = segment::lumen(&frame, fov, seg).map_err(|e| FrameError::Segment { path: path.clone(), source: e })?;
+    let s = segment::lumen(&frame, fov, seg)
+        .map_err(|e| FrameError::Segment { path: path.clone(), source: e })?;
     t.segment = ms(t0);
     let t0 = Instant::now();
-    let d = depth.estimate(&frame, camera, fov).map_err(|e| FrameError::Depth { path: path.clone(), frame: index, source: e })?;
+    let d = depth.estimate(&frame, camera, fov).map_err(|e| FrameError::Depth {
+        path: path.clone(),
+        frame: index,
+        source: e,
+    })?;
     t.depth = ms(t0);
     let t0 = Instant::now();
     let cloud = Cloud::from_depth(&d, camera);
@@ -168,7 +173,11 @@ pub fn band(
     let stride = helpers.len() + 1;
     let done = AtomicUsize::new(0);
     // Frame k·stride + t goes to thread t; each returns its (psa, psd) pairs.
-    let run = |t: usize, src: &mut dyn FrameSource, est: &mut dyn DepthEstimator, report: &dyn Fn()| -> Result<Vec<(f64, f64)>, FrameError> {
+    let run = |t: usize,
+               src: &mut dyn FrameSource,
+               est: &mut dyn DepthEstimator,
+               report: &dyn Fn()|
+     -> Result<Vec<(f64, f64)>, FrameError> {
         let mut out = Vec::new();
         for f in (a..=b).skip(t).step_by(stride) {
             if cancel.load(Ordering::Relaxed) {
@@ -189,8 +198,11 @@ pub fn band(
             .enumerate()
             .map(|(k, (src, est))| s.spawn(move || run(k + 1, src.as_mut(), est.as_mut(), &|| {})))
             .collect();
-        let mut all = vec![run(0, source, depth, &|| progress(done.load(Ordering::Relaxed), total))];
-        all.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))));
+        let mut all =
+            vec![run(0, source, depth, &|| progress(done.load(Ordering::Relaxed), total))];
+        all.extend(
+            handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
+        );
         all
     });
     progress(total, total);
@@ -203,5 +215,10 @@ pub fn band(
     }
     let (mut psa, mut psd): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
     let measured = psa.len();
-    Ok(Some(Band { psa: min_med_max(&mut psa), psd: min_med_max(&mut psd), frames: [a, b], measured }))
+    Ok(Some(Band {
+        psa: min_med_max(&mut psa),
+        psd: min_med_max(&mut psd),
+        frames: [a, b],
+        measured,
+    }))
 }

@@ -33,10 +33,24 @@ pub fn cases() -> Vec<(&'static str, SynthParams)> {
     let s = |ax, ay, ox, oy, length_mm| Some(Stenosis { ax, ay, ox, oy, length_mm });
     vec![
         ("pinhole", small(s(0.5, 0.55, 0.0, 0.0, 5.5))),
-        ("fisheye", SynthParams { lens: Lens::Fisheye, fov_deg: 120.0, seed: 2, ..small(s(0.55, 0.5, 0.0, 0.0, 5.5)) }),
+        (
+            "fisheye",
+            SynthParams {
+                lens: Lens::Fisheye,
+                fov_deg: 120.0,
+                seed: 2,
+                ..small(s(0.55, 0.5, 0.0, 0.0, 5.5))
+            },
+        ),
         (
             "fov_border",
-            SynthParams { lens: Lens::Fisheye, fov_deg: 120.0, fov_border: true, seed: 3, ..small(s(0.6, 0.6, 0.0, 0.0, 5.5)) },
+            SynthParams {
+                lens: Lens::Fisheye,
+                fov_deg: 120.0,
+                fov_border: true,
+                seed: 3,
+                ..small(s(0.6, 0.6, 0.0, 0.0, 5.5))
+            },
         ),
         ("mild", SynthParams { seed: 4, ..small(s(0.8, 0.85, 0.0, 0.0, 5.5)) }),
         ("severe", SynthParams { seed: 5, ..small(s(0.3, 0.3, 0.1, 0.0, 5.5)) }),
@@ -93,7 +107,9 @@ pub fn fixture_in(root: &Path, name: &str, key: &str, build: impl FnOnce(&Path))
         // incomplete folder is in the way.
         if !dir.join(COMPLETE).exists() {
             let _ = std::fs::remove_dir_all(&dir);
-            std::fs::rename(&tmp, &dir).unwrap_or_else(|e2| panic!("{}: cannot move the fixture into place: {e}; {e2}", dir.display()));
+            std::fs::rename(&tmp, &dir).unwrap_or_else(|e2| {
+                panic!("{}: cannot move the fixture into place: {e}; {e2}", dir.display())
+            });
         }
         let _ = std::fs::remove_dir_all(&tmp);
     }

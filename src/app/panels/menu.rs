@@ -27,7 +27,8 @@ pub fn menu_ui(ui: &mut egui::Ui, app: &mut ReviewApp) {
         });
         ui.separator();
         ui.colored_label(egui::Color32::from_rgb(220, 60, 60), pdf::NOTICE);
-        if let Some(name) = app.review().and_then(|r| r.video.as_ref()).and_then(|v| v.file_name()) {
+        if let Some(name) = app.review().and_then(|r| r.video.as_ref()).and_then(|v| v.file_name())
+        {
             ui.label(name.to_string_lossy());
         }
     });

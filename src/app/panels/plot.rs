@@ -8,7 +8,14 @@ pub type Series<'a> = (&'a [[f64; 2]], egui::Color32);
 pub type Mark<'a> = (f64, egui::Color32, &'a str);
 
 /// Draws the plot over `x` × `y`; returns the x of a click, if any.
-pub fn plot_ui(ui: &mut egui::Ui, height: f32, x: (f64, f64), y: (f64, f64), series: &[Series<'_>], marks: &[Mark<'_>]) -> Option<f64> {
+pub fn plot_ui(
+    ui: &mut egui::Ui,
+    height: f32,
+    x: (f64, f64),
+    y: (f64, f64),
+    series: &[Series<'_>],
+    marks: &[Mark<'_>],
+) -> Option<f64> {
     let width = ui.available_width().max(50.0);
     let (rect, response) = ui.allocate_exact_size(egui::vec2(width, height), egui::Sense::click());
     let p = ui.painter_at(rect);
@@ -25,7 +32,13 @@ pub fn plot_ui(ui: &mut egui::Ui, height: f32, x: (f64, f64), y: (f64, f64), ser
     for (i, (mx, color, label)) in marks.iter().enumerate() {
         let top = to([*mx, y.1]);
         p.line_segment([top, to([*mx, y.0])], egui::Stroke::new(1.0, *color));
-        p.text(top + egui::vec2(3.0, 2.0 + 11.0 * (i % 4) as f32), egui::Align2::LEFT_TOP, *label, egui::FontId::proportional(10.0), *color);
+        p.text(
+            top + egui::vec2(3.0, 2.0 + 11.0 * (i % 6) as f32),
+            egui::Align2::LEFT_TOP,
+            *label,
+            egui::FontId::proportional(10.0),
+            *color,
+        );
     }
     let click = response.clicked().then(|| response.interact_pointer_pos()).flatten()?;
     Some(x.0 + f64::from((click.x - rect.left()) / rect.width()) * (x.1 - x.0))

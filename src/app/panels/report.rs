@@ -30,10 +30,17 @@ pub fn settings_ui(ui: &mut egui::Ui, state: &mut AppState) {
     egui::CollapsingHeader::new("Settings").show(ui, |ui| {
         let p = &mut state.params;
         ui.add(egui::Slider::new(&mut p.segment.threshold, 1..=254).text("dark threshold (≤)"));
-        ui.add(egui::Slider::new(&mut p.track.iou_threshold, 0.05..=0.95).text("IoU threshold (>)"));
+        ui.add(
+            egui::Slider::new(&mut p.track.iou_threshold, 0.05..=0.95).text("IoU threshold (>)"),
+        );
         ui.add(egui::Slider::new(&mut p.track.max_lost, 1..=100).text("frames lost allowed"));
-        ui.add(egui::Slider::new(&mut p.segment.min_area_fraction, 0.001..=0.1).logarithmic(true).text("minimum area (share of FOV)"));
-        let mut model = state.depth_model.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+        ui.add(
+            egui::Slider::new(&mut p.segment.min_area_fraction, 0.001..=0.1)
+                .logarithmic(true)
+                .text("minimum area (share of FOV)"),
+        );
+        let mut model =
+            state.depth_model.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
         ui.horizontal(|ui| {
             let l = ui.label("Depth model (.onnx, empty: photometric)");
             if ui.text_edit_singleline(&mut model).labelled_by(l.id).changed() {
@@ -41,10 +48,16 @@ pub fn settings_ui(ui: &mut egui::Ui, state: &mut AppState) {
             }
         });
         if let Some(o) = state.open.as_ref() {
-            let current = o.review.annotations.calibration.as_ref().map_or("calib.json beside the video".to_string(), |p| p.display().to_string());
+            let current = o
+                .review
+                .annotations
+                .calibration
+                .as_ref()
+                .map_or("calib.json beside the video".to_string(), |p| p.display().to_string());
             ui.label(format!("Calibration for this video: {current}"));
             if ui.button("Choose calibration…").clicked() {
-                chosen = rfd::FileDialog::new().add_filter("calibration", &["json", "xml"]).pick_file();
+                chosen =
+                    rfd::FileDialog::new().add_filter("calibration", &["json", "xml"]).pick_file();
             }
         }
         apply = ui.button("Apply settings").clicked();

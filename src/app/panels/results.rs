@@ -11,7 +11,11 @@ const RED: egui::Color32 = egui::Color32::from_rgb(230, 80, 80);
 /// The whole side panel.
 pub fn side_ui(ui: &mut egui::Ui, state: &mut AppState) {
     if state.open.is_none() {
-        ui.label("Open a procedure (File → Open, or drop a file here).");
+        ui.label(if state.opening.is_some() {
+            "Opening…"
+        } else {
+            "Open a procedure (File menu, Open…), or drop a file here."
+        });
         return;
     }
     results_ui(ui, state);
@@ -28,7 +32,10 @@ pub fn side_ui(ui: &mut egui::Ui, state: &mut AppState) {
 fn results_ui(ui: &mut egui::Ui, state: &AppState) {
     let Some(o) = state.open.as_ref() else { return };
     ui.heading("Results");
-    for job in [o.job.as_ref().map(|j| j.progress()), o.export.as_ref().map(|j| j.progress())].into_iter().flatten() {
+    for job in [o.job.as_ref().map(|j| j.progress()), o.export.as_ref().map(|j| j.progress())]
+        .into_iter()
+        .flatten()
+    {
         let (what, d, t) = job;
         let share = if t > 0 { d as f32 / t as f32 } else { 0.0 };
         ui.add(egui::ProgressBar::new(share).text(format!("{what} {d}/{t}")));
@@ -43,8 +50,14 @@ fn results_ui(ui: &mut egui::Ui, state: &AppState) {
                 ui.label(egui::RichText::new(format!("PSD {:.1} %", m.psd)).size(18.0));
                 ui.label(format!("Myer-Cotton grade {}", m.myer_cotton.label()));
                 if let Some(b) = a.measured.as_ref().and_then(|m| m.band.as_ref()) {
-                    ui.label(format!("Repeatability (frames {}–{}): PSA {:.1}–{:.1} %, median {:.1}", b.frames[0], b.frames[1], b.psa[0], b.psa[2], b.psa[1]));
-                    ui.label(format!("PSD {:.1}–{:.1} %, median {:.1}", b.psd[0], b.psd[2], b.psd[1]));
+                    ui.label(format!(
+                        "Repeatability (frames {}–{}): PSA {:.1}–{:.1} %, median {:.1}",
+                        b.frames[0], b.frames[1], b.psa[0], b.psa[2], b.psa[1]
+                    ));
+                    ui.label(format!(
+                        "PSD {:.1}–{:.1} %, median {:.1}",
+                        b.psd[0], b.psd[2], b.psd[1]
+                    ));
                 }
             }
             Err(e) => {

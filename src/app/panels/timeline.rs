@@ -40,9 +40,16 @@ pub fn timeline_ui(ui: &mut egui::Ui, state: &mut AppState) {
     });
     let Some(a) = r.analysis.clone() else { return };
     let iou: Vec<[f64; 2]> = a.per_frame.iter().map(|f| [f.frame as f64, f.iou]).collect();
-    let tracked: Vec<[f64; 2]> = a.per_frame.iter().map(|f| [f.frame as f64, if f.track.is_some() { 1.05 } else { 0.0 }]).collect();
+    let tracked: Vec<[f64; 2]> = a
+        .per_frame
+        .iter()
+        .map(|f| [f.frame as f64, if f.track.is_some() { 1.05 } else { 0.0 }])
+        .collect();
     let ann = &r.annotations;
-    let mut marks: Vec<Mark<'_>> = vec![(r.current as f64, egui::Color32::WHITE, "current"), (ann.tracking_start.unwrap_or(0) as f64, egui::Color32::GRAY, "tracking start")];
+    let mut marks: Vec<Mark<'_>> = vec![
+        (r.current as f64, egui::Color32::WHITE, "current"),
+        (ann.tracking_start.unwrap_or(0) as f64, egui::Color32::GRAY, "tracking start"),
+    ];
     if let Some(k) = a.auto_keyframe {
         marks.push((k as f64, egui::Color32::from_rgb(255, 200, 0), "auto keyframe"));
     }
@@ -54,7 +61,10 @@ pub fn timeline_ui(ui: &mut egui::Ui, state: &mut AppState) {
         marks.push((y as f64, egui::Color32::from_rgb(80, 220, 120), "interval end"));
     }
     ui.label("IoU per frame (blue) and track alive (grey)");
-    let series = [(iou.as_slice(), egui::Color32::from_rgb(90, 160, 255)), (tracked.as_slice(), egui::Color32::GRAY)];
+    let series = [
+        (iou.as_slice(), egui::Color32::from_rgb(90, 160, 255)),
+        (tracked.as_slice(), egui::Color32::GRAY),
+    ];
     if let Some(f) = plot_ui(ui, 100.0, (0.0, last.max(1) as f64), (0.0, 1.1), &series, &marks) {
         r.seek(f.round().max(0.0) as usize);
     }

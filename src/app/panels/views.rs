@@ -9,30 +9,37 @@ use super::super::app_state::AppState;
 use super::plot::plot_ui;
 use crate::render::offscreen::{Scene, View};
 
-/// The 3D view's picture of the current scene and view.
+/// The 3D view: drawn on eframe's own device through the renderer's paint
+/// callback (built once in [`ModelView::new`]); a drag only changes the view.
 pub struct ModelView {
-    texture: Option<(usize, View, egui::TextureHandle)>,
+    /// False without a wgpu render state (then the view says so).
+    gpu: bool,
 }
 
 impl ModelView {
-    pub fn new(_cc: &eframe::CreationContext<'_>) -> Self {
-        Self { texture: None }
+    pub fn new(cc: &eframe::CreationContext<'_>) -> Self {
+        if let Some(rs) = cc.wgpu_render_state.as_ref() {
+            crate::render::callback::register(rs);
+        }
+        Self { gpu: cc.wgpu_render_state.is_some() }
     }
 
-    fn show(&mut self, ui: &mut egui::Ui, scene: &Arc<Scene>, view: &mut View) {
-        let key = Arc::as_ptr(scene) as usize;
-        let fresh = self.texture.as_ref().is_some_and(|t| t.0 == key && t.1 == *view);
-        if !fresh {
-            self.texture = crate::render::offscreen::render_view(scene, 480, 360, view).ok().map(|rgba| {
-                let img = egui::ColorImage::from_rgba_unmultiplied([480, 360], &rgba);
-                (key, *view, ui.ctx().load_texture("model", img, egui::TextureOptions::LINEAR))
-            });
+    /// Draws `scene`, which `scene_id` names (a new id uploads it again).
+    pub fn show(&mut self, ui: &mut egui::Ui, scene: &Arc<Scene>, scene_id: u64, view: &mut View) {
+        if !self.gpu {
+            ui.label("The 3D view needs a wgpu renderer.");
+            return;
         }
-        let Some((_, _, tex)) = &self.texture else { return };
-        let size = tex.size_vec2();
-        let scale = (ui.available_width() / size.x).clamp(0.1, 1.0);
-        let r = ui.add(egui::Image::new((tex.id(), size * scale)).sense(egui::Sense::click_and_drag()));
-        orbit(ui, &r, size * scale, view);
+        let width = ui.available_width().clamp(160.0, 480.0);
+        let size = egui::vec2(width, width * 0.75);
+        let (rect, r) = ui.allocate_exact_size(size, egui::Sense::click_and_drag());
+        ui.painter().add(crate::render::callback::paint_callback(
+            rect,
+            scene.clone(),
+            scene_id,
+            *view,
+        ));
+        orbit(ui, &r, size, view);
     }
 }
 
@@ -55,7 +62,12 @@ fn orbit(ui: &egui::Ui, r: &egui::Response, size: egui::Vec2, view: &mut View) {
     }
 }
 
-pub fn views_ui(ui: &mut egui::Ui, state: &mut AppState, frame: Option<&egui::TextureHandle>, model: &mut ModelView) {
+pub fn views_ui(
+    ui: &mut egui::Ui,
+    state: &mut AppState,
+    frame: Option<&egui::TextureHandle>,
+    model: &mut ModelView,
+) {
     ui.horizontal_top(|ui| {
         if let Some(tex) = frame {
             let size = tex.size_vec2();
@@ -69,9 +81,11 @@ pub fn views_ui(ui: &mut egui::Ui, state: &mut AppState, frame: Option<&egui::Te
                     state.view = View::default();
                 }
             });
-            let scene = state.open.as_ref().and_then(|o| o.review.scenes.as_ref()).map(|s| s[usize::from(state.color_by_depth)].clone());
-            if let Some(scene) = scene {
-                model.show(ui, &scene, &mut state.view);
+            let by_depth = usize::from(state.color_by_depth);
+            let scene = state.open.as_ref().and_then(|o| Some((o.review.scenes.as_ref()?[by_depth].clone(), o.review.generation)));
+            if let Some((scene, generation)) = scene {
+                // Each analysis and colouring is a scene of its own.
+                model.show(ui, &scene, generation * 2 + by_depth as u64, &mut state.view);
                 ui.label("3D model: stenosis (green), reference (blue), camera field of view (grey); drag to orbit, right-drag to pan, scroll to zoom");
             }
             profile_ui(ui, state);
@@ -84,13 +98,19 @@ fn profile_ui(ui: &mut egui::Ui, state: &mut AppState) {
     let Some(a) = state.open.as_ref().and_then(|o| o.review.analysis.clone()) else { return };
     let Ok(m) = a.measurement() else { return };
     let z0 = m.area_profile.first().map_or(0.0, |e| e.depth);
-    let z1 = (z0 + 1.6 * (m.stenosis.depth - z0)).min(m.area_profile.last().map_or(1.0, |e| e.depth));
+    let z1 =
+        (z0 + 1.6 * (m.stenosis.depth - z0)).min(m.area_profile.last().map_or(1.0, |e| e.depth));
     let shown = || m.area_profile.iter().filter(|e| e.depth <= z1);
     let pts: Vec<[f64; 2]> = shown().filter_map(|e| e.area.map(|a| [e.depth, a])).collect();
     let amax = pts.iter().map(|p| p[1]).fold(0.0, f64::max).max(1e-9);
     let cov: Vec<[f64; 2]> = shown().map(|e| [e.depth, e.coverage * amax * 0.2]).collect();
-    let marks = [(m.stenosis.depth, egui::Color32::from_rgb(40, 200, 90), "stenosis"), (m.reference.depth, egui::Color32::from_rgb(60, 130, 255), "reference")];
-    ui.label("Area profile A(z) (white), coverage (grey), sections: stenosis green, reference blue");
+    let marks = [
+        (m.stenosis.depth, egui::Color32::from_rgb(40, 200, 90), "stenosis"),
+        (m.reference.depth, egui::Color32::from_rgb(60, 130, 255), "reference"),
+    ];
+    ui.label(
+        "Area profile A(z) (white), coverage (grey), sections: stenosis green, reference blue",
+    );
     ui.horizontal(|ui| {
         ui.label("A click on the profile sets the");
         ui.radio_value(&mut state.pick_reference, false, "stenosis");
@@ -100,7 +120,11 @@ fn profile_ui(ui: &mut egui::Ui, state: &mut AppState) {
     let Some(z) = plot_ui(ui, 150.0, (z0, z1), (0.0, amax * 1.05), &series, &marks) else { return };
     let pick_reference = state.pick_reference;
     if let Some(o) = state.open.as_mut() {
-        let r = if pick_reference { o.review.override_section(None, Some(z)) } else { o.review.override_section(Some(z), None) };
+        let r = if pick_reference {
+            o.review.override_section(None, Some(z))
+        } else {
+            o.review.override_section(Some(z), None)
+        };
         state.edited(r);
     }
 }

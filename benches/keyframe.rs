@@ -28,7 +28,7 @@ fn frame(w: usize, h: usize) -> RgbFrame {
 }
 
 fn bench(c: &mut Criterion) {
-    let mut g = c.benchmark_group("step1_per_frame");
+    let mut g = c.benchmark_group("keyframe_per_frame");
     for (w, h) in [(640usize, 512usize), (1280, 1024)] {
         let f = frame(w, h);
         let fov = FovMask::full(w, h);

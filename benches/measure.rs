@@ -31,7 +31,7 @@ fn bench(c: &mut Criterion) {
         Ok(m) => estimators.push(("onnx_test_model", Box::new(m))),
         Err(e) => eprintln!("skipping the ONNX bench: {e}"),
     }
-    let mut g = c.benchmark_group("step2_keyframe_to_psa");
+    let mut g = c.benchmark_group("measure_keyframe_to_psa");
     g.sample_size(10);
     for (name, est) in estimators.iter_mut() {
         g.bench_function(BenchmarkId::new(*name, "640x512"), |b| {

@@ -99,7 +99,7 @@ struct AnalyzeArgs {
     /// An MP4 (H.264), a folder of PNG/JPEG frames, or any video ffmpeg reads.
     input: PathBuf,
     #[command(flatten)]
-    step1: Step1Args,
+    pass: PassArgs,
     /// Measure this frame instead of the automatic keyframe.
     #[arg(long)]
     keyframe: Option<usize>,
@@ -177,9 +177,9 @@ enum LensArg {
     Fisheye,
 }
 
-/// Step-1 parameters shared by the subcommands.
+/// Keyframe-pass (step 1) parameters shared by the subcommands.
 #[derive(Args, Clone)]
-struct Step1Args {
+struct PassArgs {
     /// Tracking-start frame, 0-based (the paper's pedal press).
     #[arg(long, default_value_t = 0)]
     start: usize,
@@ -231,7 +231,7 @@ struct KeyframeArgs {
     /// An MP4 (H.264), a folder of PNG/JPEG frames, or any video ffmpeg reads.
     input: PathBuf,
     #[command(flatten)]
-    step1: Step1Args,
+    pass: PassArgs,
     /// Also write the JSON to this file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -240,7 +240,7 @@ struct KeyframeArgs {
     per_frame: bool,
 }
 
-impl Step1Args {
+impl PassArgs {
     fn params(&self) -> anyhow::Result<KeyframeParams> {
         if !(0.0..1.0).contains(&self.iou) {
             anyhow::bail!("--iou must be in [0, 1), got {}", self.iou);
@@ -283,7 +283,7 @@ impl AnalyzeArgs {
                 ReadingArg::Paper => Reading::Paper,
             },
             band: self.band,
-            ..self.step1.request(&self.input)?
+            ..self.pass.request(&self.input)?
         })
     }
 }
@@ -478,7 +478,7 @@ fn bench(args: &BenchArgs) -> anyhow::Result<()> {
 }
 
 fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
-    let req = Request { to_end: args.per_frame, ..args.step1.request(&args.input)? };
+    let req = Request { to_end: args.per_frame, ..args.pass.request(&args.input)? };
     let a = run(&req)?;
     let mut out = serde_json::to_value(&a)?;
     out["elapsed_ms"] = json!(a.timings.keyframe);

@@ -8,11 +8,12 @@ use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 
 use super::state::OverlayToggles;
-use crate::io::{FrameSource, SourceError};
+use crate::io::FrameSource;
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::frame::{BoxXywh, RgbFrame};
-use crate::pipeline::segment::{self, SegmentParams};
+use crate::pipeline::segment::SegmentParams;
 use crate::report::overlay;
+use crate::workflow::keyframe::{self, KeyframeError};
 
 /// What the overlay is drawn from: the analysis' field of view and its step-1
 /// thresholds, so the overlay shows what was measured.
@@ -44,7 +45,7 @@ impl FrameRequest {
 }
 
 /// A drawn frame, with the request it answers.
-pub type Shown = (FrameRequest, Result<RgbFrame, SourceError>);
+pub type Shown = (FrameRequest, Result<RgbFrame, KeyframeError>);
 
 /// The worker that decodes and draws frames.
 pub struct FrameServer {
@@ -56,11 +57,11 @@ pub struct FrameServer {
     waiting: bool,
 }
 
-fn draw(source: &mut dyn FrameSource, req: &FrameRequest) -> Result<RgbFrame, SourceError> {
-    let frame = source.frame(req.index)?;
-    let Some(o) = &req.overlay else { return Ok(frame) };
+fn draw(source: &mut dyn FrameSource, req: &FrameRequest) -> Result<RgbFrame, KeyframeError> {
+    let Some(o) = &req.overlay else { return Ok(source.frame(req.index)?) };
     let t = o.toggles;
-    let s = segment::lumen(&frame, &o.fov, &o.segment).ok();
+    let (frame, s) = keyframe::segment_at(source, req.index, &o.fov, &o.segment)?;
+    let s = Some(s);
     let lumen = s.as_ref().map(|s| s.lumen_runs.as_slice()).unwrap_or_default();
     Ok(overlay::draw(
         &frame,

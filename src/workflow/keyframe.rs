@@ -329,6 +329,23 @@ pub fn run(
     })
 }
 
+/// One frame and its step-1 segmentation with the given FOV and thresholds
+/// (what the review app draws over the frame at its playhead).
+///
+/// # Errors
+/// Decoding or segmentation errors, naming the file.
+pub fn segment_at(
+    source: &mut dyn FrameSource,
+    index: usize,
+    fov: &FovMask,
+    params: &SegmentParams,
+) -> Result<(RgbFrame, segment::Segmentation), KeyframeError> {
+    let frame = source.frame(index)?;
+    let s = segment::lumen(&frame, fov, params)
+        .map_err(|e| KeyframeError::Segment { path: source.info().path.clone(), source: e })?;
+    Ok((frame, s))
+}
+
 /// A prompted segmenter's boxes for a frame, given the darkest pixel (x, y).
 pub type PromptedBoxes<'a> = dyn FnMut(&RgbFrame, (i64, i64)) -> Result<Vec<BoxXywh>, String> + 'a;
 

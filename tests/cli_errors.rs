@@ -192,3 +192,21 @@ fn invalid_calibration_file_is_a_clear_error() {
     );
     assert!(!ok && err.contains("'fx' must be positive") && err.contains("calib.json"), "{err}");
 }
+
+#[test]
+fn calibration_whose_projection_folds_or_collapses_is_refused_naming_the_field() {
+    let kb = |k: &str| {
+        format!(
+            r#"{{"model": "kannala_brandt", "width": 160, "height": 128, "fx": 60, "fy": 60, "cx": 79.5, "cy": 63.5, "distortion": {k}}}"#
+        )
+    };
+    // A distortion term off by orders of magnitude, either way.
+    for k in ["[1e9, 0, 0, 0]", "[-1e9, 0, 0, 0]", "[0, -3, 0, 0]"] {
+        let (ok, err) = keyframe_with_calibration(&kb(k));
+        assert!(!ok && err.contains("calib.json") && err.contains("'distortion'"), "{k}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+    // A sane lens on the same clip is accepted.
+    let (ok, err) = keyframe_with_calibration(&kb("[-0.035, 0.004, -0.0003, 0]"));
+    assert!(ok, "{err}");
+}

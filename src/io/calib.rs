@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
 
-use crate::pipeline::camera::{Camera, LensModel};
+use crate::pipeline::camera::{Camera, LensModel, ProjectionError};
 use crate::pipeline::fov::FovSpec;
 use crate::pipeline::light::LightParams;
 
@@ -155,10 +155,12 @@ pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
         Some(l) => {
             let light: LightParams = serde_json::from_value(l.clone())
                 .map_err(|e| invalid(path, format!("bad 'light': {e}")))?;
-            if !(light.gamma > 0.0 && light.spot_mu >= 0.0 && light.vignetting_k >= 0.0) {
+            let finite =
+                [light.gamma, light.spot_mu, light.vignetting_k].iter().all(|x| x.is_finite());
+            if !(finite && light.gamma > 0.0 && light.spot_mu >= 0.0 && light.vignetting_k >= 0.0) {
                 return Err(invalid(
                     path,
-                    "'light' needs gamma > 0, spot_mu ≥ 0 and vignetting_k ≥ 0",
+                    "'light' needs finite values with gamma > 0, spot_mu ≥ 0 and vignetting_k ≥ 0",
                 ));
             }
             light
@@ -172,11 +174,27 @@ pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
                 .map(|a| a.iter().filter_map(Value::as_f64).collect())
                 .unwrap_or_default();
             match a.as_slice() {
-                [x, y, r] if *r > 0.0 => Some([*x, *y, *r]),
+                [x, y, r] if *r > 0.0 && x.is_finite() && y.is_finite() && r.is_finite() => {
+                    Some([*x, *y, *r])
+                }
                 _ => return Err(invalid(path, "'fov.circle' must be [cx, cy, r] with r > 0")),
             }
         }
     };
+    camera.check_projection(fov_circle).map_err(|e| {
+        let field = match (&e, camera.model) {
+            (ProjectionError::TooNarrow { .. }, LensModel::Pinhole) => "'fx'/'fy'",
+            (ProjectionError::TooNarrow { .. }, _) => "'fx'/'fy' or 'distortion'",
+            _ => "'distortion'",
+        };
+        let hint = if fov_circle.is_some() {
+            String::new()
+        } else {
+            "; if the view is a circle inside the image, give it in calib.json as \"fov\": {\"circle\": [cx, cy, r]}".into()
+        };
+        let over = if fov_circle.is_some() { "the FOV circle" } else { "the whole image" };
+        invalid(path, format!("{field}: over {over}, {e}{hint}"))
+    })?;
     Ok(Calibration { camera, light, fov_circle })
 }
 
@@ -294,6 +312,33 @@ mod tests {
         "cx": 320, "cy": 256, "distortion": [-0.13, 0.01, 0, 0], "fov": {"circle": [320, 256, 250]}}"#;
 
     #[test]
+    fn the_projection_is_checked_over_the_view() {
+        // Without a FOV circle the whole image counts: corners reach farther.
+        let no_circle = GOOD.replace(r#", "fov": {"circle": [320, 256, 250]}"#, "");
+        let c = parse_json(&no_circle, p()).unwrap();
+        let half_image = c.camera.check_projection(None).unwrap();
+        let half_circle = c.camera.check_projection(Some([320.0, 256.0, 250.0])).unwrap();
+        assert!(
+            half_image > half_circle && half_circle.to_degrees() > 40.0,
+            "{half_image} {half_circle}"
+        );
+        // A lens that folds back just beyond the circle is fine inside it only.
+        let cam =
+            Camera { model: LensModel::KannalaBrandt { k: [-0.2, 0.0, 0.0, 0.0] }, ..c.camera };
+        // θ_d' = 1 − 0.6θ² vanishes at θ = 74.0°, where θ_d = 0.861, 222 px from the centre.
+        assert!(cam.check_projection(Some([320.0, 256.0, 200.0])).is_ok());
+        assert!(matches!(
+            cam.check_projection(Some([320.0, 256.0, 240.0])),
+            Err(ProjectionError::NotMonotonic { .. })
+        ));
+        // Every shipped sample passes.
+        for f in ["sample_kb4.json", "sample_pinhole.json", "sample_vicalib.xml"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/calib").join(f);
+            load(&path).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+
+    #[test]
     fn reads_json_with_defaults() {
         let c = parse_json(GOOD, p()).unwrap();
         assert_eq!(c.camera.model, LensModel::KannalaBrandt { k: [-0.13, 0.01, 0.0, 0.0] });
@@ -312,6 +357,23 @@ mod tests {
             (GOOD.replace("[-0.13, 0.01, 0, 0]", "[-0.13, 0.01]"), "4 distortion terms"),
             (GOOD.replace("kannala_brandt", "pinhole"), "kannala_brandt only"),
             ("{not json".to_string(), "not valid JSON"),
+            // A distortion term off by orders of magnitude: θ_d turns back inside the view.
+            (
+                GOOD.replace("[-0.13, 0.01, 0, 0]", "[-1e9, 0, 0, 0]"),
+                "'distortion': over the FOV circle, the Kannala-Brandt projection is not monotonic",
+            ),
+            (GOOD.replace("[-0.13, 0.01, 0, 0]", "[-0.9, 0, 0, 0]"), "not monotonic"),
+            // ... or the whole view squeezed into a fraction of a degree.
+            (GOOD.replace("[-0.13, 0.01, 0, 0]", "[1e9, 0, 0, 0]"), "only 0.0"),
+            (
+                GOOD.replace(r#""fx": 260, "fy": 258"#, r#""fx": 1e9, "fy": 1e9"#),
+                "a bronchoscope sees at least",
+            ),
+            (
+                GOOD.replace(r#""circle": [320, 256, 250]"#, r#""circle": [320, 256, -5]"#),
+                "'fov.circle'",
+            ),
+            (GOOD.replace(r#""fov""#, r#""light": {"gamma": 0}, "fov""#), "finite values"),
         ];
         for (text, needle) in cases {
             let e = parse_json(&text, p()).unwrap_err().to_string();
@@ -323,21 +385,29 @@ mod tests {
     fn reads_vicalib_xml() {
         let xml = r#"<rig><camera><camera_model name="" index="0" serialno="-1" type="calibu_fu_fv_u0_v0_kb4" version="9">
             <width> 1440 </width><height> 1080 </height>
-            <params> [ 717.2; 717.5; 735.3; 552.7; -0.13; -0.012; 0.0016; -0.0002 ] </params>
+            <params> [ 717.2; 717.5; 735.3; 552.7; -0.035; 0.004; -0.0003; 0.0 ] </params>
             </camera_model></camera></rig>"#;
         let c = parse_vicalib(xml, Path::new("c.xml")).unwrap();
         assert_eq!((c.camera.width, c.camera.height), (1440, 1080));
         assert_eq!(c.camera.fx, 717.2);
-        assert_eq!(
-            c.camera.model,
-            LensModel::KannalaBrandt { k: [-0.13, -0.012, 0.0016, -0.0002] }
+        assert_eq!(c.camera.model, LensModel::KannalaBrandt { k: [-0.035, 0.004, -0.0003, 0.0] });
+        // Terms fitted inside a circular view fold back in the corners: with no
+        // circle to say where the view ends, the whole image must be one-to-one.
+        let folding = xml.replace("-0.035; 0.004; -0.0003; 0.0", "-0.13; -0.012; 0.0016; -0.0002");
+        let e = parse_vicalib(&folding, Path::new("c.xml")).unwrap_err().to_string();
+        assert!(
+            e.contains("c.xml")
+                && e.contains("'distortion'")
+                && e.contains("whole image")
+                && e.contains("\"circle\""),
+            "{e}"
         );
-        let pin = xml.replace("_kb4", "").replace("; -0.13; -0.012; 0.0016; -0.0002", "");
+        let pin = xml.replace("_kb4", "").replace("; -0.035; 0.004; -0.0003; 0.0", "");
         assert_eq!(
             parse_vicalib(&pin, Path::new("c.xml")).unwrap().camera.model,
             LensModel::Pinhole
         );
-        let short = xml.replace("; -0.0002", "");
+        let short = xml.replace("; 0.0 ]", " ]");
         assert!(
             parse_vicalib(&short, Path::new("c.xml"))
                 .unwrap_err()

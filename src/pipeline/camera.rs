@@ -35,7 +35,102 @@ pub enum CameraError {
     SizeMismatch { video_w: usize, video_h: usize, calib_w: usize, calib_h: usize },
 }
 
+/// The narrowest half-angle a bronchoscope's view may have at its edge. Flexible
+/// and rigid scopes see 90–140° across; a calibration whose edge is a few
+/// degrees off the axis is a typo (a focal length or distortion term off by
+/// orders of magnitude), and would turn the whole frame into a sliver of wall.
+pub const MIN_HALF_FOV_DEG: f64 = 5.0;
+
+/// Why a camera's projection cannot describe its field of view.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum ProjectionError {
+    #[error(
+        "the Kannala-Brandt projection is not monotonic over the field of view: θ_d stops increasing at θ = {theta_deg:.1}°, before the view's edge (θ_d = {edge:.4})"
+    )]
+    NotMonotonic { theta_deg: f64, edge: f64 },
+    #[error(
+        "no ray reaches the view's edge: θ_d = {edge:.4} is beyond the lens's range up to 180°"
+    )]
+    EdgeUnreachable { edge: f64 },
+    #[error(
+        "the view's edge is only {half_deg:.3}° off the optical axis; a bronchoscope sees at least ±{MIN_HALF_FOV_DEG}°"
+    )]
+    TooNarrow { half_deg: f64 },
+}
+
 impl Camera {
+    /// The normalised (distorted) radius of the farthest point of the view: the
+    /// FOV circle (cx, cy, r) in pixels when given, else the image's corners.
+    fn edge_radius(&self, circle: Option<[f64; 3]>) -> f64 {
+        let norm = |u: f64, v: f64| ((u - self.cx) / self.fx).hypot((v - self.cy) / self.fy);
+        match circle {
+            Some([cx, cy, r]) => (0..360)
+                .map(|i| f64::from(i).to_radians())
+                .map(|a| norm(cx + r * a.cos(), cy + r * a.sin()))
+                .fold(0.0, f64::max),
+            None => {
+                let (w, h) = (self.width as f64 - 1.0, self.height as f64 - 1.0);
+                [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+                    .iter()
+                    .map(|&(u, v)| norm(u, v))
+                    .fold(0.0, f64::max)
+            }
+        }
+    }
+
+    /// Checks that every pixel of the view has exactly one ray: the projection
+    /// θ ↦ θ_d = θ + k1θ³ + k2θ⁵ + k3θ⁷ + k4θ⁹ must increase strictly from the
+    /// axis to the view's edge (else two angles share a pixel and unprojection
+    /// picks one at random), the edge must be reached before θ = 180°, and the
+    /// edge must lie at least [`MIN_HALF_FOV_DEG`] off the axis.
+    ///
+    /// # Arguments
+    /// * `circle` - the FOV circle (cx, cy, r) in pixels; `None` checks the whole image.
+    ///
+    /// # Returns
+    /// The half-angle at the view's edge, radians.
+    ///
+    /// # Errors
+    /// [`ProjectionError`] saying which condition fails.
+    pub fn check_projection(&self, circle: Option<[f64; 3]>) -> Result<f64, ProjectionError> {
+        let edge = self.edge_radius(circle);
+        let half = match self.model {
+            LensModel::Pinhole => edge.atan(),
+            LensModel::KannalaBrandt { k } => {
+                // Steps of 0.05°: θ_d' is a polynomial, so its sign between
+                // steps changes only where it is already near zero.
+                let steps: u32 = 3600;
+                let mut found = None;
+                for i in 0..=steps {
+                    let theta = std::f64::consts::PI * f64::from(i) / f64::from(steps);
+                    if theta_distorted(theta, &k) >= edge {
+                        // θ_d increases on the last step: bisect it for the edge's angle.
+                        let mut lo = std::f64::consts::PI * f64::from(i.saturating_sub(1))
+                            / f64::from(steps);
+                        let mut hi = theta;
+                        for _ in 0..50 {
+                            let mid = 0.5 * (lo + hi);
+                            if theta_distorted(mid, &k) >= edge { hi = mid } else { lo = mid }
+                        }
+                        found = Some(hi);
+                        break;
+                    }
+                    if theta_distorted_slope(theta, &k) <= 0.0 {
+                        return Err(ProjectionError::NotMonotonic {
+                            theta_deg: theta.to_degrees(),
+                            edge,
+                        });
+                    }
+                }
+                found.ok_or(ProjectionError::EdgeUnreachable { edge })?
+            }
+        };
+        if half.to_degrees() < MIN_HALF_FOV_DEG {
+            return Err(ProjectionError::TooNarrow { half_deg: half.to_degrees() });
+        }
+        Ok(half)
+    }
+
     /// Projects a camera-frame point to pixel coordinates; `None` behind the camera
     /// (pinhole) or beyond the lens's monotone range (fisheye).
     pub fn project(&self, p: [f64; 3]) -> Option<[f64; 2]> {
@@ -131,13 +226,18 @@ pub fn theta_distorted(theta: f64, k: &[f64; 4]) -> f64 {
     theta * (1.0 + t2 * (k[0] + t2 * (k[1] + t2 * (k[2] + t2 * k[3]))))
 }
 
+/// dθ_d/dθ = 1 + 3k1θ² + 5k2θ⁴ + 7k3θ⁶ + 9k4θ⁸.
+pub fn theta_distorted_slope(theta: f64, k: &[f64; 4]) -> f64 {
+    let t2 = theta * theta;
+    1.0 + t2 * (3.0 * k[0] + t2 * (5.0 * k[1] + t2 * (7.0 * k[2] + t2 * 9.0 * k[3])))
+}
+
 /// Newton's method for θ with θ_d(θ) = td, starting at θ = td.
 fn solve_theta(td: f64, k: &[f64; 4]) -> Option<f64> {
     let mut theta = td.min(std::f64::consts::PI);
     for _ in 0..30 {
-        let t2 = theta * theta;
         let f = theta_distorted(theta, k) - td;
-        let df = 1.0 + t2 * (3.0 * k[0] + t2 * (5.0 * k[1] + t2 * (7.0 * k[2] + t2 * 9.0 * k[3])));
+        let df = theta_distorted_slope(theta, k);
         if df.abs() < 1e-12 {
             return None;
         }

@@ -12,6 +12,8 @@ use stenoscope::pipeline::fov::FovMask;
 use stenoscope::pipeline::segment::{self, SegmentParams};
 use stenoscope::pipeline::stenosis::{self, DarkRegion, MeasureParams};
 use stenoscope::synth::{Phantom, SynthParams, render};
+use stenoscope::workflow::measure::{self, FrameAnalysis, MeasureContext, MeasureTimings};
+use stenoscope::workflow::uncertainty;
 
 fn bench(c: &mut Criterion) {
     let params = SynthParams { width: 640, height: 512, frames: 120, ..SynthParams::default() };
@@ -46,6 +48,47 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    g.finish();
+    sensitivity(c, &ph, frame, &fov);
+}
+
+/// The interval's light readings: the keyframe measured again with each light
+/// model at the ends of its plausible range (the frame decoded and segmented once).
+fn sensitivity(
+    c: &mut Criterion,
+    ph: &Phantom,
+    frame: stenoscope::pipeline::frame::RgbFrame,
+    fov: &FovMask,
+) {
+    let (seg, mp) = (SegmentParams::default(), MeasureParams::default());
+    let ctx = MeasureContext { camera: &ph.camera, fov, segment: &seg, measure: &mp };
+    let s = segment::lumen(&frame, fov, &seg).unwrap_or_default();
+    let mut t = MeasureTimings::default();
+    let path = std::path::Path::new("phantom");
+    let mut est = Photometric::new(ph.optics.light);
+    let (depth, cloud, measurement) =
+        measure::measure_segmented(&frame, &s, 40, path, &ctx, &mut est, &mut t)
+            .unwrap_or_else(|e| panic!("{e}"));
+    let fa = FrameAnalysis { frame, segmentation: s, depth, cloud, measurement, timings: t };
+    let edge = uncertainty::edge_half_angle(&ph.camera, fov);
+    let perturbed = uncertainty::perturbations(ph.optics.light, edge);
+    let mut g = c.benchmark_group("measure_light_sensitivity");
+    g.sample_size(10);
+    g.bench_function(BenchmarkId::new(format!("{}_readings", perturbed.len()), "640x512"), |b| {
+        b.iter(|| {
+            std::hint::black_box(
+                uncertainty::photometric_readings(
+                    &fa,
+                    40,
+                    path,
+                    &ctx,
+                    &perturbed,
+                    &Default::default(),
+                )
+                .unwrap_or_else(|e| panic!("{e}")),
+            )
+        })
+    });
     g.finish();
 }
 

@@ -319,6 +319,7 @@ impl StageBars {
                 Stage::Keyframe => "step 1",
                 Stage::Measure => "step 2",
                 Stage::Band => "band",
+                Stage::Uncertainty => "light sensitivity",
             };
             *current = Some((stage, progress_bar(total as u64, name)));
         }
@@ -387,6 +388,10 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
         let mut w = csv::Writer::from_path(csv_path)
             .with_context(|| format!("cannot write {}", csv_path.display()))?;
         let num = |k: &str| json[k].as_f64().map_or(String::new(), |v| format!("{v:.4}"));
+        let pair = |k: &str, i: usize| match &json[k][i] {
+            serde_json::Value::Number(n) if n.is_u64() => n.to_string(),
+            v => v.as_f64().map_or(String::new(), |v| format!("{v:.4}")),
+        };
         let band = |k: &str, i: usize| {
             json["band"][k][i].as_f64().map_or(String::new(), |v| format!("{v:.4}"))
         };
@@ -402,6 +407,12 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
             "psa_band_min",
             "psa_band_median",
             "psa_band_max",
+            "psa_interval_low",
+            "psa_interval_high",
+            "psd_interval_low",
+            "psd_interval_high",
+            "grade_range_low",
+            "grade_range_high",
             "myer_cotton",
             "depth_model",
             "measurable",
@@ -418,6 +429,12 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
             band("psa", 0),
             band("psa", 1),
             band("psa", 2),
+            pair("psa_interval", 0),
+            pair("psa_interval", 1),
+            pair("psd_interval", 0),
+            pair("psd_interval", 1),
+            pair("grade_range", 0),
+            pair("grade_range", 1),
             json["myer_cotton"].as_str().unwrap_or_default().to_string(),
             json["depth_model"].as_str().unwrap_or_default().to_string(),
             json["measurable"].to_string(),

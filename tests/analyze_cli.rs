@@ -60,6 +60,10 @@ fn demo_analysis_reports_every_field() {
         "depth_model",
         "measurable",
         "timings_ms",
+        "psa_interval",
+        "psd_interval",
+        "grade_range",
+        "uncertainty",
     ] {
         assert!(!j[key].is_null(), "missing {key}: {j}");
     }
@@ -78,6 +82,25 @@ fn demo_analysis_reports_every_field() {
         band["psa"][2].as_f64().unwrap(),
     );
     assert!(lo <= med && med <= hi);
+    // The interval covers the point estimate, the band and each light reading.
+    let f = |v: &serde_json::Value| v.as_f64().unwrap();
+    let (ilo, ihi) = (f(&j["psa_interval"][0]), f(&j["psa_interval"][1]));
+    assert!(ilo <= lo && hi <= ihi && ilo <= psa && psa <= ihi, "{j}");
+    let readings = j["uncertainty"]["photometric"].as_array().unwrap();
+    assert_eq!(readings.len(), 5, "gamma ×2, spot μ ×2, lens fall-off: {readings:?}");
+    for r in readings {
+        let p = f(&r["psa"]);
+        assert!(ilo <= p && p <= ihi, "{r} outside [{ilo}, {ihi}]");
+    }
+    assert!(
+        readings.iter().any(|r| (f(&r["psa"]) - psa).abs() > 0.1),
+        "the light must matter: {readings:?}"
+    );
+    let (g0, g1) = (j["grade_range"][0].as_u64().unwrap(), j["grade_range"][1].as_u64().unwrap());
+    assert!((1..=4).contains(&g0) && g0 <= g1 && g1 <= 4, "{j}");
+    assert_eq!(j["uncertainty"]["spans_grade_boundary"], g0 != g1);
+    let label = j["uncertainty"]["grade"].as_str().unwrap();
+    assert_eq!(label.contains('–'), g0 != g1, "{label}");
     assert!(j["timings_ms"]["step2_stages"]["depth"].as_f64().unwrap() >= 0.0);
     let ply = std::fs::read(&mesh).unwrap();
     assert!(ply.starts_with(b"ply\nformat binary_little_endian 1.0\n"));
@@ -132,6 +155,13 @@ fn onnx_test_model_runs_through_the_pipeline() {
         analyze(&[d.to_str().unwrap(), "--band", "0", "--depth", m.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(j["depth_model"].as_str().unwrap().contains("shorthand_depth.onnx"));
+    // A learned model has no light model to perturb: without a band the interval is the point.
+    if j["measurable"] == true {
+        assert!(j["uncertainty"]["photometric"].as_array().unwrap().is_empty(), "{j}");
+        assert!(j["uncertainty"]["ranges"].is_null());
+        assert_eq!(j["psa_interval"][0], j["psa"]);
+        assert_eq!(j["psa_interval"][1], j["psa"]);
+    }
 }
 
 #[test]

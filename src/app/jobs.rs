@@ -158,6 +158,7 @@ pub fn analyse(video: PathBuf, annotations: Annotations, options: JobOptions) ->
                 Stage::Keyframe => "tracking",
                 Stage::Measure => "measuring",
                 Stage::Band => "repeatability band",
+                Stage::Uncertainty => "light sensitivity",
             };
             report(what, done, total);
         };

@@ -25,6 +25,16 @@ impl MyerCotton {
         }
     }
 
+    /// The grade as an integer, 1–4.
+    pub fn number(&self) -> u8 {
+        match self {
+            Self::I => 1,
+            Self::II => 2,
+            Self::III => 3,
+            Self::IV => 4,
+        }
+    }
+
     pub fn label(&self) -> &'static str {
         match self {
             Self::I => "I",

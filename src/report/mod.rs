@@ -110,6 +110,7 @@ pub fn build(
             .band
             .as_ref()
             .map(|b| (b.psa[0], b.psa[1], b.psa[2], b.frames[0], b.frames[1])),
+        interval: measured.interval.as_ref().map(|i| (i.psa, i.psd, i.grade_label(), i.covers())),
         profile: m.map(|m| m.area_profile.clone()).unwrap_or_default(),
         stenosis_depth: m.map(|m| m.stenosis.depth),
         reference_depth: m.map(|m| m.reference.depth),

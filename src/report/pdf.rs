@@ -34,6 +34,9 @@ pub struct ReportContent {
     pub result: Result<(f64, f64, String), String>,
     /// PSA band: (min, median, max, first frame, last frame).
     pub band: Option<(f64, f64, f64, usize, usize)>,
+    /// The interval: PSA [low, high], PSD [low, high], the grade range as read
+    /// ("II" or "II–III"), and what it covers.
+    pub interval: Option<([f64; 2], [f64; 2], String, String)>,
     pub profile: Vec<ProfileEntry>,
     pub stenosis_depth: Option<f64>,
     pub reference_depth: Option<f64>,
@@ -194,15 +197,31 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     let mut ry = plot.bottom() + 40.0;
     match &c.result {
         Ok((psa, psd, grade)) => {
+            // The grade as the interval reads it ("II–III" across a boundary).
+            let shown = c.interval.as_ref().map_or(grade.as_str(), |i| i.2.as_str());
             text(
                 &mut s,
                 MARGIN,
                 ry,
                 15.0,
                 ink,
-                &format!("PSA {psa:.1} %    PSD {psd:.1} %    Myer-Cotton grade {grade}"),
+                &format!("PSA {psa:.1} %    PSD {psd:.1} %    Myer-Cotton grade {shown}"),
             );
             ry += 18.0;
+            if let Some((a, d, _, covers)) = &c.interval {
+                text(
+                    &mut s,
+                    MARGIN,
+                    ry,
+                    9.5,
+                    ink,
+                    &format!(
+                        "Interval: PSA {:.1}–{:.1} %, PSD {:.1}–{:.1} % ({covers})",
+                        a[0], a[1], d[0], d[1]
+                    ),
+                );
+                ry += 14.0;
+            }
             if let Some((lo, med, hi, a, b)) = c.band {
                 text(
                     &mut s,

@@ -7,6 +7,7 @@ use serde::{Serialize, Serializer};
 
 use super::analyze::{KeyframeSource, Measured, ProcedureAnalysis};
 use super::measure::{Band, MeasureTimings};
+use super::uncertainty::{EDGE_FALLOFF, GAMMA_RANGE, Interval, LightReading, SPOT_MU_FACTORS};
 use crate::pipeline::fov::FovReport;
 use crate::pipeline::section::Plane;
 use crate::pipeline::stenosis::{ChosenSection, MeasureParams, Reading};
@@ -46,6 +47,8 @@ struct Timings {
     step2_stages: Option<MeasureTimings>,
     #[serde(skip_serializing_if = "Option::is_none")]
     band: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    uncertainty: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -85,6 +88,12 @@ struct ResultWire<'a> {
     psa: f64,
     psd: f64,
     band: Option<BandWire>,
+    /// [low, high] over the band and the light sensitivity, percent.
+    psa_interval: Option<[f64; 2]>,
+    psd_interval: Option<[f64; 2]>,
+    /// [lowest, highest] Myer-Cotton grade over the PSA interval, 1–4.
+    grade_range: Option<[u8; 2]>,
+    uncertainty: Option<UncertaintyWire<'a>>,
     myer_cotton: &'static str,
     stenosis_area: f64,
     reference_area: f64,
@@ -93,6 +102,38 @@ struct ResultWire<'a> {
     sections: Sections<'a>,
     stenosis_plane: &'a Plane,
     area_profile: Vec<(f64, Option<f64>, f64)>,
+}
+
+#[derive(Serialize)]
+struct Ranges {
+    gamma: [f64; 2],
+    spot_mu_factors: [f64; 2],
+    edge_falloff: f64,
+}
+
+#[derive(Serialize)]
+struct UncertaintyWire<'a> {
+    /// The grade as read: "II", or "II–III" when the interval spans a boundary.
+    grade: String,
+    spans_grade_boundary: bool,
+    covers_band: bool,
+    /// The light model's plausible range (README, "Uncertainty").
+    ranges: Option<Ranges>,
+    photometric: &'a [LightReading],
+}
+
+fn uncertainty_wire(i: &Interval) -> UncertaintyWire<'_> {
+    UncertaintyWire {
+        grade: i.grade_label(),
+        spans_grade_boundary: i.spans_grade_boundary(),
+        covers_band: i.covers_band,
+        ranges: (!i.photometric.is_empty()).then_some(Ranges {
+            gamma: GAMMA_RANGE,
+            spot_mu_factors: SPOT_MU_FACTORS,
+            edge_falloff: EDGE_FALLOFF,
+        }),
+        photometric: &i.photometric,
+    }
 }
 
 fn band_wire(b: &Band) -> BandWire {
@@ -113,6 +154,7 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
         step2: t.measure.map(|s| s.total()),
         step2_stages: t.measure,
         band: t.measure.and(t.band),
+        uncertainty: t.uncertainty,
     };
     let source = m.keyframe.map_or(KeyframeSource::Auto, |k| k.1);
     let (measurable, reason, result) = match a.measurement() {
@@ -121,6 +163,10 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
                 psa: r.psa,
                 psd: r.psd,
                 band: m.band.as_ref().map(band_wire),
+                psa_interval: m.interval.as_ref().map(|i| i.psa),
+                psd_interval: m.interval.as_ref().map(|i| i.psd),
+                grade_range: m.interval.as_ref().map(|i| i.grades.map(|g| g.number())),
+                uncertainty: m.interval.as_ref().map(uncertainty_wire),
                 myer_cotton: r.myer_cotton.label(),
                 stenosis_area: r.stenosis.area,
                 reference_area: r.reference.area,

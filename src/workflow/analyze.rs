@@ -17,6 +17,7 @@ use super::keyframe::{
     self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter,
 };
 use super::measure::{self, Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
+use super::uncertainty::{self, Interval};
 use crate::io::calib::{self, CalibError, Calibration};
 use crate::io::onnx_depth::{OnnxDepth, OnnxError};
 use crate::io::{self as fio, Decoder, FrameSource, SourceError, SourceInfo};
@@ -117,6 +118,9 @@ pub struct Request {
     pub sections: SectionOverride,
     /// Half-width of the repeatability band, frames (0: none).
     pub band: usize,
+    /// Measure the keyframe again with the light model perturbed (photometric
+    /// depth) for the interval; the band is always part of it.
+    pub uncertainty: bool,
 }
 
 impl Request {
@@ -138,6 +142,7 @@ impl Request {
             reading: Reading::Profile,
             sections: SectionOverride::default(),
             band: 10,
+            uncertainty: true,
         }
     }
 }
@@ -151,6 +156,8 @@ pub enum Stage {
     Measure,
     /// The repeatability band.
     Band,
+    /// The keyframe measured again with the light model perturbed.
+    Uncertainty,
 }
 
 /// Progress: (stage, done, total), called from the analysing thread.
@@ -203,6 +210,7 @@ pub struct Timings {
     /// The measurement's stages, when a frame was measured.
     pub measure: Option<MeasureTimings>,
     pub band: Option<f64>,
+    pub uncertainty: Option<f64>,
 }
 
 /// The measurement at the keyframe, and what it was measured with.
@@ -216,6 +224,8 @@ pub struct Measured {
     pub frame: Option<FrameAnalysis>,
     /// PSA and PSD over keyframe ± the band's half-width.
     pub band: Option<Band>,
+    /// The interval over the band and the photometric readings, when measurable.
+    pub interval: Option<Interval>,
 }
 
 /// Everything one analysis found: the keyframe pass, the field of view, and
@@ -381,8 +391,14 @@ pub fn analyze_with(
         None => chosen.map(|k| (k, KeyframeSource::Auto)),
     };
     let params = MeasureParams { reading: req.reading, ..MeasureParams::default() };
-    let mut measured =
-        Measured { keyframe, depth_model: depth.name(), params, frame: None, band: None };
+    let mut measured = Measured {
+        keyframe,
+        depth_model: depth.name(),
+        params,
+        frame: None,
+        band: None,
+        interval: None,
+    };
     if let Some((k, _)) = keyframe {
         let ctx = MeasureContext {
             camera: &camera,
@@ -416,6 +432,30 @@ pub fn analyze_with(
             timings.band = Some(ms(t2));
         } else {
             timings.band = Some(0.0);
+        }
+        if let Ok(m) = &fa.measurement {
+            let t3 = Instant::now();
+            let readings = match (&req.depth, req.uncertainty) {
+                (DepthChoice::Photometric, true) => {
+                    let edge = uncertainty::edge_half_angle(&camera, &out.fov);
+                    let perturbed = uncertainty::perturbations(cal.light, edge);
+                    progress(Stage::Uncertainty, 0, 1);
+                    let r = uncertainty::photometric_readings(
+                        &fa,
+                        k,
+                        &req.input,
+                        &ctx,
+                        &perturbed,
+                        &req.sections,
+                    )?;
+                    progress(Stage::Uncertainty, 1, 1);
+                    timings.uncertainty = Some(ms(t3));
+                    r
+                }
+                // A learned model has no light parameters to perturb.
+                _ => Vec::new(),
+            };
+            measured.interval = Some(Interval::new(m.psa, m.psd, measured.band.as_ref(), readings));
         }
         measured.frame = Some(fa);
     }

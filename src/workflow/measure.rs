@@ -85,7 +85,7 @@ pub fn measure_frame(
     ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
 ) -> Result<FrameAnalysis, FrameError> {
-    let MeasureContext { camera, fov, segment: seg, measure: mp } = *ctx;
+    let MeasureContext { fov, segment: seg, .. } = *ctx;
     let path = source.info().path.clone();
     let mut t = MeasureTimings::default();
     let t0 = Instant::now();
@@ -95,9 +95,32 @@ pub fn measure_frame(
     let s = segment::lumen(&frame, fov, seg)
         .map_err(|e| FrameError::Segment { path: path.clone(), source: e })?;
     t.segment = ms(t0);
+    let (d, cloud, measurement) = measure_segmented(&frame, &s, index, &path, ctx, depth, &mut t)?;
+    Ok(FrameAnalysis { frame, segmentation: s, depth: d, cloud, measurement, timings: t })
+}
+
+/// What [`measure_segmented`] gives: the depth, the 3D model and the measurement.
+pub type Measured = (DepthMap, Cloud, Result<Measurement, MeasureError>);
+
+/// Depth, 3D model and measurement of frame `index`, already decoded and
+/// segmented (the sensitivity analysis re-measures one frame with other
+/// depth estimators this way).
+///
+/// # Errors
+/// Depth-model errors, naming the file and the frame.
+pub fn measure_segmented(
+    frame: &RgbFrame,
+    s: &Segmentation,
+    index: usize,
+    path: &std::path::Path,
+    ctx: &MeasureContext<'_>,
+    depth: &mut dyn DepthEstimator,
+    t: &mut MeasureTimings,
+) -> Result<Measured, FrameError> {
+    let MeasureContext { camera, fov, segment: _, measure: mp } = *ctx;
     let t0 = Instant::now();
-    let d = depth.estimate(&frame, camera, fov).map_err(|e| FrameError::Depth {
-        path: path.clone(),
+    let d = depth.estimate(frame, camera, fov).map_err(|e| FrameError::Depth {
+        path: path.to_path_buf(),
         frame: index,
         source: e,
     })?;
@@ -122,7 +145,7 @@ pub fn measure_frame(
         None => Err(MeasureError::NoDarkRegion),
     };
     t.measure = ms(t0);
-    Ok(FrameAnalysis { frame, segmentation: s, depth: d, cloud, measurement, timings: t })
+    Ok((d, cloud, measurement))
 }
 
 /// PSA and PSD over the frames around the keyframe: [min, median, max].

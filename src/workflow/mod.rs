@@ -6,5 +6,6 @@ pub mod analysis_json;
 pub mod analyze;
 pub mod keyframe;
 pub mod measure;
+pub mod uncertainty;
 
 pub use analyze::{AnalysisError, ProcedureAnalysis, Request, analyze};

@@ -46,17 +46,30 @@ fn results_ui(ui: &mut egui::Ui, state: &AppState) {
     if let Some(a) = &o.review.analysis {
         match a.measurement() {
             Ok(m) => {
+                let measured = a.measured.as_ref();
+                let interval = measured.and_then(|m| m.interval.as_ref());
                 ui.label(egui::RichText::new(format!("PSA {:.1} %", m.psa)).size(22.0));
                 ui.label(egui::RichText::new(format!("PSD {:.1} %", m.psd)).size(18.0));
-                ui.label(format!("Myer-Cotton grade {}", m.myer_cotton.label()));
-                if let Some(b) = a.measured.as_ref().and_then(|m| m.band.as_ref()) {
+                let grade =
+                    interval.map_or_else(|| m.myer_cotton.label().to_string(), |i| i.grade_label());
+                ui.label(format!("Myer-Cotton grade {grade}"));
+                if let Some(i) = interval {
+                    ui.label(format!(
+                        "Interval: PSA {:.1}–{:.1} %, PSD {:.1}–{:.1} % ({})",
+                        i.psa[0],
+                        i.psa[1],
+                        i.psd[0],
+                        i.psd[1],
+                        i.covers()
+                    ));
+                    if i.spans_grade_boundary() {
+                        ui.colored_label(RED, "The interval spans a Myer-Cotton boundary.");
+                    }
+                }
+                if let Some(b) = measured.and_then(|m| m.band.as_ref()) {
                     ui.label(format!(
                         "Repeatability (frames {}–{}): PSA {:.1}–{:.1} %, median {:.1}",
                         b.frames[0], b.frames[1], b.psa[0], b.psa[2], b.psa[1]
-                    ));
-                    ui.label(format!(
-                        "PSD {:.1}–{:.1} %, median {:.1}",
-                        b.psd[0], b.psd[2], b.psd[1]
                     ));
                 }
             }

@@ -1,0 +1,272 @@
+//! The uncertainty of a measurement: an interval for PSA and PSD that covers
+//! the repeatability band (the frames around the keyframe) and the sensitivity
+//! to the photometric calibration, and the range of Myer-Cotton grades it spans.
+//!
+//! # The photometric range
+//!
+//! A user's calibration rarely matches the scope's light: most have only the
+//! intrinsics, with the default light values. The keyframe is therefore
+//! measured again with each light parameter moved, one at a time, to the ends
+//! of the range it plausibly takes on a real bronchoscope, and the interval
+//! spans every reading. The range is fixed from physics and the literature, not
+//! fitted to any phantom:
+//!
+//! * **response γ 1.8–2.6.** Video chains encode with a power law between the
+//!   Rec. 709 / sRGB family (≈ 1/2.2–1/2.4) and the older 1.8 of some
+//!   processors; a declared 2.2 may be off by ±0.4.
+//! * **spot μ ±40 %.** The fall-off exp(−μ(1 − cos ψ)) of the EndoMapper
+//!   calibration (μ = 2.767 in its example) depends on the light guide and its
+//!   ageing; fibre bundles of one model differ by tens of percent.
+//! * **lens fall-off up to 35 % at the view's edge.** Uncalibrated optics dim
+//!   the periphery (cos⁴-law vignetting and the relay's losses); it is modelled
+//!   as the cos(α)^k vignetting of the light model, with the extra k that dims
+//!   the edge of the view by 35 %.
+//!
+//! One-at-a-time ends of the range, not a product grid: five re-measurements
+//! of the one decoded frame (each ≈ the depth step of one measurement).
+
+use std::path::Path;
+
+use serde::Serialize;
+
+use super::measure::{Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
+use crate::pipeline::camera::Camera;
+use crate::pipeline::depth::Photometric;
+use crate::pipeline::fov::FovMask;
+use crate::pipeline::grade::MyerCotton;
+use crate::pipeline::light::LightParams;
+use crate::pipeline::stenosis::{self, SectionOverride};
+
+/// The response exponents at the ends of the plausible range.
+pub const GAMMA_RANGE: [f64; 2] = [1.8, 2.6];
+/// The spot's μ at the ends of the plausible range, as factors of the declared μ.
+pub const SPOT_MU_FACTORS: [f64; 2] = [0.6, 1.4];
+/// The largest extra dimming at the edge of the view.
+pub const EDGE_FALLOFF: f64 = 0.35;
+
+/// One light model to re-measure with.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Perturbation {
+    /// What was changed, e.g. "gamma 1.8".
+    pub what: String,
+    #[serde(skip)]
+    pub light: LightParams,
+}
+
+/// The light models at the ends of the plausible range around `declared`;
+/// `edge_half_angle` is the angle of the view's edge off the optical axis, radians.
+pub fn perturbations(declared: LightParams, edge_half_angle: f64) -> Vec<Perturbation> {
+    let mut out = Vec::new();
+    for g in GAMMA_RANGE {
+        out.push(Perturbation {
+            what: format!("gamma {g}"),
+            light: LightParams { gamma: g, ..declared },
+        });
+    }
+    for f in SPOT_MU_FACTORS {
+        let mu = declared.spot_mu * f;
+        out.push(Perturbation {
+            what: format!("spot mu {mu:.3} ({:+.0} %)", (f - 1.0) * 100.0),
+            light: LightParams { spot_mu: mu, ..declared },
+        });
+    }
+    // cos(α_edge)^k_extra = 1 − EDGE_FALLOFF.
+    let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
+    let k_extra = (1.0 - EDGE_FALLOFF).ln() / cos_edge.ln();
+    if k_extra.is_finite() && k_extra > 0.0 {
+        out.push(Perturbation {
+            what: format!("lens fall-off {:.0} % at the view's edge", EDGE_FALLOFF * 100.0),
+            light: LightParams { vignetting_k: declared.vignetting_k + k_extra, ..declared },
+        });
+    }
+    out
+}
+
+/// A reading with a perturbed light model.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct LightReading {
+    pub what: String,
+    /// `None` when the frame was not measurable with this light model.
+    pub psa: Option<f64>,
+    pub psd: Option<f64>,
+}
+
+/// The interval of a measurement and what it covers.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Interval {
+    /// [low, high], percent.
+    pub psa: [f64; 2],
+    pub psd: [f64; 2],
+    /// [lowest, highest] Myer-Cotton grade over the PSA interval.
+    pub grades: [MyerCotton; 2],
+    /// The readings with the light perturbed (empty for a learned depth model).
+    pub photometric: Vec<LightReading>,
+    /// Whether the band's readings are inside.
+    pub covers_band: bool,
+}
+
+impl Interval {
+    /// The interval over the point estimate, the band's extremes and the
+    /// photometric readings.
+    pub fn new(psa: f64, psd: f64, band: Option<&Band>, photometric: Vec<LightReading>) -> Self {
+        let mut a = [psa, psa];
+        let mut d = [psd, psd];
+        let widen = |r: &mut [f64; 2], v: f64| {
+            r[0] = r[0].min(v);
+            r[1] = r[1].max(v);
+        };
+        if let Some(b) = band {
+            for v in [b.psa[0], b.psa[2]] {
+                widen(&mut a, v);
+            }
+            for v in [b.psd[0], b.psd[2]] {
+                widen(&mut d, v);
+            }
+        }
+        for r in &photometric {
+            if let (Some(p), Some(q)) = (r.psa, r.psd) {
+                widen(&mut a, p);
+                widen(&mut d, q);
+            }
+        }
+        let grades = [MyerCotton::from_psa(a[0], true), MyerCotton::from_psa(a[1], true)];
+        Self { psa: a, psd: d, grades, photometric, covers_band: band.is_some() }
+    }
+
+    /// The grade as a clinician reads it: "II", or "II–III" when the interval
+    /// spans a Myer-Cotton boundary.
+    pub fn grade_label(&self) -> String {
+        let [lo, hi] = self.grades;
+        if lo == hi { lo.label().to_string() } else { format!("{}–{}", lo.label(), hi.label()) }
+    }
+
+    /// What the interval covers, in words.
+    pub fn covers(&self) -> String {
+        match (self.covers_band, self.photometric.is_empty()) {
+            (true, false) => "repeatability band and light-model sensitivity".into(),
+            (true, true) => "repeatability band".into(),
+            (false, false) => "light-model sensitivity".into(),
+            (false, true) => "the point estimate only".into(),
+        }
+    }
+
+    /// True when the interval spans a Myer-Cotton boundary.
+    pub fn spans_grade_boundary(&self) -> bool {
+        self.grades[0] != self.grades[1]
+    }
+}
+
+/// The angle off the optical axis of the view's edge: the farthest midpoint of
+/// the FOV's bounding box's sides (the circle's radius for a circular view).
+pub fn edge_half_angle(camera: &Camera, fov: &FovMask) -> f64 {
+    let b = fov.bbox();
+    let (x0, y0, w, h) = (b.x as f64, b.y as f64, b.w as f64, b.h as f64);
+    let mids =
+        [(x0, y0 + h / 2.0), (x0 + w, y0 + h / 2.0), (x0 + w / 2.0, y0), (x0 + w / 2.0, y0 + h)];
+    mids.iter()
+        .filter_map(|&(u, v)| camera.unproject([u, v]))
+        .map(|r| r[2].clamp(-1.0, 1.0).acos())
+        .fold(0.0, f64::max)
+}
+
+/// Measures the keyframe again with each light model of `perturbations`,
+/// reusing its decoded frame and segmentation, spread over the cores.
+///
+/// # Errors
+/// [`FrameError`] when a depth estimate fails outright (an unmeasurable frame is a
+/// reading without values instead).
+pub fn photometric_readings(
+    fa: &FrameAnalysis,
+    index: usize,
+    path: &Path,
+    ctx: &MeasureContext<'_>,
+    perturbations: &[Perturbation],
+    sections: &SectionOverride,
+) -> Result<Vec<LightReading>, FrameError> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
+    let read = |p: &Perturbation| -> Result<LightReading, FrameError> {
+        let mut est = Photometric::new(p.light);
+        let mut t = MeasureTimings::default();
+        let (_, _, m) = super::measure::measure_segmented(
+            &fa.frame,
+            &fa.segmentation,
+            index,
+            path,
+            ctx,
+            &mut est,
+            &mut t,
+        )?;
+        let m = match m {
+            Ok(m) if !sections.is_empty() => stenosis::with_overrides(
+                &m,
+                sections.stenosis_depth,
+                sections.reference_depth,
+                ctx.measure,
+            )
+            .ok(),
+            m => m.ok(),
+        };
+        Ok(LightReading {
+            what: p.what.clone(),
+            psa: m.as_ref().map(|m| m.psa),
+            psd: m.map(|m| m.psd),
+        })
+    };
+    let per = perturbations.len().div_ceil(threads).max(1);
+    let results: Vec<Result<Vec<LightReading>, FrameError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = perturbations
+            .chunks(per)
+            .map(|chunk| s.spawn(move || chunk.iter().map(read).collect::<Result<Vec<_>, _>>()))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    let mut out = Vec::new();
+    for r in results {
+        out.extend(r?);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_range_is_the_documented_one() {
+        let p = perturbations(LightParams::default(), 55f64.to_radians());
+        let whats: Vec<&str> = p.iter().map(|p| p.what.as_str()).collect();
+        assert_eq!(p.len(), 5, "{whats:?}");
+        assert_eq!(p[0].light.gamma, 1.8);
+        assert_eq!(p[1].light.gamma, 2.6);
+        assert!((p[2].light.spot_mu - 0.6 * 2.767).abs() < 1e-12);
+        assert!((p[3].light.spot_mu - 1.4 * 2.767).abs() < 1e-12);
+        // The extra vignetting dims the edge by 35 %.
+        let edge = p[4].light.vignetting(55f64.to_radians().cos());
+        assert!((edge - 0.65).abs() < 1e-9, "{edge}");
+    }
+
+    #[test]
+    fn the_interval_covers_band_and_readings_and_names_the_grades() {
+        let band = Band {
+            psa: [60.0, 66.0, 69.0],
+            psd: [37.0, 42.0, 44.0],
+            frames: [10, 30],
+            measured: 21,
+        };
+        let readings = vec![
+            LightReading { what: "gamma 1.8".into(), psa: Some(73.5), psd: Some(48.0) },
+            LightReading { what: "gamma 2.6".into(), psa: None, psd: None },
+        ];
+        let i = Interval::new(66.5, 42.1, Some(&band), readings);
+        assert_eq!(i.psa, [60.0, 73.5]);
+        assert_eq!(i.psd, [37.0, 48.0]);
+        assert_eq!(i.grades, [MyerCotton::II, MyerCotton::III]);
+        assert!(i.spans_grade_boundary());
+        assert_eq!(i.grade_label(), "II–III");
+        let alone = Interval::new(30.0, 16.0, None, Vec::new());
+        assert_eq!((alone.psa, alone.grade_label().as_str()), ([30.0, 30.0], "I"));
+    }
+}

@@ -152,3 +152,42 @@ fn settings_round_trip_through_storage_format() {
     let partial: Settings = serde_json::from_str(r#"{"color_by_depth": true}"#).unwrap();
     assert!(partial.color_by_depth && partial.params.segment.threshold == 50);
 }
+
+#[test]
+fn a_damaged_recording_is_reviewed_around_the_damage() {
+    use stenoscope::app::app_state::AppState;
+    let dir = tempfile::tempdir().unwrap();
+    let bad = common::damaged(dir.path(), 60);
+    let mut app = AppState::default();
+    app.open_file(Some(&bad));
+    let settle = |app: &mut AppState| {
+        for _ in 0..4000 {
+            if !app.poll() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        panic!("the app did not settle");
+    };
+    settle(&mut app);
+    let a = app.open.as_ref().unwrap().review.analysis.clone().unwrap();
+    let lost: Vec<usize> = a.per_frame.iter().filter(|f| f.decode_error).map(|f| f.frame).collect();
+    assert_eq!(lost, (60..75).collect::<Vec<_>>(), "marked for the timeline");
+    assert!(a.measurement().is_ok(), "the keyframe is before the damage");
+    // Seeking into the damage says why; seeking past it shows the frame.
+    let shown = |app: &mut AppState, f: usize| {
+        app.open.as_mut().unwrap().review.seek(f);
+        for _ in 0..4000 {
+            if let Some((req, r)) = app.frame()
+                && req.index == f
+            {
+                return r;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        panic!("frame {f} never arrived");
+    };
+    let e = shown(&mut app, 65).unwrap_err().to_string();
+    assert!(e.contains("damaged.mp4") && e.contains("frame 65"), "{e}");
+    assert_eq!(shown(&mut app, 80).unwrap().width, 320);
+}

@@ -20,6 +20,8 @@ pub struct ReviewApp {
     pub state: AppState,
     /// The frame at the playhead, as the frame server drew it.
     frame: Option<egui::TextureHandle>,
+    /// Why the frame at the playhead could not be shown (a damaged packet).
+    frame_error: Option<String>,
     /// The 3D view.
     pub model: panels::views::ModelView,
 }
@@ -29,7 +31,12 @@ impl ReviewApp {
     pub fn new(cc: &eframe::CreationContext<'_>, path: Option<PathBuf>) -> Self {
         let state: AppState =
             cc.storage.and_then(|s| eframe::get_value(s, STATE_KEY)).unwrap_or_default();
-        let mut app = Self { state, frame: None, model: panels::views::ModelView::new(cc) };
+        let mut app = Self {
+            state,
+            frame: None,
+            frame_error: None,
+            model: panels::views::ModelView::new(cc),
+        };
         app.state.open_file(path.as_deref());
         app
     }
@@ -124,12 +131,10 @@ impl eframe::App for ReviewApp {
                 Ok(f) => {
                     let img = egui::ColorImage::from_rgb([f.width, f.height], &f.data);
                     self.frame = Some(ctx.load_texture("frame", img, egui::TextureOptions::LINEAR));
+                    self.frame_error = None;
                 }
-                Err(e) => {
-                    if let Some(o) = self.state.open.as_mut() {
-                        o.review.error = Some(e.to_string());
-                    }
-                }
+                // The timeline marks undecodable frames; the others still show.
+                Err(e) => self.frame_error = Some(e.to_string()),
             }
             ctx.request_repaint();
         }
@@ -141,7 +146,13 @@ impl eframe::App for ReviewApp {
         egui::Panel::bottom("timeline")
             .show(ui, |ui| panels::timeline::timeline_ui(ui, &mut self.state));
         egui::CentralPanel::default().show(ui, |ui| {
-            panels::views::views_ui(ui, &mut self.state, self.frame.as_ref(), &mut self.model)
+            panels::views::views_ui(
+                ui,
+                &mut self.state,
+                self.frame.as_ref(),
+                self.frame_error.as_deref(),
+                &mut self.model,
+            )
         });
     }
 }

@@ -122,6 +122,8 @@ pub fn run_one(
         },
         depth: depth.clone(),
         band: 0,
+        // Tables 2 and 3 score the point estimate.
+        uncertainty: false,
         ..Request::new(&seq.input)
     };
     if method == Method::Manual && req.keyframe.is_none() {

@@ -347,7 +347,14 @@ impl Mp4Source {
                 let i = cur.next_sample;
                 cur.next_sample += 1;
                 let packet =
-                    read_annex_b(&mut self.reader, &mut self.buf, &self.index, i, &self.info.path)?;
+                    read_annex_b(&mut self.reader, &mut self.buf, &self.index, i, &self.info.path)
+                        // A length field past the sample's end is a damaged packet, not a damaged file.
+                        .map_err(|e| match e {
+                            SourceError::BadMp4 { reason, .. } if reason.contains("NAL unit") => {
+                                self.decode_error(target, reason)
+                            }
+                            e => e,
+                        })?;
                 let options = DecodeOptions::new().flush_after_decode(Flush::NoFlush);
                 match cur.decoder.decode_with_options(&packet, options) {
                     // Pictures before the target need no colour conversion.

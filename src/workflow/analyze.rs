@@ -351,13 +351,23 @@ pub fn analyze_with(
         segmenter: req.segmenter,
     };
     let t0 = Instant::now();
-    let pass = keyframe::run(
-        source.as_mut(),
-        &req.params,
-        &opts,
-        &|d, t| progress(Stage::Keyframe, d, t),
-        cancel,
-    )
+    let report = |d, t| progress(Stage::Keyframe, d, t);
+    let mut info = info;
+    let pass = match keyframe::run(source.as_mut(), &req.params, &opts, &report, cancel) {
+        // The ffmpeg CLI drops an undecodable packet, so its frames no longer line
+        // up with the file's; openh264 behind our own index loses only the frames
+        // up to the next sync sample (marked `decode_error`) and keeps the rest.
+        Err(KeyframeError::Source(SourceError::Ffmpeg { .. })) if req.decoder == Decoder::Auto => {
+            match fio::open_with(&req.input, Decoder::Openh264) {
+                Ok(mut fallback) if fallback.info().backend != source.info().backend => {
+                    info = fallback.info().clone();
+                    keyframe::run(fallback.as_mut(), &req.params, &opts, &report, cancel)
+                }
+                _ => keyframe::run(source.as_mut(), &req.params, &opts, &report, cancel),
+            }
+        }
+        r => r,
+    }
     .map_err(|e| match e {
         KeyframeError::Cancelled => AnalysisError::Cancelled,
         e => e.into(),

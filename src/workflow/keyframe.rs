@@ -100,6 +100,10 @@ pub struct FrameRecord {
     pub darkest: Option<(i64, i64)>,
     /// The frame had no qualifying box and reused the previous detections (the paper's quirk).
     pub reused_previous: bool,
+    /// The frame could not be decoded (a damaged packet, or a frame after it in
+    /// its GOP); the tracker treats it as a frame where no component qualifies.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub decode_error: bool,
 }
 
 /// The outcome of step 1.
@@ -164,7 +168,8 @@ pub fn field_of_view(
 
 /// One segmented frame: its boxes and darkest pixel.
 type Segmented = (Vec<BoxXywh>, Option<(i64, i64)>);
-type WorkerMsg = Result<(usize, Vec<BoxXywh>, Option<(i64, i64)>), KeyframeError>;
+/// A worker's answer for frame `.0`: its detections, or `None` when it could not be decoded.
+type WorkerMsg = Result<(usize, Option<Segmented>), KeyframeError>;
 
 /// Runs step 1: segments every frame from `opts.start`, tracks, and finds the keyframe.
 ///
@@ -236,26 +241,38 @@ pub fn run(
                 loop {
                     let c = next_chunk.fetch_add(1, Ordering::SeqCst);
                     let Some(&(a, b)) = chunks.get(c) else { break };
-                    for f in a..b {
+                    let mut f = a;
+                    while f < b {
                         if stop.load(Ordering::Relaxed) {
                             return;
                         }
-                        let msg = src
-                            .frame_into(f, &mut frame)
-                            .map_err(KeyframeError::from)
-                            .and_then(|()| {
+                        let msg = match src.frame_into(f, &mut frame) {
+                            Ok(()) => {
                                 segment::gray_into(&frame, &mut gray);
                                 detect(&frame, &gray, fov, seg, segmenter)
-                                    .map(|(d, k)| (f, d, k))
+                                    .map(|(d, k)| (f, Some((d, k))))
                                     .map_err(|source| KeyframeError::Segment {
                                         path: path.clone(),
                                         source,
                                     })
-                            });
+                            }
+                            // A damaged packet: the frames up to the next sync sample
+                            // depend on it and are lost; the next chunk decodes afresh.
+                            Err(SourceError::Decode { .. }) => {
+                                for g in f..b {
+                                    if tx.send(Ok((g, None))).is_err() {
+                                        return;
+                                    }
+                                }
+                                break;
+                            }
+                            Err(e) => Err(e.into()),
+                        };
                         let failed = msg.is_err();
                         if tx.send(msg).is_err() || failed {
                             return;
                         }
+                        f += 1;
                     }
                 }
             }));
@@ -264,7 +281,7 @@ pub fn run(
         if outcome.is_err() {
             stop.store(true, Ordering::SeqCst);
         }
-        let mut waiting: BTreeMap<usize, Segmented> = BTreeMap::new();
+        let mut waiting: BTreeMap<usize, Option<Segmented>> = BTreeMap::new();
         let mut next = opts.start;
         while outcome.is_ok() && next < info.frames {
             if cancel.load(Ordering::Relaxed) {
@@ -273,15 +290,18 @@ pub fn run(
             }
             let Ok(msg) = rx.recv() else { break };
             match msg {
-                Ok((f, dets, darkest)) => {
-                    waiting.insert(f, (dets, darkest));
+                Ok((f, segmented)) => {
+                    waiting.insert(f, segmented);
                 }
                 Err(e) => {
                     outcome = Err(e);
                     break;
                 }
             }
-            while let Some((dets, darkest)) = waiting.remove(&next) {
+            while let Some(segmented) = waiting.remove(&next) {
+                let decode_error = segmented.is_none();
+                // An undecodable frame is fed as one where no component qualifies.
+                let (dets, darkest) = segmented.unwrap_or_default();
                 let step = selector.push(next, &dets);
                 per_frame.push(FrameRecord {
                     frame: next,
@@ -290,6 +310,7 @@ pub fn run(
                     iou: step.outcome.iou,
                     darkest,
                     reused_previous: step.reused_previous,
+                    decode_error,
                 });
                 next += 1;
                 progress(next - opts.start, total);

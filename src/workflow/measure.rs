@@ -206,9 +206,15 @@ pub fn band(
             if cancel.load(Ordering::Relaxed) {
                 return Err(FrameError::Cancelled);
             }
-            let r = measure_frame(src, f, ctx, est)?;
-            if let Ok(m) = r.measurement {
-                out.push((m.psa, m.psd));
+            match measure_frame(src, f, ctx, est) {
+                Ok(r) => {
+                    if let Ok(m) = r.measurement {
+                        out.push((m.psa, m.psd));
+                    }
+                }
+                // An undecodable frame (a damaged packet) is left out of the band.
+                Err(FrameError::Source(SourceError::Decode { .. })) => {}
+                Err(e) => return Err(e),
             }
             done.fetch_add(1, Ordering::Relaxed);
             report();

@@ -152,3 +152,24 @@ pub fn demo_copy() -> (tempfile::TempDir, PathBuf) {
     let v = dir.path().join("video.mp4");
     (dir, v)
 }
+
+/// The demo with the NAL length field of frame `frame`'s sample set past the
+/// sample's end (a damaged packet). Its sync samples are frames 0, 25, 50, 75, 100.
+pub fn damaged(dir: &Path, frame: u32) -> PathBuf {
+    let demo = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/demo");
+    let src = demo.join("video.mp4");
+    let mut data = std::fs::read(&src).unwrap();
+    let f = std::fs::File::open(&src).unwrap();
+    let size = f.metadata().unwrap().len();
+    let mut mp4 = mp4::Mp4Reader::read_header(std::io::BufReader::new(f), size).unwrap();
+    let track = *mp4.tracks().keys().next().unwrap();
+    let sample = mp4.read_sample(track, frame + 1).unwrap().unwrap();
+    let bytes: &[u8] = sample.bytes.as_ref();
+    let probe = &bytes[..bytes.len().min(256)];
+    let at = data.windows(probe.len()).position(|w| w == probe).unwrap();
+    data[at..at + 4].copy_from_slice(&[0xff; 4]);
+    let out = dir.join("damaged.mp4");
+    std::fs::write(&out, data).unwrap();
+    std::fs::copy(demo.join("calib.json"), dir.join("calib.json")).unwrap();
+    out
+}

@@ -60,11 +60,22 @@ pub fn timeline_ui(ui: &mut egui::Ui, state: &mut AppState) {
         marks.push((x as f64, egui::Color32::from_rgb(80, 220, 120), "interval start"));
         marks.push((y as f64, egui::Color32::from_rgb(80, 220, 120), "interval end"));
     }
-    ui.label("IoU per frame (blue) and track alive (grey)");
-    let series = [
+    // Runs of undecodable frames (a damaged packet to the next sync sample), in red.
+    let mut lost: Vec<[[f64; 2]; 2]> = Vec::new();
+    for f in a.per_frame.iter().filter(|f| f.decode_error) {
+        let x = f.frame as f64;
+        match lost.last_mut() {
+            Some(run) if run[1][0] + 1.0 >= x => run[1][0] = x + 1.0,
+            _ => lost.push([[x, 0.03], [x + 1.0, 0.03]]),
+        }
+    }
+    let legend = if lost.is_empty() { "" } else { ", frames that could not be decoded (red)" };
+    ui.label(format!("IoU per frame (blue) and track alive (grey){legend}"));
+    let mut series = vec![
         (iou.as_slice(), egui::Color32::from_rgb(90, 160, 255)),
         (tracked.as_slice(), egui::Color32::GRAY),
     ];
+    series.extend(lost.iter().map(|run| (run.as_slice(), egui::Color32::from_rgb(230, 60, 60))));
     if let Some(f) = plot_ui(ui, 100.0, (0.0, last.max(1) as f64), (0.0, 1.1), &series, &marks) {
         r.seek(f.round().max(0.0) as usize);
     }

@@ -66,10 +66,13 @@ pub fn views_ui(
     ui: &mut egui::Ui,
     state: &mut AppState,
     frame: Option<&egui::TextureHandle>,
+    frame_error: Option<&str>,
     model: &mut ModelView,
 ) {
     ui.horizontal_top(|ui| {
-        if let Some(tex) = frame {
+        if let Some(e) = frame_error {
+            ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("This frame cannot be shown: {e}"));
+        } else if let Some(tex) = frame {
             let size = tex.size_vec2();
             let scale = (ui.available_width() * 0.5 / size.x).min(ui.available_height() / size.y).max(0.1);
             ui.image((tex.id(), size * scale));

@@ -212,3 +212,38 @@ fn committed_calibration_samples_load() {
     let xml = calib::load(&root.join("sample_vicalib.xml")).unwrap();
     assert_eq!((xml.camera.width, xml.camera.height, xml.camera.fx), (1440, 1080, 717.2));
 }
+
+/// H.264 that openh264 cannot decode (4:2:2 and 4:4:4, 10-bit, odd sizes with
+/// 4:4:4): the MP4 reader says so clearly, and `open` reads it through ffmpeg
+/// with every frame, frame-exact.
+#[test]
+fn h264_beyond_8_bit_4_2_0_is_read_through_ffmpeg_or_refused_clearly() {
+    assert!(io::ffmpeg::available(), "ffmpeg must be installed for this test (see .ci/run)");
+    let dir = tempfile::tempdir().unwrap();
+    for (name, pix_fmt, vf, format, size) in [
+        ("p422_10.mp4", "yuv422p10le", "null", "4:2:2 10-bit", (160, 128)),
+        ("p422.mp4", "yuv422p", "null", "4:2:2 8-bit", (160, 128)),
+        ("odd444.mp4", "yuv444p", "scale=161:127", "4:4:4 8-bit", (161, 127)),
+    ] {
+        let out = dir.path().join(name);
+        let ok = std::process::Command::new("ffmpeg")
+            .args(["-v", "error", "-y", "-i"])
+            .arg(data("bframes_high.mp4"))
+            .args(["-vf", vf, "-c:v", "libx264", "-pix_fmt", pix_fmt])
+            .arg(&out)
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "{name}");
+        let e = io::mp4::Mp4Source::open(&out).err().unwrap().to_string();
+        assert!(e.contains(name) && e.contains(format) && e.contains("install ffmpeg"), "{e}");
+        let mut s = io::open(&out).unwrap();
+        assert_eq!(s.info().backend, "ffmpeg", "{name}");
+        assert_eq!((s.info().frames, s.info().width, s.info().height), (96, size.0, size.1));
+        let seq: Vec<RgbFrame> = (0..30).map(|i| s.frame(i).unwrap()).collect();
+        let mut jump = s.reopen().unwrap();
+        for &n in &[27usize, 3, 14] {
+            assert!(jump.frame(n).unwrap() == seq[n], "{name}: frame {n} differs after a seek");
+        }
+    }
+}

@@ -43,7 +43,9 @@ pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, S
             // the keyframes, so chunks decode in parallel.
             let chunks = match Mp4Source::open(path) {
                 Ok(m) => m.chunk_starts(),
-                Err(SourceError::NoVideoTrack { .. }) => vec![0],
+                Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => {
+                    vec![0]
+                }
                 Err(e) => return Err(e),
             };
             return Ok(Box::new(FfmpegSource::open(path)?.with_chunks(chunks)));
@@ -73,7 +75,9 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
         match Mp4Source::open(path) {
             Ok(s) => return Ok(Box::new(s)),
             // An MP4 whose video is not H.264 (HEVC, MPEG-4 part 2, …) goes to ffmpeg.
-            Err(SourceError::NoVideoTrack { .. }) if ffmpeg::available() => {}
+            // … and so does H.264 that openh264 cannot decode (4:2:2, 4:4:4, 10-bit).
+            Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. })
+                if ffmpeg::available() => {}
             Err(e) => return Err(e),
         }
     }

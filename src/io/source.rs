@@ -31,6 +31,10 @@ pub enum SourceError {
     BadMp4 { path: PathBuf, reason: String },
     #[error("{path}: no H.264 video track ({reason})")]
     NoVideoTrack { path: PathBuf, reason: String },
+    #[error(
+        "{path}: the video is {format} H.264, which openh264 cannot decode (it reads 8-bit 4:2:0 only); install ffmpeg (e.g. `apt-get install ffmpeg`) to read it, or re-encode it as 8-bit 4:2:0"
+    )]
+    UnsupportedH264 { path: PathBuf, format: String },
     #[error("{path}: H.264 decoding failed at frame {frame}: {reason}")]
     Decode { path: PathBuf, frame: usize, reason: String },
     #[error("{path}: the folder holds no PNG or JPEG frames")]

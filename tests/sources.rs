@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use stenoscope::io;
+use stenoscope::io::{self, FrameSource};
 use stenoscope::pipeline::frame::RgbFrame;
 use stenoscope::pipeline::segment::gray;
 
@@ -245,5 +245,43 @@ fn h264_beyond_8_bit_4_2_0_is_read_through_ffmpeg_or_refused_clearly() {
         for &n in &[27usize, 3, 14] {
             assert!(jump.frame(n).unwrap() == seq[n], "{name}: frame {n} differs after a seek");
         }
+    }
+}
+
+/// Rotation metadata (the track's display matrix) is applied as a player shows
+/// it, the same way by openh264 behind our index and by the ffmpeg CLI.
+#[test]
+fn rotation_metadata_turns_the_frames_as_players_do() {
+    assert!(io::ffmpeg::available(), "ffmpeg must be installed for this test (see .ci/run)");
+    let dir = tempfile::tempdir().unwrap();
+    let mut upright = io::mp4::Mp4Source::open(&data("bframes_high.mp4")).unwrap();
+    let plain = upright.frame(10).unwrap();
+    for degrees in [90u32, 180, 270] {
+        let out = dir.path().join(format!("rot{degrees}.mp4"));
+        let ok = std::process::Command::new("ffmpeg")
+            .args(["-v", "error", "-y", "-i"])
+            .arg(data("bframes_high.mp4"))
+            .args(["-c", "copy", "-metadata:s:v:0", &format!("rotate={degrees}")])
+            .arg(&out)
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok);
+        let mut ours = io::mp4::Mp4Source::open(&out).unwrap();
+        let mut theirs = io::ffmpeg::FfmpegSource::open(&out).unwrap();
+        let quarter = degrees % 180 == 90;
+        let want = if quarter { (128, 160) } else { (160, 128) };
+        assert_eq!((ours.info().width, ours.info().height), want, "{degrees}°");
+        assert_eq!((theirs.info().width, theirs.info().height), want, "{degrees}°");
+        let (a, b) = (ours.frame(10).unwrap(), theirs.frame(10).unwrap());
+        // openh264's frame is the upright one turned by whole quarter turns…
+        let k = (1..4).find(|&k| plain.rotated_cw(k).data == a.data);
+        let k = k.unwrap_or_else(|| panic!("{degrees}°: not a turn of the upright frame"));
+        assert_eq!(k % 2 == 1, quarter, "{degrees}°");
+        // … the way ffmpeg turns it: turned the other way, it matches ffmpeg's far worse.
+        let same = dist(&thumb(&a), &thumb(&b));
+        let wrong = dist(&thumb(&plain.rotated_cw((k + 2) % 4)), &thumb(&b));
+        eprintln!("{degrees}°: {k} turns, same {same:.3}, opposite {wrong:.3}");
+        assert!(same < 2.0 && same * 3.0 < wrong, "{degrees}°: {same} vs {wrong}");
     }
 }

@@ -49,7 +49,10 @@ pub struct FfmpegSource {
 fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
     let out = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v:0", "-count_packets"])
-        .args(["-show_entries", "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets"])
+        .args([
+            "-show_entries",
+            "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets:stream_side_data=rotation",
+        ])
         .args(["-of", "default=noprint_wrappers=1"])
         .arg(path)
         .output()
@@ -75,6 +78,10 @@ fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
         || SourceError::Ffmpeg { path: path.to_path_buf(), reason: "no video stream found".into() };
     let width: usize = field("width").and_then(|v| v.parse().ok()).ok_or_else(reason)?;
     let height: usize = field("height").and_then(|v| v.parse().ok()).ok_or_else(reason)?;
+    // ffmpeg turns the frames as the display matrix says: a quarter turn swaps the sides.
+    let rotation: f64 = field("rotation").and_then(|v| v.parse().ok()).unwrap_or(0.0);
+    let quarter = (rotation / 90.0).round().rem_euclid(2.0) == 1.0;
+    let (width, height) = if quarter { (height, width) } else { (width, height) };
     let frames: usize = field("nb_read_packets").and_then(|v| v.parse().ok()).unwrap_or(0);
     let fps = rate(field("avg_frame_rate")).or_else(|| rate(field("r_frame_rate"))).unwrap_or(25.0);
     if frames == 0 {

@@ -38,6 +38,9 @@ struct Index {
     /// SPS and PPS in Annex B form, fed at every decoder restart.
     headers: Vec<u8>,
     nal_length_size: usize,
+    /// Clockwise quarter turns of the track's display matrix (tkhd): frames are
+    /// turned as a player shows them.
+    quarter_turns: u32,
 }
 
 /// Decoder state between reads.
@@ -211,12 +214,19 @@ fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError>
         headers.extend_from_slice(&[0, 0, 0, 1]);
         headers.extend_from_slice(&nal.bytes);
     }
+    // The display matrix [a b; c d] (16.16) turns the picture by atan2(b, a) in its
+    // own convention; as clockwise quarter turns on screen this is the way the
+    // ffmpeg CLI and players turn it (tests/sources.rs compares the two).
+    let m = &track.trak.tkhd.matrix;
+    let degrees = f64::from(m.b).atan2(f64::from(m.a)).to_degrees().rem_euclid(360.0);
+    let quarter_turns = ((degrees / 90.0).round() as u32) % 4;
     Ok(Index {
         samples,
         decode_of_pres: order,
         syncs,
         headers,
         nal_length_size: usize::from(avc1.avcc.length_size_minus_one & 3) + 1,
+        quarter_turns,
     })
 }
 
@@ -510,9 +520,12 @@ impl FrameSource for Mp4Source {
         if !reuse {
             self.seek_to(index)?;
         }
-        let frame = self.advance_to(index)?;
+        let mut frame = self.advance_to(index)?;
         if frame.data.is_empty() {
             return Err(self.decode_error(index, "no picture"));
+        }
+        if self.index.quarter_turns != 0 {
+            frame = frame.rotated_cw(self.index.quarter_turns);
         }
         if self.info.width != 0
             && (frame.width != self.info.width || frame.height != self.info.height)

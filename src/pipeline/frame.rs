@@ -13,6 +13,34 @@ pub struct RgbFrame {
 }
 
 impl RgbFrame {
+    /// The frame turned clockwise by `quarter_turns` × 90° (as a player shows a
+    /// video whose container says it is rotated).
+    pub fn rotated_cw(&self, quarter_turns: u32) -> RgbFrame {
+        let (w, h) = (self.width, self.height);
+        let turns = quarter_turns % 4;
+        if turns == 0 {
+            return self.clone();
+        }
+        let (ow, oh) = if turns == 2 { (w, h) } else { (h, w) };
+        let mut data = vec![0u8; w * h * 3];
+        for y in 0..h {
+            for x in 0..w {
+                let (ox, oy) = match turns {
+                    1 => (h - 1 - y, x),
+                    2 => (w - 1 - x, h - 1 - y),
+                    _ => (y, w - 1 - x),
+                };
+                let (src, dst) = ((y * w + x) * 3, (oy * ow + ox) * 3);
+                if let (Some(s), Some(d)) =
+                    (self.data.get(src..src + 3), data.get_mut(dst..dst + 3))
+                {
+                    d.copy_from_slice(s);
+                }
+            }
+        }
+        RgbFrame { width: ow, height: oh, data }
+    }
+
     /// A frame of the given size filled with one colour.
     pub fn filled(width: usize, height: usize, rgb: [u8; 3]) -> Self {
         let mut data = Vec::with_capacity(width * height * 3);

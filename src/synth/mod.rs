@@ -5,6 +5,7 @@
 //! angle. Frames are rendered with the METHOD light model.
 
 pub mod airway;
+pub mod mismatch;
 pub mod noise;
 pub mod output;
 pub mod render;

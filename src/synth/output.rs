@@ -54,17 +54,38 @@ pub fn write(
     progress: &dyn Fn(usize, usize),
 ) -> Result<Written, OutputError> {
     let ph = Phantom::plan(params)?;
+    let rays = render::rays(&ph.camera);
+    write_frames(out, &ph, max_qp, &|i| ph.render(i, &rays), None, progress)
+}
+
+/// Writes a planned phantom whose frames come from `frame(i)`: the one writing
+/// loop of every renderer (the frame source is the only difference).
+///
+/// `calib.json` declares the plan's camera, field of view and light model,
+/// whatever `frame` rendered with; `gt_extra`, when given, is added to
+/// `gt.json` under its name (e.g. the photometric truth of a mismatch phantom).
+///
+/// # Errors
+/// [`OutputError`] naming the file that could not be written.
+pub fn write_frames(
+    out: &Path,
+    ph: &Phantom,
+    max_qp: u8,
+    frame: &dyn Fn(usize) -> render::Rendered,
+    gt_extra: Option<(&str, serde_json::Value)>,
+    progress: &dyn Fn(usize, usize),
+) -> Result<Written, OutputError> {
+    let params = &ph.params;
     let frames_dir = out.join("frames");
     let depth_dir = out.join("depth");
     for d in [out, &frames_dir, &depth_dir] {
         std::fs::create_dir_all(d).map_err(|e| io_err(d, e))?;
     }
-    let rays = render::rays(&ph.camera);
     let video = out.join("video.mp4");
     let mut enc = Mp4Encoder::create(&video, params.width, params.height, params.fps, max_qp, 25)?;
     let with_depth = depth_frames(ph.interval);
     for i in 0..params.frames {
-        let r = ph.render(i, &rays);
+        let r = frame(i);
         let png = frames_dir.join(format!("{i:06}.png"));
         image::RgbImage::from_raw(
             r.frame.width as u32,
@@ -93,7 +114,10 @@ pub fn write(
         serde_json::to_string_pretty(&calib::to_json(&cal)).map_err(|e| io_err(&calib_path, e))?;
     std::fs::write(&calib_path, text + "\n").map_err(|e| io_err(&calib_path, e))?;
     let gt_path = out.join("gt.json");
-    let gt = gt_json(&ph, &with_depth);
+    let mut gt = gt_json(ph, &with_depth);
+    if let Some((name, value)) = gt_extra {
+        gt[name] = value;
+    }
     let text = serde_json::to_string_pretty(&gt).map_err(|e| io_err(&gt_path, e))?;
     std::fs::write(&gt_path, text + "\n").map_err(|e| io_err(&gt_path, e))?;
     Ok(Written {

@@ -58,6 +58,83 @@ pub fn rays(camera: &Camera) -> Vec<Option<[f64; 3]>> {
     out
 }
 
+/// Where the ray of one pixel meets the wall (geometry only, no light).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    /// The unit ray in the camera frame (its z is cos ψ, the angle off the optical axis).
+    pub ray: [f64; 3],
+    /// The same ray in the world.
+    pub dir: [f64; 3],
+    /// Distance from the camera centre along the ray, mm.
+    pub t_mm: f64,
+    /// Camera-frame z-depth, mm.
+    pub z_mm: f64,
+    /// The wall point in the world, mm.
+    pub point: [f64; 3],
+    /// The wall's outward unit normal there.
+    pub normal: [f64; 3],
+}
+
+/// The first wall hit of pixel `i` (row-major in a `width`-wide image) seen
+/// from `pose`; `None` outside `fov_circle`, outside the lens's range, or when
+/// the ray leaves the tube.
+pub fn hit(
+    airway: &Airway,
+    rays: &[Option<[f64; 3]>],
+    pose: &Pose,
+    open: f64,
+    fov_circle: Option<[f64; 3]>,
+    width: usize,
+    i: usize,
+) -> Option<Hit> {
+    let (u, v) = ((i % width) as f64, (i / width) as f64);
+    if let Some([cx, cy, r]) = fov_circle
+        && (u - cx).hypot(v - cy) > r
+    {
+        return None;
+    }
+    let ray = rays.get(i).copied().flatten()?;
+    let dir = pose.world_from_camera * Vector3::new(ray[0], ray[1], ray[2]);
+    let o = [pose.centre.x, pose.centre.y, pose.centre.z];
+    let dw = [dir.x, dir.y, dir.z];
+    let t = airway.intersect(o, dw, open)?;
+    let point = [o[0] + t * dw[0], o[1] + t * dw[1], o[2] + t * dw[2]];
+    Some(Hit {
+        ray,
+        dir: dw,
+        t_mm: t,
+        z_mm: t * ray[2],
+        point,
+        normal: airway.normal(point, open),
+    })
+}
+
+/// `f(i)` for every pixel `i` of a `width × height` image (row-major), in bands of
+/// rows over the available cores; `empty` where `f` gives `None`.
+pub fn per_pixel<T: Copy + Send>(
+    width: usize,
+    height: usize,
+    empty: T,
+    f: impl Fn(usize) -> Option<T> + Sync,
+) -> Vec<T> {
+    let mut out = vec![empty; width * height];
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
+    let band = height.div_ceil(threads).max(1) * width;
+    let f = &f;
+    std::thread::scope(|s| {
+        for (chunk, px) in out.chunks_mut(band.max(1)).enumerate() {
+            s.spawn(move || {
+                for (k, v) in px.iter_mut().enumerate() {
+                    if let Some(x) = f(chunk * band + k) {
+                        *v = x;
+                    }
+                }
+            });
+        }
+    });
+    out
+}
+
 /// The rendered frame and its camera-frame z-depth (mm, `inf` where nothing was hit).
 pub struct Rendered {
     pub frame: RgbFrame,
@@ -75,45 +152,19 @@ pub fn render(
     seed: u64,
 ) -> Rendered {
     let (w, h) = (camera.width, camera.height);
-    let mut linear = vec![[0f32; 3]; w * h];
-    let mut depth = vec![f32::INFINITY; w * h];
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
-    let rows_per = h.div_ceil(threads);
-    std::thread::scope(|s| {
-        for (chunk, (lin, dep)) in
-            linear.chunks_mut(rows_per * w).zip(depth.chunks_mut(rows_per * w)).enumerate()
-        {
-            s.spawn(move || {
-                for (k, (l, d)) in lin.iter_mut().zip(dep.iter_mut()).enumerate() {
-                    let i = chunk * rows_per * w + k;
-                    let (u, v) = ((i % w) as f64, (i / w) as f64);
-                    if let Some([cx, cy, r]) = optics.fov_circle
-                        && (u - cx).hypot(v - cy) > r
-                    {
-                        continue;
-                    }
-                    let Some(ray) = rays.get(i).copied().flatten() else { continue };
-                    let dir = pose.world_from_camera * Vector3::new(ray[0], ray[1], ray[2]);
-                    let o = [pose.centre.x, pose.centre.y, pose.centre.z];
-                    let dw = [dir.x, dir.y, dir.z];
-                    let Some(t) = airway.intersect(o, dw, open) else { continue };
-                    let p = [o[0] + t * dw[0], o[1] + t * dw[1], o[2] + t * dw[2]];
-                    *d = (t * ray[2]) as f32;
-                    let n = airway.normal(p, open);
-                    // Outward normal n; the light sits at the camera, so n·ωi = n·d.
-                    let n_dot_l = (n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2]).max(0.0);
-                    let cos_psi = ray[2];
-                    let e = optics.light.linear(t.max(0.5), cos_psi, 1.0);
-                    let alb = airway.albedo(p, open);
-                    let spec =
-                        optics.specular * n_dot_l.powf(optics.shininess) * e * std::f64::consts::PI;
-                    for c in 0..3 {
-                        l[c] = (alb[c] * n_dot_l * e + spec) as f32;
-                    }
-                }
-            });
-        }
+    let shaded = per_pixel(w, h, ([0f32; 3], f32::INFINITY), |i| {
+        let hit = hit(airway, rays, pose, open, optics.fov_circle, w, i)?;
+        let (t, ray, dw, n, p) = (hit.t_mm, hit.ray, hit.dir, hit.normal, hit.point);
+        // Outward normal n; the light sits at the camera, so n·ωi = n·d.
+        let n_dot_l = (n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2]).max(0.0);
+        let cos_psi = ray[2];
+        let e = optics.light.linear(t.max(0.5), cos_psi, 1.0);
+        let alb = airway.albedo(p, open);
+        let spec = optics.specular * n_dot_l.powf(optics.shininess) * e * std::f64::consts::PI;
+        let l = alb.map(|a| (a * n_dot_l * e + spec) as f32);
+        Some((l, hit.z_mm as f32))
     });
+    let (linear, depth): (Vec<[f32; 3]>, Vec<f32>) = shaded.into_iter().unzip();
     // Auto-exposure: the 98th percentile of the brightest channel maps to 0.85 before gamma.
     let mut peaks: Vec<f32> =
         linear.iter().map(|l| l[0].max(l[1]).max(l[2])).filter(|&v| v > 0.0).collect();
@@ -141,8 +192,9 @@ pub fn render(
     Rendered { frame, depth }
 }
 
-/// Draws bright bars in the top-left corner outside the FOV, like a recorder's text overlay.
-fn overlay_text(frame: &mut RgbFrame, cx: f64, cy: f64, r: f64) {
+/// Draws bright bars in the top-left corner outside the FOV, like a recorder's text overlay
+/// (the border is geometry: every renderer draws the same one).
+pub fn overlay_text(frame: &mut RgbFrame, cx: f64, cy: f64, r: f64) {
     let (w, h) = (frame.width, frame.height);
     for y in (h / 40).max(1)..(h / 40).max(1) + (h / 30).max(3) {
         for x in (w / 60).max(1)..w / 4 {

@@ -169,6 +169,13 @@ struct SynthArgs {
     /// Largest H.264 quantiser of video.mp4 (0–51; lower is larger and closer to the PNG frames).
     #[arg(long, default_value_t = 34)]
     max_qp: u8,
+    /// Write the mismatch suite into OUT instead (phantoms whose photometry the calibration
+    /// does not declare), analyse every case and print the per-perturbation table.
+    #[arg(long, conflicts_with = "dataset")]
+    mismatch_suite: bool,
+    /// With --mismatch-suite: the unseen seeds (the figures that count; not for tuning).
+    #[arg(long, requires = "mismatch_suite")]
+    unseen: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -497,8 +504,40 @@ fn parse_size(s: &str) -> anyhow::Result<(usize, usize)> {
     ))
 }
 
+/// Writes the mismatch suite into `args.out`, one folder per case, analyses each
+/// with its calibration as written and prints the tables (also `mismatch.md`).
+fn mismatch_suite(args: &SynthArgs) -> anyhow::Result<()> {
+    use stenoscope::eval::mismatch::{self as em, TrueDepth};
+    use stenoscope::synth::mismatch::{self as sm, Kind, SeedSet};
+    let seeds = if args.unseen { SeedSet::Unseen } else { SeedSet::Working };
+    let cases = sm::suite(seeds);
+    let bar = progress_bar(cases.len() as u64, "mismatch suite");
+    let mut results = Vec::new();
+    for c in &cases {
+        bar.set_message(c.name.clone());
+        let dir = args.out.join(&c.name);
+        sm::write(&dir, &c.params, &c.perturbation, &|_, _| {})?;
+        let truth = |k| {
+            let t = sm::true_depth(&c.params, k).ok()?;
+            Some(TrueDepth { z_mm: t.z_mm, beyond_stenosis: t.beyond_stenosis })
+        };
+        results.push(em::score(&dir, &c.name, &truth)?);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let kinds: Vec<&str> = Kind::ALL.iter().map(Kind::name).collect();
+    let md = em::markdown(&format!("Mismatch suite, {} seeds", seeds.name()), &results, &kinds);
+    let md_path = args.out.join("mismatch.md");
+    std::fs::write(&md_path, &md).with_context(|| format!("cannot write {}", md_path.display()))?;
+    println!("{md}");
+    Ok(())
+}
+
 fn synth(args: &SynthArgs) -> anyhow::Result<()> {
     use stenoscope::synth::{Lens, SynthParams, airway::Stenosis};
+    if args.mismatch_suite {
+        return mismatch_suite(args);
+    }
     let (width, height) = parse_size(&args.size)?;
     let stenosis = if args.healthy {
         None

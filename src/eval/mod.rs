@@ -3,4 +3,5 @@
 pub mod bench;
 pub mod dataset;
 pub mod metrics;
+pub mod mismatch;
 pub mod tables;

@@ -99,14 +99,7 @@ pub fn hit(
     let dw = [dir.x, dir.y, dir.z];
     let t = airway.intersect(o, dw, open)?;
     let point = [o[0] + t * dw[0], o[1] + t * dw[1], o[2] + t * dw[2]];
-    Some(Hit {
-        ray,
-        dir: dw,
-        t_mm: t,
-        z_mm: t * ray[2],
-        point,
-        normal: airway.normal(point, open),
-    })
+    Some(Hit { ray, dir: dw, t_mm: t, z_mm: t * ray[2], point, normal: airway.normal(point, open) })
 }
 
 /// `f(i)` for every pixel `i` of a `width × height` image (row-major), in bands of

@@ -19,6 +19,11 @@ const GENERATOR: &str = concat!(
     include_str!("../../src/synth/mod.rs"),
     include_str!("../../src/synth/output.rs"),
     include_str!("../../src/synth/noise.rs"),
+    include_str!("../../src/synth/mismatch/mod.rs"),
+    include_str!("../../src/synth/mismatch/shade.rs"),
+    include_str!("../../src/synth/mismatch/bounce.rs"),
+    include_str!("../../src/synth/mismatch/perturbation.rs"),
+    include_str!("../../src/synth/mismatch/suite.rs"),
     include_str!("../../src/io/mp4_writer.rs"),
 );
 
@@ -128,9 +133,20 @@ pub fn phantom(name: &str, params: &SynthParams) -> PathBuf {
 
 /// Renders `params` once into `root`.
 pub fn phantom_in(root: &Path, name: &str, params: &SynthParams) -> PathBuf {
-    fixture_in(&root.join("phantoms"), name, &key(&format!("{params:?}")), |tmp| {
+    rendered_in(root, name, &format!("{params:?}"), |tmp| {
         stenoscope::synth::output::write(tmp, params, 30, &|_, _| {}).unwrap();
     })
+}
+
+/// A phantom made once by `build` into the fixture cache's `phantoms/`, keyed
+/// by the generator's source and `what` (the parameters `build` renders from).
+pub fn rendered(name: &str, what: &str, build: impl FnOnce(&Path)) -> PathBuf {
+    rendered_in(Path::new(env!("CARGO_TARGET_TMPDIR")), name, what, build)
+}
+
+/// [`rendered`] into `root`.
+pub fn rendered_in(root: &Path, name: &str, what: &str, build: impl FnOnce(&Path)) -> PathBuf {
+    fixture_in(&root.join("phantoms"), name, &key(what), build)
 }
 
 pub fn gt(dir: &Path) -> serde_json::Value {

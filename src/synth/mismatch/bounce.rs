@@ -21,12 +21,13 @@
 //! size so that a patch next to p does not diverge. Occlusion between p and
 //! the patches is ignored (the sections are convex; only the stenosis's fold
 //! hides part of the wall), as are the patches behind the camera, which the
-//! forward-facing light hardly reaches. Cost: 192 patches per pixel, about
-//! 40 ms for a 160×128 frame on one core (measured in the suite's test).
+//! forward-facing light hardly reaches. Cost: at most 192 patches per pixel,
+//! 13–21 ms more per 160×128 frame on two cores (about 25–40 ms on one) over
+//! the 67 ms of the ray casts (`tests/mismatch.rs` prints it).
 
 use super::super::airway::Airway;
 use super::super::render::{Hit, Pose};
-use super::shade::Perturbation;
+use super::perturbation::Perturbation;
 
 /// Rings ahead of the camera and patches per ring.
 pub const RINGS: usize = 16;
@@ -69,8 +70,8 @@ pub fn sources(airway: &Airway, pert: &Perturbation, pose: &Pose, open: f64) -> 
         let s = airway.section(z, open);
         let arc_mm = perimeter(s.a, s.b) / PATCHES_PER_RING as f64;
         for m in 0..PATCHES_PER_RING {
-            let phi = std::f64::consts::TAU * (m as f64 + 0.5 * (k % 2) as f64)
-                / PATCHES_PER_RING as f64;
+            let phi =
+                std::f64::consts::TAU * (m as f64 + 0.5 * (k % 2) as f64) / PATCHES_PER_RING as f64;
             let q = [s.cx + s.a * phi.cos(), s.cy + s.b * phi.sin(), z];
             let n_out = airway.normal(q, open);
             let slope = (1.0 - n_out[2] * n_out[2]).sqrt().max(0.2);
@@ -90,12 +91,7 @@ pub fn sources(airway: &Airway, pert: &Perturbation, pose: &Pose, open: f64) -> 
             let e = pert.spot(dot(axis, l)) * cos_in / (d * d);
             let rho = pert.albedo(airway, q, open);
             let radiance_area = rho.map(|r| r / std::f64::consts::PI * e * area_mm2);
-            out.push(Source {
-                point: q,
-                normal_in: n_out.map(|x| -x),
-                radiance_area,
-                area_mm2,
-            });
+            out.push(Source { point: q, normal_in: n_out.map(|x| -x), radiance_area, area_mm2 });
         }
     }
     out
@@ -131,7 +127,8 @@ mod tests {
     #[test]
     fn the_bounce_lights_the_far_wall_more_than_the_direct_light_predicts() {
         let airway = Airway::new(None, 3);
-        let pose = Pose { world_from_camera: Matrix3::identity(), centre: Vector3::new(0.0, 0.0, 8.0) };
+        let pose =
+            Pose { world_from_camera: Matrix3::identity(), centre: Vector3::new(0.0, 0.0, 8.0) };
         let pert = Perturbation { interreflection: 1.0, ..Perturbation::default() };
         let src = sources(&airway, &pert, &pose, 1.0);
         assert!(src.len() > RINGS * PATCHES_PER_RING / 2, "{} lit patches", src.len());
@@ -154,6 +151,9 @@ mod tests {
         let (near_b, near_d) = at(0.3);
         let (far_b, far_d) = at(3.0);
         assert!(near_b > 0.0 && far_b > 0.0);
-        assert!(far_b / far_d > 2.0 * near_b / near_d, "near {near_b}/{near_d}, far {far_b}/{far_d}");
+        assert!(
+            far_b / far_d > 2.0 * near_b / near_d,
+            "near {near_b}/{near_d}, far {far_b}/{far_d}"
+        );
     }
 }

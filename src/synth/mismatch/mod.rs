@@ -28,67 +28,16 @@
 //! the seeds (noise, tremor, texture).
 
 pub mod bounce;
+pub mod perturbation;
 pub mod shade;
 pub mod suite;
 
 use std::path::Path;
 
-use serde::Serialize;
-
 use super::output::{self, OutputError, Written};
 use super::{Phantom, SynthParams, render};
-pub use shade::Perturbation;
+pub use perturbation::{Kind, Perturbation};
 pub use suite::{SeedSet, SuiteCase, suite};
-
-/// One photometric perturbation, for grouping results.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Kind {
-    /// The lens fall-off polynomial 1 − a r² − b r⁴.
-    Falloff,
-    /// μ of the spotlight off the declared 2.767.
-    SpotMu,
-    /// γ of the response off the declared 2.2.
-    Gamma,
-    /// Specular strength or exponent off the default lobe.
-    Specular,
-    /// One bounce of inter-reflection.
-    Interreflection,
-    /// Sub-surface blur.
-    Subsurface,
-    /// Stronger albedo texture.
-    Texture,
-    /// Low-bitrate H.264.
-    H264,
-}
-
-impl Kind {
-    /// Every perturbation, in table order.
-    pub const ALL: [Kind; 8] = [
-        Kind::Falloff,
-        Kind::SpotMu,
-        Kind::Gamma,
-        Kind::Specular,
-        Kind::Interreflection,
-        Kind::Subsurface,
-        Kind::Texture,
-        Kind::H264,
-    ];
-
-    /// The name used in tables and in `gt.json`.
-    pub fn name(&self) -> &'static str {
-        match self {
-            Kind::Falloff => "falloff",
-            Kind::SpotMu => "spot_mu",
-            Kind::Gamma => "gamma",
-            Kind::Specular => "specular",
-            Kind::Interreflection => "interreflection",
-            Kind::Subsurface => "subsurface",
-            Kind::Texture => "texture",
-            Kind::H264 => "h264",
-        }
-    }
-}
 
 /// Renders frame `i` of `ph` with the mismatch shading of `pert`.
 pub fn render_frame(
@@ -101,7 +50,11 @@ pub fn render_frame(
     let (pose, open) = (ph.poses.get(k), ph.opens.get(k).copied().unwrap_or(1.0));
     let Some(pose) = pose else {
         return render::Rendered {
-            frame: crate::pipeline::frame::RgbFrame::filled(ph.camera.width, ph.camera.height, [0; 3]),
+            frame: crate::pipeline::frame::RgbFrame::filled(
+                ph.camera.width,
+                ph.camera.height,
+                [0; 3],
+            ),
             depth: vec![f32::INFINITY; ph.camera.width * ph.camera.height],
         };
     };
@@ -177,6 +130,7 @@ mod tests {
             include_str!("mod.rs"),
             include_str!("shade.rs"),
             include_str!("bounce.rs"),
+            include_str!("perturbation.rs"),
             include_str!("suite.rs"),
         ];
         let needle = ["pipeline", "::light"].concat();

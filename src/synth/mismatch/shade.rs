@@ -20,108 +20,12 @@
 //! * auto-exposure g: the 98th percentile of the brightest channel of L·V maps to 0.85;
 //! * response I = 255 · (g L V)^(1/γ_true) plus Gaussian sensor noise, rounded to 8 bits.
 
-use serde::Serialize;
-
+use super::super::Phantom;
 use super::super::noise::Rng;
 use super::super::render::{self, Pose, Rendered};
-use super::super::{Phantom, airway::Airway};
-use super::Kind;
 use super::bounce;
+use super::perturbation::{BASE_SPECULAR, Perturbation};
 use crate::pipeline::frame::RgbFrame;
-
-/// The μ every phantom's `calib.json` declares (the calibration example).
-pub const DECLARED_SPOT_MU: f64 = 2.767;
-/// The γ every phantom's `calib.json` declares.
-pub const DECLARED_GAMMA: f64 = 2.2;
-/// The default specular strength k_s and exponent n.
-pub const BASE_SPECULAR: f64 = 0.12;
-pub const BASE_SHININESS: f64 = 30.0;
-/// The H.264 quantiser of the test phantoms (and of a clean mismatch case).
-pub const BASE_MAX_QP: u8 = 30;
-/// The mucosa's mean albedo (linear RGB), about which texture is scaled.
-const MUCOSA_MEAN: [f64; 3] = [0.663, 0.34, 0.306];
-
-/// The photometric truth of a mismatch phantom. The default perturbs nothing:
-/// it is the declared calibration, the default lobe, no bounce, blur or
-/// extra texture, and the test phantoms' H.264 quantiser.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
-pub struct Perturbation {
-    /// μ_true of the spotlight's exp(−μ (1 − cos ψ)).
-    pub spot_mu: f64,
-    /// (a, b) of the lens fall-off 1 − a r² − b r⁴ (r = 1 at the visible edge).
-    pub falloff: [f64; 2],
-    /// γ_true of the response.
-    pub gamma: f64,
-    /// Multiplies the default specular strength (0 = matte).
-    pub specular_scale: f64,
-    /// The lobe's exponent n of (cos θ)^n.
-    pub shininess: f64,
-    /// Scales the one-bounce inter-reflection (0 = none, 1 = one physical bounce).
-    pub interreflection: f64,
-    /// σ of the sub-surface blur, pixels (0 = none).
-    pub subsurface_px: f64,
-    /// Scales the albedo's variation about the mucosa's mean (1 = the airway's own).
-    pub texture_scale: f64,
-    /// The largest H.264 quantiser of `video.mp4`.
-    pub h264_max_qp: u8,
-}
-
-impl Default for Perturbation {
-    fn default() -> Self {
-        Self {
-            spot_mu: DECLARED_SPOT_MU,
-            falloff: [0.0, 0.0],
-            gamma: DECLARED_GAMMA,
-            specular_scale: 1.0,
-            shininess: BASE_SHININESS,
-            interreflection: 0.0,
-            subsurface_px: 0.0,
-            texture_scale: 1.0,
-            h264_max_qp: BASE_MAX_QP,
-        }
-    }
-}
-
-impl Perturbation {
-    /// The perturbations this differs from the default by, in [`Kind::ALL`] order.
-    pub fn kinds(&self) -> Vec<Kind> {
-        let d = Self::default();
-        let differs = |k: &Kind| match k {
-            Kind::Falloff => self.falloff != d.falloff,
-            Kind::SpotMu => self.spot_mu != d.spot_mu,
-            Kind::Gamma => self.gamma != d.gamma,
-            Kind::Specular => {
-                self.specular_scale != d.specular_scale || self.shininess != d.shininess
-            }
-            Kind::Interreflection => self.interreflection != d.interreflection,
-            Kind::Subsurface => self.subsurface_px != d.subsurface_px,
-            Kind::Texture => self.texture_scale != d.texture_scale,
-            Kind::H264 => self.h264_max_qp != d.h264_max_qp,
-        };
-        Kind::ALL.iter().copied().filter(differs).collect()
-    }
-
-    /// The lens fall-off at normalised image radius `r`: max(1 − a r² − b r⁴, 0.05).
-    pub fn lens_falloff(&self, r: f64) -> f64 {
-        let r2 = r * r;
-        (1.0 - self.falloff[0] * r2 - self.falloff[1] * r2 * r2).max(0.05)
-    }
-
-    /// The spotlight's angular fall-off S(ψ) = exp(−μ_true (1 − cos ψ)), 0 behind the scope.
-    pub fn spot(&self, cos_psi: f64) -> f64 {
-        if cos_psi <= 0.0 { 0.0 } else { (-self.spot_mu * (1.0 - cos_psi)).exp() }
-    }
-
-    /// The wall's albedo at `p` with its variation scaled by `texture_scale`, in [0.02, 0.98].
-    pub fn albedo(&self, airway: &Airway, p: [f64; 3], open: f64) -> [f64; 3] {
-        let own = airway.albedo(p, open);
-        let mut out = [0.0; 3];
-        for ((o, a), m) in out.iter_mut().zip(own).zip(MUCOSA_MEAN) {
-            *o = (m + self.texture_scale * (a - m)).clamp(0.02, 0.98);
-        }
-        out
-    }
-}
 
 /// Renders one frame of `ph` seen from `pose` (glottis opened by `open`) with
 /// the mismatch light model of `pert`, and its exact z-depth.
@@ -180,8 +84,8 @@ pub fn frame(
     for (px, l) in frame.data.chunks_exact_mut(3).zip(&linear) {
         for (out, c) in px.iter_mut().zip(l) {
             let x = (f64::from(*c) * gain).clamp(0.0, 1.0);
-            *out = (255.0 * x.powf(inv_gamma) + sigma * rng.normal()).round().clamp(0.0, 255.0)
-                as u8;
+            *out =
+                (255.0 * x.powf(inv_gamma) + sigma * rng.normal()).round().clamp(0.0, 255.0) as u8;
         }
     }
     if let Some([cx, cy, r]) = fov {
@@ -206,7 +110,13 @@ fn exposure(linear: &[[f32; 3]]) -> f64 {
 /// A Gaussian blur of σ `sigma_px` over the pixels marked `seen`, normalised by
 /// the blurred mask so that the black outside the walls does not bleed in:
 /// out = G∗(L·m) / G∗m on seen pixels, 0 elsewhere. Separable, radius 3σ.
-pub fn blur(linear: &[[f32; 3]], seen: &[bool], w: usize, h: usize, sigma_px: f64) -> Vec<[f32; 3]> {
+pub fn blur(
+    linear: &[[f32; 3]],
+    seen: &[bool],
+    w: usize,
+    h: usize,
+    sigma_px: f64,
+) -> Vec<[f32; 3]> {
     let radius = (3.0 * sigma_px).ceil().max(1.0) as isize;
     let kernel: Vec<f32> = (-radius..=radius)
         .map(|d| (-(d * d) as f64 / (2.0 * sigma_px * sigma_px)).exp() as f32)
@@ -238,29 +148,17 @@ pub fn blur(linear: &[[f32; 3]], seen: &[bool], w: usize, h: usize, sigma_px: f6
     }
     cur.iter()
         .zip(seen)
-        .map(|(v, &s)| {
-            if s && v[3] > 0.0 { [v[0] / v[3], v[1] / v[3], v[2] / v[3]] } else { [0.0; 3] }
-        })
+        .map(
+            |(v, &s)| {
+                if s && v[3] > 0.0 { [v[0] / v[3], v[1] / v[3], v[2] / v[3]] } else { [0.0; 3] }
+            },
+        )
         .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_default_perturbs_nothing_and_kinds_name_what_changed() {
-        assert!(Perturbation::default().kinds().is_empty());
-        let p = Perturbation { gamma: 2.6, h264_max_qp: 46, ..Perturbation::default() };
-        assert_eq!(p.kinds(), vec![Kind::Gamma, Kind::H264]);
-    }
-
-    #[test]
-    fn falloff_reaches_its_coefficients_at_the_edge() {
-        let p = Perturbation { falloff: [0.25, 0.1], ..Perturbation::default() };
-        assert!((p.lens_falloff(1.0) - 0.65).abs() < 1e-12);
-        assert_eq!(p.lens_falloff(0.0), 1.0);
-    }
 
     #[test]
     fn blur_keeps_a_constant_field_and_leaves_unseen_pixels_black() {

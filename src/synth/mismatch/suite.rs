@@ -5,7 +5,7 @@
 
 use super::super::airway::Stenosis;
 use super::super::{Lens, SynthParams};
-use super::shade::{BASE_SHININESS, DECLARED_GAMMA, DECLARED_SPOT_MU, Perturbation};
+use super::perturbation::{BASE_SHININESS, DECLARED_GAMMA, DECLARED_SPOT_MU, Perturbation};
 
 /// Which seeds the suite's cases use.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -113,7 +113,12 @@ fn grid() -> Vec<(&'static str, Shape, View, Perturbation)> {
         ("interreflection", LONG, View::Pinhole, Perturbation { interreflection: 1.0, ..p() }),
         ("subsurface", ECCENTRIC, View::Pinhole, Perturbation { subsurface_px: 1.0, ..p() }),
         ("texture", MODERATE, View::Fisheye, Perturbation { texture_scale: 2.5, ..p() }),
-        ("h264_low", MEDIUM, View::PinholeBorder, Perturbation { h264_max_qp: LOW_BITRATE_QP, ..p() }),
+        (
+            "h264_low",
+            MEDIUM,
+            View::PinholeBorder,
+            Perturbation { h264_max_qp: LOW_BITRATE_QP, ..p() },
+        ),
         // Healthy airways.
         ("healthy_gamma", Shape::Healthy, View::Pinhole, Perturbation { gamma: 2.6, ..p() }),
         (
@@ -261,7 +266,7 @@ pub fn suite(seeds: SeedSet) -> Vec<SuiteCase> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::Kind;
+    use super::super::perturbation::Kind;
     use super::*;
 
     #[test]
@@ -281,7 +286,7 @@ mod tests {
         assert!(s.iter().any(|c| c.params.lens == Lens::Pinhole));
         assert!(s.iter().any(|c| c.params.fov_border) && s.iter().any(|c| !c.params.fov_border));
         for c in &s {
-            assert!(super::super::super::Phantom::plan(&c.params).is_ok(), "{}", c.name);
+            assert!(crate::synth::Phantom::plan(&c.params).is_ok(), "{}", c.name);
         }
     }
 

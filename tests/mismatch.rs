@@ -96,27 +96,6 @@ fn the_suite_has_its_shape_and_every_phantom_renders_and_analyses() {
     }
 }
 
-/// The cost of the one-bounce approximation on one 160×128 frame (printed, not asserted:
-/// shared machines vary).
-#[test]
-fn one_bounce_frame_cost_is_printed() {
-    let c = sm::suite(SeedSet::Working).into_iter().find(|c| c.name == "interreflection").unwrap();
-    let ph = stenoscope::synth::Phantom::plan(&c.params).unwrap();
-    let rays = stenoscope::synth::render::rays(&ph.camera);
-    let k = ph.interval.unwrap().0;
-    let time = |p: &sm::Perturbation| {
-        let t0 = std::time::Instant::now();
-        let _ = sm::render_frame(&ph, p, &rays, k);
-        t0.elapsed().as_secs_f64() * 1e3
-    };
-    let plain = time(&sm::Perturbation::default());
-    let bounce = time(&c.perturbation);
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    eprintln!(
-        "160x128 frame on {cores} cores: {plain:.0} ms without the bounce, {bounce:.0} ms with it"
-    );
-}
-
 fn targets(seeds: SeedSet) {
     let results = scored(&built(seeds));
     println!("{}", table(seeds, &results));

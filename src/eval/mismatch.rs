@@ -52,6 +52,8 @@ pub struct CaseResult {
     pub psd_gt: f64,
     pub psa: Option<f64>,
     pub psd: Option<f64>,
+    /// The reported PSA interval, [low, high].
+    pub psa_interval: Option<[f64; 2]>,
     pub keyframe: Option<usize>,
     /// Whether the keyframe lies in the ground-truth interval.
     pub keyframe_correct: bool,
@@ -68,6 +70,24 @@ impl CaseResult {
     pub fn psd_error(&self) -> Option<f64> {
         self.psd.map(|p| (p - self.psd_gt).abs())
     }
+    /// Whether the ground truth lies inside the reported interval (`None` unmeasured).
+    pub fn covered(&self) -> Option<bool> {
+        self.psa_interval.map(|[lo, hi]| lo <= self.psa_gt && self.psa_gt <= hi)
+    }
+    /// The interval's width, points.
+    pub fn width(&self) -> Option<f64> {
+        self.psa_interval.map(|[lo, hi]| hi - lo)
+    }
+}
+
+/// The share of measured cases whose interval holds the ground truth, and the
+/// median interval width.
+pub fn coverage(cases: &[&CaseResult]) -> (Option<f64>, Option<f64>) {
+    let covered: Vec<bool> = cases.iter().filter_map(|c| c.covered()).collect();
+    let share = (!covered.is_empty())
+        .then(|| covered.iter().filter(|&&c| c).count() as f64 / covered.len() as f64);
+    let mut widths: Vec<f32> = cases.iter().filter_map(|c| c.width()).map(|w| w as f32).collect();
+    (share, median(&mut widths).map(f64::from))
 }
 
 /// The relative depth errors of `est` against `truth`, per bin of [`BIN_NAMES`].
@@ -148,6 +168,7 @@ pub fn score(
         psd_gt,
         psa: m.as_ref().ok().map(|m| m.psa),
         psd: m.as_ref().ok().map(|m| m.psd),
+        psa_interval: a.measured.as_ref().and_then(|m| m.interval.as_ref()).map(|i| i.psa),
         keyframe,
         keyframe_correct: match (keyframe, gt.keyframe_interval) {
             (Some(k), Some((lo, hi))) => (lo..=hi).contains(&k),
@@ -186,12 +207,15 @@ fn row(label: &str, cases: &[&CaseResult]) -> String {
         cases.iter().filter(|c| c.healthy).filter_map(|c| c.psa).max_by(f64::total_cmp);
     let unmeasured = cases.iter().filter(|c| c.psa.is_none()).count();
     let wrong_kf = cases.iter().filter(|c| !c.keyframe_correct).count();
+    let (share, width) = coverage(cases);
     format!(
-        "| {label} | {} | {} | {} | {worst} | {} | {unmeasured} | {wrong_kf} |\n",
+        "| {label} | {} | {} | {} | {worst} | {} | {} | {} | {unmeasured} | {wrong_kf} |\n",
         cases.len(),
         num(mean(&psa_err)),
         num(mean(&psd_err)),
         num(healthy_max),
+        share.map_or("—".into(), |s| format!("{:.0} %", 100.0 * s)),
+        num(width),
     )
 }
 
@@ -200,8 +224,8 @@ fn row(label: &str, cases: &[&CaseResult]) -> String {
 /// error by bin pooled over cases.
 pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
     let mut md = format!("### {title}\n\n");
-    md += "| perturbation | cases | PSA MAE | PSD MAE | worst \\|PSA err\\| | healthy max PSA | unmeasured | KF outside interval |\n";
-    md += "|---|---|---|---|---|---|---|---|\n";
+    md += "| perturbation | cases | PSA MAE | PSD MAE | worst \\|PSA err\\| | healthy max PSA | GT in interval | median width | unmeasured | KF outside interval |\n";
+    md += "|---|---|---|---|---|---|---|---|---|---|\n";
     let controls: Vec<&CaseResult> = cases.iter().filter(|c| c.perturbed.is_empty()).collect();
     md += &row("none (control)", &controls);
     for k in kinds {
@@ -210,16 +234,17 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
         md += &row(k, &with);
     }
     md += &row("**all**", &cases.iter().collect::<Vec<_>>());
-    md += "\n| case | perturbed | keyframe | PSA GT | PSA | PSD GT | PSD | note |\n|---|---|---|---|---|---|---|---|\n";
+    md += "\n| case | perturbed | keyframe | PSA GT | PSA | interval | PSD GT | PSD | note |\n|---|---|---|---|---|---|---|---|---|\n";
     for c in cases {
         md += &format!(
-            "| {} | {} | {}{} | {:.2} | {} | {:.2} | {} | {} |\n",
+            "| {} | {} | {}{} | {:.2} | {} | {} | {:.2} | {} | {} |\n",
             c.name,
             if c.perturbed.is_empty() { "—".into() } else { c.perturbed.join(", ") },
             c.keyframe.map_or("—".into(), |k| k.to_string()),
             if c.keyframe_correct { "" } else { " (outside)" },
             c.psa_gt,
             num(c.psa),
+            c.psa_interval.map_or("—".into(), |[lo, hi]| format!("{lo:.1}–{hi:.1}")),
             c.psd_gt,
             num(c.psd),
             c.note.as_deref().unwrap_or(""),
@@ -268,6 +293,16 @@ pub fn missed_targets(cases: &[CaseResult]) -> Vec<String> {
             Some(p) if p <= 8.0 => {}
             p => out.push(format!("{}: healthy PSA {} > 8", c.name, num(p))),
         }
+    }
+    let (share, width) = coverage(&cases.iter().collect::<Vec<_>>());
+    if let Some(s) = share.filter(|s| *s < 0.9) {
+        out.push(format!(
+            "ground truth inside the interval on {:.0} % of the cases < 90 %",
+            100.0 * s
+        ));
+    }
+    if let Some(w) = width.filter(|w| *w > 12.0) {
+        out.push(format!("median interval width {w:.2} > 12"));
     }
     for (b, name) in BIN_NAMES.iter().enumerate() {
         let mut all: Vec<f32> =

@@ -208,31 +208,20 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
                 &format!("PSA {psa:.1} %    PSD {psd:.1} %    Myer-Cotton grade {shown}"),
             );
             ry += 18.0;
+            let mut notes = Vec::new();
             if let Some((a, d, _, covers)) = &c.interval {
-                text(
-                    &mut s,
-                    MARGIN,
-                    ry,
-                    9.5,
-                    ink,
-                    &format!(
-                        "Interval: PSA {:.1}–{:.1} %, PSD {:.1}–{:.1} % ({covers})",
-                        a[0], a[1], d[0], d[1]
-                    ),
-                );
-                ry += 14.0;
+                notes.push(format!(
+                    "Interval: PSA {:.1}–{:.1} %, PSD {:.1}–{:.1} % ({covers})",
+                    a[0], a[1], d[0], d[1]
+                ));
             }
             if let Some((lo, med, hi, a, b)) = c.band {
-                text(
-                    &mut s,
-                    MARGIN,
-                    ry,
-                    9.5,
-                    ink,
-                    &format!(
-                        "Repeatability: PSA median {med:.1} % (range {lo:.1}–{hi:.1} %) over frames {a}–{b}"
-                    ),
-                );
+                notes.push(format!(
+                    "Repeatability: PSA median {med:.1} % (range {lo:.1}–{hi:.1} %) over frames {a}–{b}"
+                ));
+            }
+            for note in notes {
+                text(&mut s, MARGIN, ry, 9.5, ink, &note);
                 ry += 14.0;
             }
         }

@@ -54,13 +54,22 @@ fn code_of(text: &str) -> String {
 /// Paths that follow `prefix` in the code, as identifier chains, with `use`
 /// groups expanded one level: `crate::a::{b, c::d}` gives a::b and a::c::d.
 fn paths_after(code: &str, prefix: &str) -> Vec<Vec<String>> {
+    paths_after_where(code, prefix, false)
+}
+
+/// As [`paths_after`]; `standalone` skips matches inside a longer path (`a::prefix…`).
+fn paths_after_where(code: &str, prefix: &str, standalone: bool) -> Vec<Vec<String>> {
     let mut out = Vec::new();
     let bytes = code.as_bytes();
     let mut start = 0;
     while let Some(i) = code[start..].find(prefix) {
         let at = start + i;
         start = at + prefix.len();
-        if at > 0 && (bytes[at - 1].is_ascii_alphanumeric() || bytes[at - 1] == b'_') {
+        if at > 0
+            && (bytes[at - 1].is_ascii_alphanumeric()
+                || bytes[at - 1] == b'_'
+                || (standalone && bytes[at - 1] == b':'))
+        {
             continue;
         }
         let rest = &code[start..];
@@ -178,6 +187,17 @@ fn references() -> Vec<(PathBuf, Vec<Vec<String>>)> {
                 }
                 base.extend(chain.iter().cloned());
                 refs.push(base);
+            }
+            // A module imported by name and used through it (`use super::panels;`
+            // then `panels::menu::menu_ui(…)`) names the file it reaches.
+            let aliases: Vec<Vec<String>> = refs.clone();
+            for alias in aliases {
+                let Some(name) = alias.last() else { continue };
+                for rest in paths_after_where(&code, &format!("{name}::"), true) {
+                    let mut full = alias.clone();
+                    full.extend(rest);
+                    refs.push(full);
+                }
             }
             (f, refs)
         })

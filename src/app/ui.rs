@@ -138,7 +138,7 @@ impl eframe::App for ReviewApp {
             }
             ctx.request_repaint();
         }
-        egui::Panel::top("menu").show(ui, |ui| panels::menu::menu_ui(ui, self));
+        egui::Panel::top("menu").show(ui, |ui| panels::menu::menu_ui(ui, &mut self.state));
         egui::Panel::right("results").min_size(300.0).show(ui, |ui| {
             egui::ScrollArea::vertical()
                 .show(ui, |ui| panels::results::side_ui(ui, &mut self.state));

@@ -2,10 +2,10 @@
 
 use eframe::egui;
 
-use super::super::ui::ReviewApp;
+use super::super::app_state::AppState;
 use crate::report::pdf;
 
-pub fn menu_ui(ui: &mut egui::Ui, app: &mut ReviewApp) {
+pub fn menu_ui(ui: &mut egui::Ui, app: &mut AppState) {
     let mut open = None;
     ui.horizontal(|ui| {
         ui.menu_button("File", |ui| {
@@ -18,7 +18,7 @@ pub fn menu_ui(ui: &mut egui::Ui, app: &mut ReviewApp) {
                 ui.close();
             }
             ui.separator();
-            for p in &app.state.recent {
+            for p in &app.recent {
                 if ui.button(p.display().to_string()).clicked() {
                     open = Some(p.clone());
                     ui.close();
@@ -27,15 +27,16 @@ pub fn menu_ui(ui: &mut egui::Ui, app: &mut ReviewApp) {
         });
         ui.separator();
         ui.colored_label(egui::Color32::from_rgb(220, 60, 60), pdf::NOTICE);
-        if let Some(name) = app.review().and_then(|r| r.video.as_ref()).and_then(|v| v.file_name())
+        if let Some(name) =
+            app.open.as_ref().and_then(|o| o.review.video.as_ref()).and_then(|v| v.file_name())
         {
             ui.label(name.to_string_lossy());
         }
     });
-    if let Some(e) = app.error() {
+    if let Some(e) = &app.error {
         ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Could not open: {e}"));
     }
     if let Some(p) = open {
-        app.open_file(&p);
+        app.open_file(Some(&p));
     }
 }

@@ -50,6 +50,49 @@ enum Command {
     Bench(BenchArgs),
     /// Measure and write a one-page PDF report a clinician can file.
     Report(ReportArgs),
+    /// Analyse many procedures (inputs or a manifest) into one JSON line each; shards for clusters.
+    Batch(BatchArgs),
+    /// Combine batch outputs (shards) and write the benchmark tables where ground truth is present.
+    Merge(MergeArgs),
+}
+
+#[derive(Args)]
+struct BatchArgs {
+    /// Procedures to analyse (MP4, frame folder, any video ffmpeg reads).
+    inputs: Vec<PathBuf>,
+    /// A CSV with a `path` column and optional `calib`, `start`, `keyframe`, `label`.
+    #[arg(long, conflicts_with = "inputs")]
+    manifest: Option<PathBuf>,
+    /// The JSON-lines output; procedures already in it are skipped (resume).
+    #[arg(long)]
+    out: PathBuf,
+    /// Procedures analysed at a time.
+    #[arg(long, default_value_t = 1)]
+    jobs: usize,
+    /// This process's shard, I/N (0-based); else Slurm's or Kubernetes' when set.
+    #[arg(long)]
+    shard: Option<String>,
+    /// The number of shards of a Kubernetes Indexed Job (its completions).
+    #[arg(long)]
+    shards: Option<usize>,
+    /// Analyse procedures that failed before again.
+    #[arg(long)]
+    retry_failed: bool,
+    /// Depth: photometric or an ONNX model file.
+    #[arg(long, default_value = "photometric")]
+    depth: String,
+    /// Half-width of the repeatability band, frames (0: none).
+    #[arg(long, default_value_t = 10)]
+    band: usize,
+}
+
+#[derive(Args)]
+struct MergeArgs {
+    /// Batch outputs (e.g. results-*.jsonl).
+    inputs: Vec<PathBuf>,
+    /// Where merged.jsonl and, with ground truth, the tables go.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(Args)]
@@ -512,6 +555,69 @@ fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
     write_json(&out, args.json.as_deref())
 }
 
+fn batch(args: &BatchArgs) -> anyhow::Result<()> {
+    use stenoscope::eval::batch::{self, Item, Shard};
+    let items = match &args.manifest {
+        Some(m) => batch::read_manifest(m)?,
+        None if args.inputs.is_empty() => {
+            anyhow::bail!("batch needs INPUT… or --manifest FILE.csv")
+        }
+        None => args.inputs.iter().map(|p| Item::new(p)).collect(),
+    };
+    let shard = match &args.shard {
+        Some(s) => Shard::parse(s)?,
+        None => {
+            batch::shard_from_env(&|k| std::env::var(k).ok(), args.shards)?.unwrap_or(Shard::ALL)
+        }
+    };
+    let mine = shard.take(&items);
+    let base = Request {
+        depth: DepthChoice::parse(&args.depth).map_err(anyhow::Error::msg)?,
+        band: args.band,
+        ..Request::new(Path::new(""))
+    };
+    let options = format!("depth={}|band={}", args.depth, args.band);
+    let bar = progress_bar(mine.len() as u64, &format!("batch {}/{}", shard.index, shard.count));
+    let summary =
+        batch::run(&mine, &base, &options, &args.out, args.jobs, args.retry_failed, &|d, t| {
+            bar.set_length(t as u64);
+            bar.set_position(d as u64);
+        })?;
+    bar.finish_and_clear();
+    eprintln!(
+        "shard {}/{}: {} analysed, {} failed, {} already in {}",
+        shard.index,
+        shard.count,
+        summary.done,
+        summary.failed,
+        summary.skipped,
+        args.out.display()
+    );
+    Ok(())
+}
+
+fn merge(args: &MergeArgs) -> anyhow::Result<()> {
+    use stenoscope::eval::{batch, bench as b};
+    if args.inputs.is_empty() {
+        anyhow::bail!("merge needs the batch outputs to combine");
+    }
+    let lines = batch::merge(&args.inputs)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let merged = args.out.join("merged.jsonl");
+    let text: String = lines.iter().map(|v| format!("{v}\n")).collect();
+    std::fs::write(&merged, text).with_context(|| format!("cannot write {}", merged.display()))?;
+    let results = batch::scored(&lines);
+    if !results.is_empty() {
+        let t2 = vec![b::table2(b::Method::Intensity, &results)];
+        let t3 = b::table3(b::Method::Intensity, &results);
+        let md = stenoscope::eval::tables::write(&args.out, &t2, &t3, &results, results.len())?;
+        println!("{md}");
+    }
+    eprintln!("{} procedures merged into {}", lines.len(), merged.display());
+    Ok(())
+}
+
 fn parse_size(s: &str) -> anyhow::Result<(usize, usize)> {
     let (w, h) =
         s.split_once(['x', 'X']).with_context(|| format!("--size must be WxH, got '{s}'"))?;
@@ -646,6 +752,8 @@ pub fn main() -> ExitCode {
         Command::Analyze(a) => analyze(a),
         Command::Bench(a) => bench(a),
         Command::Report(a) => report(a),
+        Command::Batch(a) => batch(a),
+        Command::Merge(a) => merge(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -13,14 +13,8 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_stenoscope"))
 }
 
-/// The first four sequences of the phantom dataset (patients A and B, B repeated), cached.
 fn dataset() -> PathBuf {
-    let args =
-        ["synth", "--dataset", "--dataset-sequences", "4", "--frames", "120", "--size", "160x128"];
-    common::fixture("bench-dataset", &common::key(&args.join(" ")), |tmp| {
-        let o = bin().args(args).arg(tmp).output().unwrap();
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    })
+    common::bench_dataset()
 }
 
 #[test]

@@ -189,3 +189,17 @@ pub fn damaged(dir: &Path, frame: u32) -> PathBuf {
     std::fs::copy(demo.join("calib.json"), dir.join("calib.json")).unwrap();
     out
 }
+
+/// The first four sequences of the phantom dataset (patients A and B, B repeated), cached.
+pub fn bench_dataset() -> PathBuf {
+    let args =
+        ["synth", "--dataset", "--dataset-sequences", "4", "--frames", "120", "--size", "160x128"];
+    fixture("bench-dataset", &key(&args.join(" ")), |tmp| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+            .args(args)
+            .arg(tmp)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    })
+}

@@ -15,7 +15,7 @@ use stenoscope::pipeline::fov::{FovMask, FovSpec};
 use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::stenosis::MeasureParams;
 use stenoscope::synth::{Phantom, render};
-use stenoscope::workflow::keyframe::{self, KeyframeOptions, KeyframeParams};
+use stenoscope::workflow::keyframe;
 use stenoscope::workflow::measure::{self, MeasureContext};
 
 struct Case {
@@ -64,16 +64,8 @@ fn run_cases() -> Vec<Case> {
         let cal = calib::load(&dir.join("calib.json")).unwrap();
         let fov_spec =
             cal.fov_circle.map_or(FovSpec::Auto, |[cx, cy, r]| FovSpec::Circle { cx, cy, r });
+        let s1 = common::keyframe_pass(&dir.join("video.mp4"), fov_spec);
         let mut src = io::open(&dir.join("video.mp4")).unwrap();
-        let opts = KeyframeOptions { fov: fov_spec, ..KeyframeOptions::default() };
-        let s1 = keyframe::run(
-            src.as_mut(),
-            &KeyframeParams::default(),
-            &opts,
-            &|_, _| {},
-            &AtomicBool::new(false),
-        )
-        .unwrap();
         let (a, _) = common::interval(&gt);
         let mp = MeasureParams::default();
         let seg = SegmentParams::default();

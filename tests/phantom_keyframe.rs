@@ -6,23 +6,13 @@
 
 mod common;
 
-use std::sync::atomic::AtomicBool;
-
 use stenoscope::io::npy;
 use stenoscope::io::{self, calib};
-use stenoscope::workflow::keyframe::{self, KeyframeOptions, KeyframeParams};
+use stenoscope::pipeline::fov::FovSpec;
+use stenoscope::workflow::keyframe;
 
 fn keyframe_of(dir: &std::path::Path) -> Option<usize> {
-    let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let r = keyframe::run(
-        src.as_mut(),
-        &KeyframeParams::default(),
-        &KeyframeOptions::default(),
-        &|_, _| {},
-        &AtomicBool::new(false),
-    )
-    .unwrap();
-    r.keyframe
+    common::keyframe_pass(&dir.join("video.mp4"), FovSpec::Auto).keyframe
 }
 
 #[test]
@@ -44,15 +34,7 @@ fn keyframe_falls_inside_the_ground_truth_interval_for_every_case() {
 fn frame_folder_and_mp4_agree_on_the_keyframe() {
     let (name, params) = common::cases().remove(0);
     let dir = common::phantom(name, &params);
-    let mut folder = io::open(&dir.join("frames")).unwrap();
-    let r = keyframe::run(
-        folder.as_mut(),
-        &KeyframeParams::default(),
-        &KeyframeOptions::default(),
-        &|_, _| {},
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+    let r = common::keyframe_pass(&dir.join("frames"), FovSpec::Auto);
     let (a, b) = common::interval(&common::gt(&dir));
     let k = r.keyframe.unwrap();
     assert!(a <= k && k <= b);
@@ -255,19 +237,7 @@ fn committed_demo_procedure_finds_its_keyframe_in_the_interval() {
     let (a, b) = common::interval(&gt);
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let [cx, cy, r] = cal.fov_circle.unwrap();
-    let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let opts = KeyframeOptions {
-        fov: stenoscope::pipeline::fov::FovSpec::Circle { cx, cy, r },
-        ..KeyframeOptions::default()
-    };
-    let res = keyframe::run(
-        src.as_mut(),
-        &KeyframeParams::default(),
-        &opts,
-        &|_, _| {},
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+    let res = common::keyframe_pass(&dir.join("video.mp4"), FovSpec::Circle { cx, cy, r });
     let k = res.keyframe.unwrap();
     assert!(a <= k && k <= b, "demo keyframe {k} outside [{a}, {b}]");
     assert!(gt["psa"].as_f64().unwrap() > 50.0);

@@ -203,3 +203,15 @@ pub fn bench_dataset() -> PathBuf {
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     })
 }
+
+/// The keyframe pass over `input` with the default parameters and `fov`.
+pub fn keyframe_pass(
+    input: &Path,
+    fov: stenoscope::pipeline::fov::FovSpec,
+) -> stenoscope::workflow::keyframe::KeyframeResult {
+    use stenoscope::workflow::keyframe::{self, KeyframeOptions, KeyframeParams};
+    let mut src = stenoscope::io::open(input).unwrap();
+    let opts = KeyframeOptions { fov, ..KeyframeOptions::default() };
+    let never = std::sync::atomic::AtomicBool::new(false);
+    keyframe::run(src.as_mut(), &KeyframeParams::default(), &opts, &|_, _| {}, &never).unwrap()
+}

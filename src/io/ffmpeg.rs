@@ -121,6 +121,15 @@ impl FfmpegSource {
     /// single-threaded ffmpeg processes can decode chunks in parallel.
     /// Only as many chunks as cores are kept, evenly spaced, since every chunk
     /// costs an ffmpeg start.
+    /// The frame count from the container's own index (edit lists honoured),
+    /// instead of the probe's packet count.
+    pub fn with_frames(mut self, frames: usize) -> Self {
+        if frames > 0 {
+            self.info.frames = frames;
+        }
+        self
+    }
+
     pub fn with_chunks(mut self, chunks: Vec<usize>) -> Self {
         if chunks.first() != Some(&0) {
             return self;

@@ -41,6 +41,10 @@ struct Index {
     /// Clockwise quarter turns of the track's display matrix (tkhd): frames are
     /// turned as a player shows them.
     quarter_turns: u32,
+    /// The presentation frames the edit list shows: `shown` from `first_shown`.
+    /// Frame i of the source is presentation frame `first_shown + i`.
+    first_shown: usize,
+    shown: usize,
 }
 
 /// Decoder state between reads.
@@ -102,7 +106,11 @@ fn bad(path: &Path, reason: impl Into<String>) -> SourceError {
     SourceError::BadMp4 { path: path.to_path_buf(), reason: reason.into() }
 }
 
-fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError> {
+fn build_index(
+    path: &Path,
+    track: &mp4::Mp4Track,
+    movie_timescale: u32,
+) -> Result<Index, SourceError> {
     let stbl = &track.trak.mdia.minf.stbl;
     let n = stbl.stsz.sample_count as usize;
     if n == 0 {
@@ -179,6 +187,42 @@ fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError>
     }
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by_key(|&i| (cts[i], i));
+    // The edit list (ISO 14496-12 §8.6.6): the first edit that is not empty
+    // shows the media from `media_time` for `segment_duration` (movie timescale);
+    // frames outside it are decoded (as references) but never presented.
+    let (first_shown, shown) = match track.trak.edts.as_ref().and_then(|e| e.elst.as_ref()) {
+        Some(elst) => {
+            let empty = |t: u64| t == u64::MAX || t == u64::from(u32::MAX);
+            match elst.entries.iter().find(|e| !empty(e.media_time)) {
+                Some(e) => {
+                    let media_scale = f64::from(track.trak.mdia.mdhd.timescale.max(1));
+                    let start = e.media_time as f64;
+                    let end = if e.segment_duration == 0 {
+                        f64::INFINITY
+                    } else {
+                        start
+                            + e.segment_duration as f64 * media_scale
+                                / f64::from(movie_timescale.max(1))
+                    };
+                    let visible: Vec<usize> = order
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, d)| {
+                            let t = cts[**d] as f64;
+                            t >= start - 0.5 && t < end - 0.5
+                        })
+                        .map(|(p, _)| p)
+                        .collect();
+                    match (visible.first(), visible.last()) {
+                        (Some(&a), Some(&b)) => (a, b + 1 - a),
+                        _ => return Err(SourceError::NoVideoFrames { path: path.to_path_buf() }),
+                    }
+                }
+                None => (0, n),
+            }
+        }
+        None => (0, n),
+    };
     let mut pres = vec![0usize; n];
     for (p, &d) in order.iter().enumerate() {
         pres[d] = p;
@@ -227,6 +271,8 @@ fn build_index(path: &Path, track: &mp4::Mp4Track) -> Result<Index, SourceError>
         headers,
         nal_length_size: usize::from(avc1.avcc.length_size_minus_one & 3) + 1,
         quarter_turns,
+        first_shown,
+        shown,
     })
 }
 
@@ -342,7 +388,7 @@ impl Mp4Source {
                 reason: "the video track is not H.264".into(),
             });
         }
-        let index = build_index(path, track)?;
+        let index = build_index(path, track, mp4.moov.mvhd.timescale)?;
         let last = index.samples.iter().map(|s| s.offset + u64::from(s.size)).max().unwrap_or(0);
         if last > size {
             return Err(bad(
@@ -354,8 +400,8 @@ impl Mp4Source {
         }
         let timescale = f64::from(track.trak.mdia.mdhd.timescale.max(1));
         let duration = track.trak.mdia.mdhd.duration as f64 / timescale;
-        let frames = index.samples.len();
-        let fps = if duration > 0.0 { frames as f64 / duration } else { 0.0 };
+        let fps = if duration > 0.0 { index.samples.len() as f64 / duration } else { 0.0 };
+        let frames = index.shown;
         let file = File::open(path)
             .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
         let mut source = Self {
@@ -378,7 +424,10 @@ impl Mp4Source {
         Ok(source)
     }
 
+    /// A decoding error at presentation frame `frame` of the media, named as
+    /// the source's own frame (after the edit list).
     fn decode_error(&self, frame: usize, reason: impl std::fmt::Display) -> SourceError {
+        let frame = frame.saturating_sub(self.index.first_shown);
         SourceError::Decode { path: self.info.path.clone(), frame, reason: reason.to_string() }
     }
 
@@ -507,8 +556,10 @@ impl FrameSource for Mp4Source {
         &self.info
     }
 
-    fn frame(&mut self, index: usize) -> Result<RgbFrame, SourceError> {
-        self.check_index(index)?;
+    fn frame(&mut self, shown: usize) -> Result<RgbFrame, SourceError> {
+        self.check_index(shown)?;
+        // Presentation frame `index` of the media is frame `shown` of the edit.
+        let index = shown + self.index.first_shown;
         let d = self.index.decode_of_pres[index];
         let reuse = self.cursor.as_ref().is_some_and(|c| {
             let pending = c.pending.iter().any(|(p, _)| *p == index);
@@ -539,7 +590,17 @@ impl FrameSource for Mp4Source {
     }
 
     fn chunk_starts(&self) -> Vec<usize> {
-        self.index.syncs.iter().map(|&d| self.index.samples[d].pres).collect()
+        let first = self.index.first_shown;
+        let mut starts: Vec<usize> = self
+            .index
+            .syncs
+            .iter()
+            .map(|&d| self.index.samples[d].pres)
+            .filter(|&p| p > first && p < first + self.index.shown)
+            .map(|p| p - first)
+            .collect();
+        starts.insert(0, 0);
+        starts
     }
 
     fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {

@@ -41,14 +41,14 @@ pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, S
         if mp4::looks_like_mp4(path)? {
             // Our own MP4 checks first (truncation, damage), and the index gives
             // the keyframes, so chunks decode in parallel.
-            let chunks = match Mp4Source::open(path) {
-                Ok(m) => m.chunk_starts(),
-                Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => {
-                    vec![0]
-                }
+            // Its frame count honours the edit list, as ffmpeg's output does (the
+            // probe counts packets, including frames the edit list hides).
+            let ff = FfmpegSource::open(path)?;
+            return Ok(Box::new(match Mp4Source::open(path) {
+                Ok(m) => ff.with_frames(m.info().frames).with_chunks(m.chunk_starts()),
+                Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => ff,
                 Err(e) => return Err(e),
-            };
-            return Ok(Box::new(FfmpegSource::open(path)?.with_chunks(chunks)));
+            }));
         }
         return Ok(Box::new(FfmpegSource::open(path)?));
     }

@@ -39,15 +39,19 @@ pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, S
     if is_file && use_ffmpeg {
         // Reject renamed non-MP4 files with the same message either way.
         if mp4::looks_like_mp4(path)? {
-            // Our own MP4 checks first (truncation, damage), and the index gives
-            // the keyframes, so chunks decode in parallel.
-            // Its frame count honours the edit list, as ffmpeg's output does (the
-            // probe counts packets, including frames the edit list hides).
-            let ff = FfmpegSource::open(path)?;
-            return Ok(Box::new(match Mp4Source::open(path) {
-                Ok(m) => ff.with_frames(m.info().frames).with_chunks(m.chunk_starts()),
-                Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => ff,
+            // Our own MP4 checks come first (truncation, damage); the index gives
+            // the keyframes, so chunks decode in parallel, and a frame count that
+            // honours the edit list, as ffmpeg's output does (the probe counts
+            // packets, including frames the edit list hides).
+            let own = match Mp4Source::open(path) {
+                Ok(m) => Some((m.info().frames, m.chunk_starts())),
+                Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => None,
                 Err(e) => return Err(e),
+            };
+            let ff = FfmpegSource::open(path)?;
+            return Ok(Box::new(match own {
+                Some((frames, chunks)) => ff.with_frames(frames).with_chunks(chunks),
+                None => ff,
             }));
         }
         return Ok(Box::new(FfmpegSource::open(path)?));

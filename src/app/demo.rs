@@ -7,9 +7,8 @@ const DEMO_VIDEO: &[u8] = include_bytes!("../../assets/demo/video.mp4");
 const DEMO_CALIB: &[u8] = include_bytes!("../../assets/demo/calib.json");
 const DEMO_GT: &[u8] = include_bytes!("../../assets/demo/gt.json");
 
-/// Writes the embedded demo procedure to a temporary folder (each file through
-/// a temporary name and a rename, so two windows never see half a file) and
-/// returns its video.
+/// Writes the embedded demo procedure to a temporary folder (each file
+/// atomically, so two windows never see half a file) and returns its video.
 ///
 /// # Errors
 /// An I/O error naming the file.
@@ -21,10 +20,7 @@ pub fn procedure() -> Result<PathBuf, String> {
     {
         let p = dir.join(name);
         if std::fs::read(&p).ok().as_deref() != Some(bytes) {
-            let tmp = dir.join(format!(".{name}.tmp{}", std::process::id()));
-            std::fs::write(&tmp, bytes)
-                .and_then(|()| std::fs::rename(&tmp, &p))
-                .map_err(|e| format!("{}: {e}", p.display()))?;
+            crate::io::atomic::write(&p, bytes).map_err(|e| format!("{}: {e}", p.display()))?;
         }
     }
     Ok(dir.join("video.mp4"))

@@ -214,15 +214,10 @@ pub fn check_calibration(path: PathBuf) -> Job<PathBuf> {
     })
 }
 
-/// A temporary file beside `path`, then a rename: no half-written export.
+/// No half-written export: see [`crate::io::atomic`].
 fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), JobError> {
-    let tmp = path.with_extension(format!("tmp{}", std::process::id()));
-    let err = |source| JobError::Write { path: path.to_path_buf(), source };
-    std::fs::write(&tmp, bytes).map_err(err)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        err(e)
-    })
+    crate::io::atomic::write(path, bytes)
+        .map_err(|source| JobError::Write { path: path.to_path_buf(), source })
 }
 
 /// A procedure opened off the UI thread: its frames and its review (the sidecar restored).

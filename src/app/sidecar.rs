@@ -93,14 +93,9 @@ pub fn load(video: &Path) -> Result<Option<Annotations>, SidecarError> {
 /// [`SidecarError::Write`] naming the sidecar.
 pub fn save(video: &Path, a: &Annotations) -> Result<(), SidecarError> {
     let path = path_for(video);
-    let tmp = path.with_extension(format!("json.tmp{}", std::process::id()));
     let write = |e| SidecarError::Write { path: path.clone(), source: e };
     let text = serde_json::to_string_pretty(a).map_err(|e| write(std::io::Error::other(e)))?;
-    std::fs::write(&tmp, text + "\n").map_err(write)?;
-    std::fs::rename(&tmp, &path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        write(e)
-    })
+    crate::io::atomic::write(&path, (text + "\n").as_bytes()).map_err(write)
 }
 
 #[cfg(test)]

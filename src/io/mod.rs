@@ -1,6 +1,7 @@
 //! Input and output with no GUI and no GPU: frame sources and their opener,
 //! calibration files, ONNX models, npy and PLY.
 
+pub mod atomic;
 pub mod calib;
 pub mod ffmpeg;
 pub mod folder;

@@ -113,7 +113,6 @@ pub struct KeyframeResult {
     pub keyframe: Option<usize>,
     /// Frames from the tracking start up to the keyframe (or the end).
     pub per_frame: Vec<FrameRecord>,
-    pub elapsed_ms: f64,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -186,7 +185,6 @@ pub fn run(
     progress: &(dyn Fn(usize, usize) + Sync),
     cancel: &AtomicBool,
 ) -> Result<KeyframeResult, KeyframeError> {
-    let t0 = std::time::Instant::now();
     let info = source.info().clone();
     if opts.start >= info.frames {
         return Err(KeyframeError::StartOutOfRange {
@@ -342,12 +340,7 @@ pub fn run(
         }
         .into());
     }
-    Ok(KeyframeResult {
-        fov,
-        keyframe: selector.keyframe(),
-        per_frame,
-        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
-    })
+    Ok(KeyframeResult { fov, keyframe: selector.keyframe(), per_frame })
 }
 
 /// One frame and its step-1 segmentation with the given FOV and thresholds

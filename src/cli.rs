@@ -630,7 +630,7 @@ fn parse_size(s: &str) -> anyhow::Result<(usize, usize)> {
 /// Writes the mismatch suite into `args.out`, one folder per case, analyses each
 /// with its calibration as written and prints the tables (also `mismatch.md`).
 fn mismatch_suite(args: &SynthArgs) -> anyhow::Result<()> {
-    use stenoscope::eval::mismatch::{self as em, TrueDepth};
+    use stenoscope::eval::mismatch as em;
     use stenoscope::synth::mismatch::{self as sm, Kind, SeedSet};
     let seeds = if args.unseen { SeedSet::Unseen } else { SeedSet::Working };
     let cases = sm::suite(seeds);
@@ -640,10 +640,7 @@ fn mismatch_suite(args: &SynthArgs) -> anyhow::Result<()> {
         bar.set_message(c.name.clone());
         let dir = args.out.join(&c.name);
         sm::write(&dir, &c.params, &c.perturbation, &|_, _| {})?;
-        let truth = |k| {
-            let t = sm::true_depth(&c.params, k).ok()?;
-            Some(TrueDepth { z_mm: t.z_mm, beyond_stenosis: t.beyond_stenosis })
-        };
+        let truth = |k| sm::true_depth(&c.params, k).ok();
         results.push(em::score(&dir, &c.name, &truth)?);
         bar.inc(1);
     }

@@ -18,7 +18,7 @@ mod common;
 
 use std::path::PathBuf;
 
-use stenoscope::eval::mismatch::{self as em, CaseResult, TrueDepth};
+use stenoscope::eval::mismatch::{self as em, CaseResult};
 use stenoscope::synth::Lens;
 use stenoscope::synth::mismatch::{self as sm, Kind, SeedSet, SuiteCase};
 
@@ -42,10 +42,7 @@ fn scored(cases: &[(SuiteCase, PathBuf)]) -> Vec<CaseResult> {
     cases
         .iter()
         .map(|(c, dir)| {
-            let truth = |k| {
-                let t = sm::true_depth(&c.params, k).ok()?;
-                Some(TrueDepth { z_mm: t.z_mm, beyond_stenosis: t.beyond_stenosis })
-            };
+            let truth = |k| sm::true_depth(&c.params, k).ok();
             em::score(dir, &c.name, &truth).unwrap_or_else(|e| panic!("{}: {e}", c.name))
         })
         .collect()

@@ -17,6 +17,7 @@ use serde_json::Value;
 
 use super::dataset::{DatasetError, read_gt};
 use crate::pipeline::depth::DepthMap;
+pub use crate::synth::mismatch::TrueDepth;
 use crate::workflow::{AnalysisError, Request, analyze};
 
 #[derive(Debug, thiserror::Error)]
@@ -27,14 +28,6 @@ pub enum MismatchError {
     Invalid { path: PathBuf, reason: String },
     #[error("{path}: {source}")]
     Analysis { path: PathBuf, source: AnalysisError },
-}
-
-/// The exact depth of a frame: camera z-depth in mm (NaN where unknown) and
-/// whether each pixel lies beyond the stenosis.
-#[derive(Clone, Debug, PartialEq)]
-pub struct TrueDepth {
-    pub z_mm: Vec<f32>,
-    pub beyond_stenosis: Vec<bool>,
 }
 
 /// The depth bins, by true depth in mm, and the bin beyond the stenosis.

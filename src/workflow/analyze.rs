@@ -357,13 +357,16 @@ pub fn analyze_with(
         // The ffmpeg CLI drops an undecodable packet, so its frames no longer line
         // up with the file's; openh264 behind our own index loses only the frames
         // up to the next sync sample (marked `decode_error`) and keeps the rest.
-        Err(KeyframeError::Source(SourceError::Ffmpeg { .. })) if req.decoder == Decoder::Auto => {
+        Err(e @ KeyframeError::Source(SourceError::Ffmpeg { .. }))
+            if req.decoder == Decoder::Auto =>
+        {
             match fio::open_with(&req.input, Decoder::Openh264) {
                 Ok(mut fallback) if fallback.info().backend != source.info().backend => {
                     info = fallback.info().clone();
                     keyframe::run(fallback.as_mut(), &req.params, &opts, &report, cancel)
                 }
-                _ => keyframe::run(source.as_mut(), &req.params, &opts, &report, cancel),
+                // No other decoder for this file: ffmpeg's error stands.
+                _ => Err(e),
             }
         }
         r => r,

@@ -1,10 +1,11 @@
 //! Step 1 per frame: grayscale, FOV stretch, threshold, labelling, qualifying
-//! and one tracker update, at 640×512 and 1280×1024.
+//! and one tracker update, at 640×512 and 1280×1024; and the field of view's
+//! detection from the nine frames a procedure gives it.
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
-use stenoscope::pipeline::fov::FovMask;
+use stenoscope::pipeline::fov::{self, FovMask};
 use stenoscope::pipeline::frame::{GrayPlane, RgbFrame};
 use stenoscope::pipeline::segment::{SegmentParams, gray_into, lumen_gray};
 use stenoscope::pipeline::track::{KeyframeSelector, TrackParams};
@@ -59,5 +60,38 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// Nine frames of a circular view in a black border with a caption, the lumen moving.
+fn bordered(w: usize, h: usize) -> Vec<GrayPlane> {
+    let base = frame(w, h);
+    (0..9)
+        .map(|k| {
+            let mut g = GrayPlane { width: 0, height: 0, data: Vec::new() };
+            gray_into(&base, &mut g);
+            let r = 0.45 * h as f64;
+            for y in 0..h {
+                for x in 0..w {
+                    let d = (x as f64 - w as f64 / 2.0).hypot(y as f64 - h as f64 / 2.0);
+                    let caption = y > 8 && y < 20 && x < 90 && (x + k) % 7 < 3;
+                    if d > r {
+                        g.data[y * w + x] = if caption { 230 } else { ((x * 7 + y) % 5) as u8 };
+                    }
+                }
+            }
+            g
+        })
+        .collect()
+}
+
+fn bench_fov(c: &mut Criterion) {
+    let mut g = c.benchmark_group("fov_detect");
+    for (w, h) in [(640usize, 512usize), (1280, 1024)] {
+        let frames = bordered(w, h);
+        g.bench_with_input(BenchmarkId::new("nine_frames", format!("{w}x{h}")), &frames, |b, f| {
+            b.iter(|| black_box(fov::detect(black_box(f)).map(|m| m.area_px()).unwrap_or(0)))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, bench_fov);
 criterion_main!(benches);

@@ -233,7 +233,8 @@ struct PassArgs {
     /// Tracking-start frame, 0-based (the paper's pedal press).
     #[arg(long, default_value_t = 0)]
     start: usize,
-    /// Field of view: auto, none (the whole frame) or circle:cx,cy,r in pixels.
+    /// Field of view: auto, none (the whole frame), circle:cx,cy,r, polygon:x1,y1,x2,y2,… (pixel
+    /// centres, any simple polygon) or mask:PNG (of the frame's size; brighter than mid-gray is inside).
     #[arg(long, default_value = "auto")]
     fov: FovSpec,
     /// Foreground threshold on the stretched gray image (≤ this is dark).
@@ -313,7 +314,7 @@ impl PassArgs {
             calibration: self.calib.clone(),
             measure: false,
             decoder: self.decoder.into(),
-            fov: self.fov,
+            fov: self.fov.clone(),
             start: self.start,
             threads: self.threads,
             params: self.params()?,
@@ -395,7 +396,18 @@ fn run(req: &Request) -> anyhow::Result<ProcedureAnalysis> {
         &AtomicBool::new(false),
     );
     bars.finish();
-    Ok(a?)
+    let a = a?;
+    if a.fov.is_low_confidence() {
+        eprintln!(
+            "warning: {}: the field of view ({:?}) was found with low confidence {:.2}; \
+             check it, and if it is wrong {}",
+            req.input.display(),
+            a.fov.kind,
+            a.fov.confidence,
+            stenoscope::pipeline::fov::GIVE_BY_HAND
+        );
+    }
+    Ok(a)
 }
 
 fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<()> {

@@ -206,7 +206,7 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
         let gt = common::gt(&dir);
         let cal = calib::load(&dir.join("calib.json")).unwrap();
         let mut src = io::open(&dir.join("video.mp4")).unwrap();
-        let fov = keyframe::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
+        let fov = keyframe::field_of_view(src.as_mut(), &FovSpec::Auto, 0).unwrap();
         for f in gt["depth_frames"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as usize)
         {
             let (_, _, truth) = npy::read_f32(&dir.join(format!("depth/{f:06}.npy"))).unwrap();
@@ -240,7 +240,7 @@ fn band_over_threads_matches_one_thread() {
     let dir = common::phantom(name, &params);
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let fov = keyframe::field_of_view(src.as_mut(), FovSpec::Auto, 0).unwrap();
+    let fov = keyframe::field_of_view(src.as_mut(), &FovSpec::Auto, 0).unwrap();
     let (seg, mp) = (SegmentParams::default(), MeasureParams::default());
     let last = std::sync::atomic::AtomicUsize::new(0);
     let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);

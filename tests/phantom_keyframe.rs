@@ -50,8 +50,8 @@ fn fov_border_phantom_gets_its_circle_detected() {
     let cal = calib::load(&dir.join("calib.json")).unwrap();
     let [cx, cy, r] = cal.fov_circle.unwrap();
     let mut src = io::open(&dir.join("video.mp4")).unwrap();
-    let fov =
-        keyframe::field_of_view(src.as_mut(), stenoscope::pipeline::fov::FovSpec::Auto, 0).unwrap();
+    let fov = keyframe::field_of_view(src.as_mut(), &stenoscope::pipeline::fov::FovSpec::Auto, 0)
+        .unwrap();
     let truth = stenoscope::pipeline::fov::FovMask::circle(160, 128, cx, cy, r).unwrap();
     assert_eq!(fov.kind, stenoscope::pipeline::fov::FovKind::Circle);
     assert!(fov.iou(&truth) > 0.95, "IoU {}", fov.iou(&truth));

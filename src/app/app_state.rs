@@ -13,6 +13,7 @@ use super::frames::{FrameRequest, FrameServer, OverlaySpec, Shown};
 use super::jobs::{self, Job, JobError, JobOptions, Opened, Saver};
 use super::sidecar::SidecarError;
 use super::state::{Analysed, OverlayToggles, Review};
+use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::View;
 use crate::workflow::keyframe::KeyframeParams;
 
@@ -28,6 +29,8 @@ pub struct OpenProcedure {
     pub calibration_check: Option<Job<PathBuf>>,
     /// Writes the annotation sidecar off the UI thread.
     pub saver: Saver,
+    /// The field-of-view spec as the clinician types it (applied with [`AppState::apply_fov`]).
+    pub fov_text: String,
 }
 
 /// Everything the app knows.
@@ -108,6 +111,7 @@ impl AppState {
             review.annotations.calibration = Some(c.clone());
         }
         let job = Some(jobs::analyse(path.clone(), review.annotations.clone(), self.job_options()));
+        let fov_text = review.annotations.fov.clone().unwrap_or_else(|| "auto".into());
         // Dropping the previous procedure cancels its jobs and finishes its writes.
         self.open = Some(OpenProcedure {
             review,
@@ -116,6 +120,7 @@ impl AppState {
             export: None,
             calibration_check: None,
             saver: Saver::start(),
+            fov_text,
         });
         self.error = None;
         self.recent.retain(|p| p != &path);
@@ -147,6 +152,36 @@ impl AppState {
             }
             Err(e) => self.show_review_error(e.to_string()),
         }
+    }
+
+    /// Applies the typed field-of-view spec (`auto` detects it) and analyses again.
+    pub fn apply_fov(&mut self) {
+        let Some(o) = self.open.as_mut() else { return };
+        match o.fov_text.trim().parse::<FovSpec>() {
+            Ok(FovSpec::Auto) => {
+                let r = o.review.set_fov(None);
+                self.edited(r);
+            }
+            Ok(spec) => {
+                let r = o.review.set_fov(Some(spec));
+                self.edited(r);
+            }
+            Err(e) => o.review.error = Some(e.to_string()),
+        }
+    }
+
+    /// The warning to show when the analysis' field of view is uncertain.
+    pub fn fov_warning(&self) -> Option<String> {
+        let a = self.open.as_ref()?.review.analysis.as_ref()?;
+        a.fov.is_low_confidence().then(|| {
+            format!(
+                "The field of view was found with low confidence ({:.2}). Check the white \
+                 outline on the frame; if it is wrong, type the field of view under \
+                 Keyframe → Field of view (circle:cx,cy,r, polygon:x1,y1,x2,y2,… or mask:PNG, \
+                 or none for the whole frame) and apply it.",
+                a.fov.confidence
+            )
+        })
     }
 
     fn show_review_error(&mut self, e: String) {

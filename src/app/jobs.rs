@@ -11,6 +11,7 @@ use super::sidecar::{self, Annotations, SidecarError};
 use super::state::{Analysed, Review};
 use crate::io::calib;
 use crate::io::{FrameSource, SourceError};
+use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::Scene;
 use crate::report::{self, ReportError, ReportMeta, scene};
 use crate::workflow::analyze::{AnalysisError, DepthChoice, Stage};
@@ -136,6 +137,8 @@ pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
         depth: o.depth_model.clone().map_or(DepthChoice::Photometric, DepthChoice::Onnx),
         sections: a.section_override,
         band: BAND_HALF,
+        // The sidecar's spec was checked when it was loaded or set.
+        fov: a.fov.as_deref().and_then(|s| s.parse().ok()).unwrap_or(FovSpec::Auto),
         ..Request::new(video)
     }
 }

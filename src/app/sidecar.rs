@@ -3,7 +3,9 @@
 //!
 //! Schema: `{"version": 1, "tracking_start": N|null, "keyframe_override": N|null,
 //! "optimal_interval": [a,b]|null, "section_override": {"stenosis_depth": x|null,
-//! "reference_depth": y|null}, "calibration": PATH|null}`.
+//! "reference_depth": y|null}, "calibration": PATH|null, "fov": SPEC}`, where
+//! `fov` (optional, absent when automatic) is the field of view given by hand,
+//! written as `--fov` takes it (`circle:cx,cy,r`, `polygon:x1,y1,…`, `mask:PNG`, `none`).
 
 use std::path::{Path, PathBuf};
 
@@ -21,6 +23,9 @@ pub struct Annotations {
     #[serde(default)]
     pub section_override: SectionOverride,
     pub calibration: Option<PathBuf>,
+    /// The field of view given by hand (a `--fov` spec); `None` detects it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fov: Option<String>,
 }
 
 impl Default for Annotations {
@@ -32,6 +37,7 @@ impl Default for Annotations {
             optimal_interval: None,
             section_override: SectionOverride::default(),
             calibration: None,
+            fov: None,
         }
     }
 }
@@ -83,6 +89,11 @@ pub fn load(video: &Path) -> Result<Option<Annotations>, SidecarError> {
             path,
             reason: format!("optimal_interval [{x}, {y}] runs backwards"),
         });
+    }
+    if let Some(spec) = &a.fov
+        && let Err(e) = spec.parse::<crate::pipeline::fov::FovSpec>()
+    {
+        return Err(SidecarError::Invalid { path, reason: format!("fov: {e}") });
     }
     Ok(Some(a))
 }

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 use super::sidecar::{self, Annotations, SidecarError};
+use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::Scene;
 use crate::workflow::ProcedureAnalysis;
 pub use crate::workflow::analyze::KeyframeSource;
@@ -202,6 +203,14 @@ impl Review {
                 a.section_override.reference_depth = reference_depth;
             }
         })
+    }
+
+    /// Sets the field of view given by hand (`None` detects it), kept in the sidecar.
+    ///
+    /// # Errors
+    /// [`SidecarError`] when the sidecar cannot be saved.
+    pub fn set_fov(&mut self, spec: Option<FovSpec>) -> Result<(), SidecarError> {
+        self.edit(|a| a.fov = spec.map(|s| s.to_string()))
     }
 
     /// Sets the calibration file used for this video (kept in the sidecar).

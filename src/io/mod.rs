@@ -5,6 +5,7 @@ pub mod atomic;
 pub mod calib;
 pub mod ffmpeg;
 pub mod folder;
+pub mod fov_png;
 pub mod mp4;
 pub mod mp4_writer;
 pub mod npy;

@@ -281,8 +281,7 @@ impl DepthEstimator for OnnxDepth {
         let (dw, dh, raw) = self.run(to_nchw(frame, mh, mw))?;
         let mut z = vec![f32::NAN; w * h];
         for y in 0..h {
-            let (a, b) = fov.span(y);
-            for x in a..b.min(w) {
+            for x in fov.xs(y).take_while(|&x| x < w) {
                 z[y * w + x] = if (dw, dh) == (w, h) {
                     raw[y * w + x]
                 } else {

@@ -147,8 +147,7 @@ fn correct_albedo(frame: &RgbFrame, fov: &FovMask, light: &LightParams, k: f64, 
     let lin = |v: u8| light.inverse_response(f64::from(v) / 255.0) as f32;
     let (mut r, mut g) = (vec![f32::NAN; w * h], vec![f32::NAN; w * h]);
     for y in 0..h {
-        let (a, b) = fov.span(y);
-        for x in a..b {
+        for x in fov.xs(y) {
             let i = y * w + x;
             if q[i].is_finite() {
                 r[i] = lin(frame.data[i * 3]);
@@ -182,8 +181,7 @@ fn lumen_axis(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]]) -> Option<[f32
     let mut hist = [0u64; 256];
     let mut total = 0u64;
     for y in 0..frame.height {
-        let (a, b) = fov.span(y);
-        for x in a..b {
+        for x in fov.xs(y) {
             hist[usize::from(frame.data[(y * w + x) * 3])] += 1;
             total += 1;
         }
@@ -196,8 +194,7 @@ fn lumen_axis(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]]) -> Option<[f32
     }
     let mut s = [0f64; 3];
     for y in 0..frame.height {
-        let (a, b) = fov.span(y);
-        for x in a..b {
+        for x in fov.xs(y) {
             if usize::from(frame.data[(y * w + x) * 3]) <= level {
                 let r = rays[y * w + x];
                 for k in 0..3 {
@@ -314,11 +311,11 @@ fn solve_cosine(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]], closed: &[f3
     };
     let mut seeds = Vec::new();
     for y in 0..h {
-        let (a, b) = fov.span(y);
-        for x in a..b {
+        for x in fov.xs(y) {
             let i = y * w + x;
-            let rim = x == a
-                || x + 1 == b
+            let rim = x == 0
+                || !fov.contains(x - 1, y)
+                || !fov.contains(x + 1, y)
                 || y == 0
                 || y + 1 == h
                 || !fov.contains(x, y - 1)
@@ -373,8 +370,7 @@ impl DepthEstimator for Photometric {
         let mut q = vec![f32::NAN; w * h];
         let mut saturated = vec![false; w * h];
         for y in 0..h {
-            let (a, b) = fov.span(y);
-            for x in a..b {
+            for x in fov.xs(y) {
                 let i = y * w + x;
                 let red = frame.data[i * 3];
                 if red >= sat {
@@ -425,8 +421,7 @@ pub fn shorthand_depth(red01: f32, gamma: f32) -> f32 {
 pub fn validate(depth: &DepthMap, fov: &FovMask) -> Result<(), DepthError> {
     let (mut lo, mut hi, mut bad) = (f32::INFINITY, f32::NEG_INFINITY, 0usize);
     for y in 0..depth.height {
-        let (a, b) = fov.span(y);
-        for x in a..b {
+        for x in fov.xs(y) {
             let v = depth.z[y * depth.width + x];
             if !v.is_finite() || v <= 0.0 {
                 bad += 1;

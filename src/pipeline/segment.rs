@@ -114,14 +114,16 @@ pub fn lumen_gray(
     let (mut lo, mut hi) = (u8::MAX, u8::MIN);
     let mut darkest: Option<(i64, i64)> = None;
     for y in 0..gray.height {
-        let (a, b) = fov.span(y);
-        let Some(row) = gray.data.get(y * w + a..y * w + b) else { continue };
-        for (i, &v) in row.iter().enumerate() {
-            if v < lo {
-                lo = v;
-                darkest = Some(((a + i) as i64, y as i64));
+        for &(a, b) in fov.row(y) {
+            let (a, b) = (a as usize, b as usize);
+            let Some(row) = gray.data.get(y * w + a..y * w + b) else { continue };
+            for (i, &v) in row.iter().enumerate() {
+                if v < lo {
+                    lo = v;
+                    darkest = Some(((a + i) as i64, y as i64));
+                }
+                hi = hi.max(v);
             }
-            hi = hi.max(v);
         }
     }
     let Some(darkest_px) = darkest else {
@@ -132,18 +134,20 @@ pub fn lumen_gray(
     // Runs of foreground inside the FOV.
     let mut runs = Vec::new();
     for y in 0..gray.height {
-        let (a, b) = fov.span(y);
-        let Some(row) = gray.data.get(y * w + a..y * w + b) else { continue };
-        let mut x = 0;
-        while x < row.len() {
-            if fg[row[x] as usize] {
-                let x0 = x;
-                while x < row.len() && fg[row[x] as usize] {
+        for &(a, b) in fov.row(y) {
+            let a = a as usize;
+            let Some(row) = gray.data.get(y * w + a..y * w + b as usize) else { continue };
+            let mut x = 0;
+            while x < row.len() {
+                if fg[row[x] as usize] {
+                    let x0 = x;
+                    while x < row.len() && fg[row[x] as usize] {
+                        x += 1;
+                    }
+                    runs.push(Run { y: y as u32, x0: (a + x0) as u32, x1: (a + x) as u32 });
+                } else {
                     x += 1;
                 }
-                runs.push(Run { y: y as u32, x0: (a + x0) as u32, x1: (a + x) as u32 });
-            } else {
-                x += 1;
             }
         }
     }

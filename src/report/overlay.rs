@@ -46,10 +46,9 @@ pub fn draw(frame: &RgbFrame, o: &Overlay<'_>) -> RgbFrame {
     }
     if let Some(fov) = o.fov {
         for y in 0..f.height {
-            let (a, b) = fov.span(y);
-            if b > a {
-                f.set(a, y, [255, 255, 255]);
-                f.set(b - 1, y, [255, 255, 255]);
+            for &(a, b) in fov.row(y) {
+                f.set(a as usize, y, [255, 255, 255]);
+                f.set(b as usize - 1, y, [255, 255, 255]);
             }
         }
     }

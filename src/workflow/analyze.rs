@@ -325,9 +325,9 @@ pub fn analyze_with(
     let mut source = fio::open_with(&req.input, req.decoder)?;
     let info = source.info().clone();
     let calibration = calibration_for(req, &info)?;
-    let fov = match (req.fov, &calibration) {
+    let fov = match (&req.fov, &calibration) {
         (FovSpec::Auto, Some((_, cal))) => cal.fov_spec(info.width),
-        (spec, _) => spec,
+        (spec, _) => spec.clone(),
     };
     // The depth model loads before the long pass, so a bad model fails at once.
     let mut depth = match (&calibration, req.measure) {

@@ -36,7 +36,7 @@ pub enum Segmenter {
 }
 
 /// How to run step 1.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 pub struct KeyframeOptions {
     /// The tracking-start frame (the paper's "pedal press"); 0 by default.
     pub start: usize,
@@ -121,6 +121,8 @@ pub enum KeyframeError {
     Source(#[from] SourceError),
     #[error("{path}: {source}")]
     Fov { path: std::path::PathBuf, source: FovError },
+    #[error(transparent)]
+    FovMask(#[from] crate::io::fov_png::FovPngError),
     #[error("{path}: {source}")]
     Segment { path: std::path::PathBuf, source: SegmentError },
     #[error(
@@ -140,13 +142,15 @@ pub enum KeyframeError {
 /// Decoding or FOV errors, naming the file.
 pub fn field_of_view(
     source: &mut dyn FrameSource,
-    spec: FovSpec,
+    spec: &FovSpec,
     start: usize,
 ) -> Result<FovMask, KeyframeError> {
     let info = source.info().clone();
     let fov_err = |source| KeyframeError::Fov { path: info.path.clone(), source };
-    if spec != FovSpec::Auto {
-        return FovMask::from_spec(spec, info.width, info.height, &[]).map_err(fov_err);
+    match spec {
+        FovSpec::Auto => {}
+        FovSpec::Mask(path) => return Ok(crate::io::fov_png::read(path, info.width, info.height)?),
+        _ => return FovMask::from_spec(spec, info.width, info.height, &[]).map_err(fov_err),
     }
     let starts: Vec<usize> = source.chunk_starts().into_iter().filter(|&s| s > start).collect();
     let mut picks = vec![start];
@@ -193,7 +197,7 @@ pub fn run(
             frames: info.frames,
         });
     }
-    let fov = field_of_view(source, opts.fov, opts.start)?;
+    let fov = field_of_view(source, &opts.fov, opts.start)?;
     // Chunks [a, b) covering start..frames.
     let mut bounds: Vec<usize> =
         source.chunk_starts().into_iter().filter(|&s| s > opts.start && s < info.frames).collect();

@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 
+pub mod scope;
+
 use stenoscope::synth::SynthParams;
 use stenoscope::synth::airway::Stenosis;
 

@@ -45,9 +45,22 @@ pub fn keyframe_ui(ui: &mut egui::Ui, state: &mut AppState) {
         a.tracking_start.map_or("0".into(), |v| v.to_string()),
         a.optimal_interval.map_or("—".into(), |[x, y]| format!("{x}–{y}"))
     ));
+    let mut apply_fov = false;
+    ui.horizontal(|ui| {
+        let label = ui.label("Field of view:");
+        let edit = egui::TextEdit::singleline(&mut o.fov_text)
+            .desired_width(150.0)
+            .hint_text("auto, circle:cx,cy,r, polygon:…, mask:PNG");
+        let typed = ui.add(edit).labelled_by(label.id);
+        let enter = typed.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
+        apply_fov = ui.button("Apply").clicked() || enter;
+    });
     let export = ui.button("Export annotations as gt.json…").clicked();
     if let Some(result) = edit {
         state.edited(result);
+    }
+    if apply_fov {
+        state.apply_fov();
     }
     if export && let Some(p) = rfd::FileDialog::new().set_file_name("gt.json").save_file() {
         state.export_gt(p);

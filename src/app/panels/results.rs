@@ -43,6 +43,9 @@ fn results_ui(ui: &mut egui::Ui, state: &AppState) {
     if let Some(e) = &o.review.error {
         ui.colored_label(RED, e);
     }
+    if let Some(w) = state.fov_warning() {
+        ui.colored_label(RED, w);
+    }
     if let Some(a) = &o.review.analysis {
         match a.measurement() {
             Ok(m) => {

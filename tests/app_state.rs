@@ -191,3 +191,27 @@ fn a_damaged_recording_is_reviewed_around_the_damage() {
     assert!(e.contains("damaged.mp4") && e.contains("frame 65"), "{e}");
     assert_eq!(shown(&mut app, 80).unwrap().width, 320);
 }
+
+#[test]
+fn a_field_of_view_given_by_hand_is_used_kept_and_checked() {
+    let (_dir, video) = demo_copy();
+    let mut review = Review::open(&video, 120, 25.0).unwrap();
+    let spec = "polygon:20,20,300,20,300,240,20,240";
+    review.set_fov(Some(spec.parse().unwrap())).unwrap();
+    let a = jobs::analyse(video.clone(), review.annotations.clone(), Default::default())
+        .wait()
+        .unwrap();
+    let fov = &a.analysis.fov;
+    assert_eq!(fov.kind, stenoscope::pipeline::fov::FovKind::Polygon);
+    assert_eq!(fov.area_px(), 281 * 221, "the polygon's pixel centres, corners included");
+    assert_eq!(fov.confidence, 1.0);
+    // Kept in the sidecar, and read back.
+    let reopened = Review::open(&video, 120, 25.0).unwrap();
+    assert_eq!(reopened.annotations.fov.as_deref(), Some(spec));
+    // A sidecar edited by hand into a bad spec is refused with the field named.
+    let sidecar = video.with_file_name("video.mp4.stenoscope.json");
+    let text = std::fs::read_to_string(&sidecar).unwrap().replace(spec, "polygon:1,2");
+    std::fs::write(&sidecar, text).unwrap();
+    let e = Review::open(&video, 120, 25.0).unwrap_err().to_string();
+    assert!(e.contains("fov") && e.contains("stenoscope.json"), "{e}");
+}

@@ -164,29 +164,36 @@ pub(super) fn fill_convex(
     spans
 }
 
-/// The runs of row `y` inside a polygon by the even-odd rule at pixel centres:
-/// pixel x is inside when an odd number of edges cross the row left of x + 0.
+/// The runs of row `y` inside a polygon by the even-odd rule at pixel centres,
+/// its boundary included: the union of the spans just above and just below the
+/// row, so that a horizontal edge on the row counts as inside.
 pub(super) fn polygon_row(pts: &[(f64, f64)], y: f64, width: usize, out: &mut Vec<(u32, u32)>) {
-    let mut xs: Vec<f64> = Vec::new();
-    for i in 0..pts.len() {
-        let (p, q) = (pts[i], pts[(i + 1) % pts.len()]);
-        // Half-open in y so that a vertex on the row is counted once.
-        if (p.1 <= y) != (q.1 <= y) {
-            xs.push(p.0 + (y - p.1) / (q.1 - p.1) * (q.0 - p.0));
+    let mut runs: Vec<(u32, u32)> = Vec::new();
+    for yy in [y - 1e-7, y + 1e-7] {
+        let mut xs: Vec<f64> = Vec::new();
+        for i in 0..pts.len() {
+            let (p, q) = (pts[i], pts[(i + 1) % pts.len()]);
+            if (p.1 <= yy) != (q.1 <= yy) {
+                xs.push(p.0 + (yy - p.1) / (q.1 - p.1) * (q.0 - p.0));
+            }
+        }
+        xs.sort_unstable_by(f64::total_cmp);
+        for pair in xs.chunks_exact(2) {
+            // Pixel centres on the boundary are inside.
+            let x0 = (pair[0] - 1e-6).ceil().max(0.0);
+            let x1 = ((pair[1] + 1e-6).floor() + 1.0).min(width as f64);
+            if x1 > x0 {
+                runs.push((x0 as u32, x1 as u32));
+            }
         }
     }
-    xs.sort_unstable_by(f64::total_cmp);
+    runs.sort_unstable();
     let first = out.len();
-    for pair in xs.chunks_exact(2) {
-        let x0 = pair[0].ceil().max(0.0);
-        let x1 = (pair[1].floor() + 1.0).min(width as f64);
-        if x1 > x0 {
-            let run = (x0 as u32, x1 as u32);
-            let in_row = out.len() > first;
-            match out.last_mut() {
-                Some(last) if in_row && last.1 >= run.0 => last.1 = last.1.max(run.1),
-                _ => out.push(run),
-            }
+    for run in runs {
+        let in_row = out.len() > first;
+        match out.last_mut() {
+            Some(last) if in_row && last.1 >= run.0 => last.1 = last.1.max(run.1),
+            _ => out.push(run),
         }
     }
 }

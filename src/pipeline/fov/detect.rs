@@ -167,7 +167,7 @@ fn detect_plane(m: &[u8], w: usize, h: usize) -> FovMask {
 /// at most those pixels, and never merges with the border.
 fn trim_dark_rim(mask: &FovMask, o: &[u8], level: f64) -> FovMask {
     let (w, h) = (mask.width, mask.height);
-    let mut inside: Vec<bool> = (0..w * h).map(|i| mask.contains(i % w, i / w)).collect();
+    let mut inside = mask.to_bitmap();
     for _ in 0..RIM_TRIM_PX {
         let rim: Vec<usize> = (0..w * h)
             .filter(|&i| {
@@ -265,7 +265,7 @@ fn view_hull(o: &[u8], w: usize, h: usize, t: f64, disc_r: f32) -> Option<Vec<(f
 /// edge does not count as the view's edge).
 fn level_inside_edge(o: &[u8], hull: &[(f64, f64)], w: usize, h: usize) -> f64 {
     let mask = FovMask::from_spans(FovKind::Full, w, h, &fill_convex(hull, w, h, 0.0));
-    let outside: Vec<bool> = (0..w * h).map(|i| !mask.contains(i % w, i / w)).collect();
+    let outside: Vec<bool> = mask.to_bitmap().iter().map(|&b| !b).collect();
     let d = sq_distance(&outside, w, h);
     let mut hist = [0u64; 256];
     let mut n = 0u64;
@@ -288,15 +288,12 @@ fn level_inside_edge(o: &[u8], hull: &[(f64, f64)], w: usize, h: usize) -> f64 {
 /// overlay drawn on it (≥ `bright`: text, scale bars and icons are far brighter
 /// than the view); the rest would be image outside the mask.
 fn border_fraction_outside(o: &[u8], mask: &FovMask, dark: f64, bright: f64) -> f64 {
-    let (w, h) = (mask.width, mask.height);
     let (mut border, mut n) = (0u64, 0u64);
-    for y in 0..h {
-        for x in 0..w {
-            if !mask.contains(x, y) {
-                n += 1;
-                let v = f64::from(o[y * w + x]);
-                border += u64::from(v <= dark || v >= bright);
-            }
+    for (&inside, &v) in mask.to_bitmap().iter().zip(o) {
+        if !inside {
+            n += 1;
+            let v = f64::from(v);
+            border += u64::from(v <= dark || v >= bright);
         }
     }
     if n == 0 { 0.0 } else { border as f64 / n as f64 }

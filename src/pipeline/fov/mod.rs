@@ -297,6 +297,17 @@ impl FovMask {
         self.row(y).iter().flat_map(|&(a, b)| a as usize..b as usize)
     }
 
+    /// One flag per pixel, row-major: inside the mask or not.
+    pub fn to_bitmap(&self) -> Vec<bool> {
+        let mut bits = vec![false; self.width * self.height];
+        for y in 0..self.height {
+            for x in self.xs(y) {
+                bits[y * self.width + x] = true;
+            }
+        }
+        bits
+    }
+
     pub fn contains(&self, x: usize, y: usize) -> bool {
         self.row(y).iter().any(|&(a, b)| a as usize <= x && x < b as usize)
     }

@@ -101,6 +101,12 @@ pub fn build(
         keyframe: Some(keyframe),
         keyframe_source: source.name().to_string(),
         depth_model: measured.depth_model.clone(),
+        fov: format!(
+            "{:?}, confidence {:.2}{}",
+            a.fov.kind,
+            a.fov.confidence,
+            if a.fov.is_low_confidence() { " (uncertain: check the white outline)" } else { "" }
+        ),
         result: fa
             .measurement
             .as_ref()

@@ -30,6 +30,8 @@ pub struct ReportContent {
     pub keyframe: Option<usize>,
     pub keyframe_source: String,
     pub depth_model: String,
+    /// The field of view: its shape and confidence, and a warning when it is uncertain.
+    pub fov: String,
     /// (PSA %, PSD %, Myer-Cotton grade), or why the keyframe is not measurable.
     pub result: Result<(f64, f64, String), String>,
     /// PSA band: (min, median, max, first frame, last frame).
@@ -233,6 +235,8 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
         }
     }
     text(&mut s, MARGIN, ry, 9.5, ink, &format!("Keyframe: {kf}    Depth: {}", c.depth_model));
+    ry += 14.0;
+    text(&mut s, MARGIN, ry, 9.5, ink, &format!("Field of view: {}", c.fov));
     ry += 14.0;
     text(
         &mut s,

@@ -2,7 +2,8 @@
 //! (`common::scope`), through JPEG (quality 50–90) and H.264: the detected mask
 //! matches the drawn view (IoU ≥ 0.97), and no lumen component found inside it
 //! holds a pixel of the border (outside the view and its soft edge, whose outer
-//! half still holds some of the view's light; with a hard edge, outside the view).
+//! half still holds some of the view's light; with a hard edge, outside the view),
+//! while the lumen, even where it touches the view's edge, is still found.
 
 #![allow(clippy::unwrap_used)]
 
@@ -61,6 +62,8 @@ struct Checked {
     confidence: f64,
     kind: FovKind,
     outside_lumen_px: u64,
+    /// The share of the drawn lumen's core (inside the view) found as lumen.
+    lumen_found: f64,
 }
 
 fn check(scene: &Scene, frame: &RgbFrame) -> Checked {
@@ -76,11 +79,30 @@ fn check(scene: &Scene, frame: &RgbFrame) -> Checked {
         .flat_map(|r| (r.x0..r.x1).map(move |x| (x as usize, r.y as usize)))
         .filter(|&(x, y)| !lit.contains(x, y))
         .count() as u64;
+    let found: std::collections::HashSet<(usize, usize)> = s
+        .lumen_runs
+        .iter()
+        .chain(&s.darkest_runs)
+        .flat_map(|r| (r.x0..r.x1).map(move |x| (x as usize, r.y as usize)))
+        .collect();
+    let core: Vec<(usize, usize)> = scene.lumen.map_or(Vec::new(), |(lx, ly, rx, ry, _)| {
+        (0..scene.height)
+            .flat_map(|y| (0..scene.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| ((x as f64 - lx) / rx).hypot((y as f64 - ly) / ry) < 0.5)
+            .filter(|&(x, y)| truth.contains(x, y))
+            .collect()
+    });
+    let lumen_found = if core.len() < 200 {
+        1.0
+    } else {
+        core.iter().filter(|p| found.contains(p)).count() as f64 / core.len() as f64
+    };
     Checked {
         iou: mask.iou(&truth),
         confidence: mask.confidence,
         kind: mask.kind,
         outside_lumen_px,
+        lumen_found,
     }
 }
 
@@ -91,20 +113,25 @@ fn detects_the_drawn_view_through_jpeg_and_h264() {
     let dir = tempfile::tempdir().unwrap();
     let h264 = h264_round_trip(&scenes, &frames, dir.path());
     let mut failures = Vec::new();
-    println!("{:<90} {:>6} {:>6} {:>5} {:>5}", "scene", "q", "IoU", "conf", "H.264");
+    println!("{:<90} {:>6} {:>6} {:>5} {:>5} {:>6}", "scene", "q", "IoU", "conf", "H.264", "lumen");
     for (i, scene) in scenes.iter().enumerate() {
         let quality = 50 + (i * 7 % 41) as u8;
         let jpeg = check(scene, &jpeg_round_trip(&frames[i], quality));
         let avc = check(scene, &h264[i]);
         println!(
-            "{:<90} {quality:>6} {:>6.3} {:>5.2} {:>5.3} {:?}",
-            scene.name, jpeg.iou, jpeg.confidence, avc.iou, jpeg.kind
+            "{:<90} {quality:>6} {:>6.3} {:>5.2} {:>5.3} {:>6.2} {:?}",
+            scene.name, jpeg.iou, jpeg.confidence, avc.iou, jpeg.lumen_found, jpeg.kind
         );
         for (how, c) in [("JPEG", &jpeg), ("H.264", &avc)] {
-            if c.iou < 0.97 || c.outside_lumen_px > 0 {
+            if c.iou < 0.97 || c.outside_lumen_px > 0 || c.lumen_found < 0.5 {
                 failures.push(format!(
-                    "{} ({how}): IoU {:.3}, {} lumen px on the border, confidence {:.2}",
-                    scene.name, c.iou, c.outside_lumen_px, c.confidence
+                    "{} ({how}): IoU {:.3}, {} lumen px on the border, {:.0} % of the lumen's \
+                     core found, confidence {:.2}",
+                    scene.name,
+                    c.iou,
+                    c.outside_lumen_px,
+                    100.0 * c.lumen_found,
+                    c.confidence
                 ));
             }
         }

@@ -349,8 +349,14 @@ pub fn scenes(n: usize, seed: u64) -> Vec<Scene> {
             overlays.push(Overlay::ScaleBar { x: 12.0, y: hf - 16.0, len: 60.0, thick: 5.0 });
             "overlays in the border"
         };
-        // A dark lumen: central, off-centre, or cut by the view's edge.
-        let a = rng.range(0.0, std::f64::consts::TAU);
+        // A dark lumen: central, off-centre, or cut by the view's edge where the
+        // view has one (not where it runs into the frame's edge).
+        let (mut a, mut tries) = (rng.range(0.0, std::f64::consts::TAU), 0);
+        let off_frame = |(x, y): (f64, f64)| x > 40.0 && y > 40.0 && x < wf - 40.0 && y < hf - 40.0;
+        while !off_frame(shape.boundary(a)) && tries < 64 {
+            a = rng.range(0.0, std::f64::consts::TAU);
+            tries += 1;
+        }
         let (bx, by) = shape.boundary(a);
         let (lx, ly, touch) = match i % 3 {
             0 => (cx + rng.range(-30.0, 30.0), cy + rng.range(-30.0, 30.0), false),
@@ -372,7 +378,8 @@ pub fn scenes(n: usize, seed: u64) -> Vec<Scene> {
             tissue: rng.range(110.0, 170.0),
             vignette,
             min_step: 22.0,
-            lumen: Some((lx, ly, rx, ry, rng.range(2.0, 20.0))),
+            // The lumen is the darkest region (METHOD step 1): below the periphery.
+            lumen: Some((lx, ly, rx, ry, rng.range(2.0, 20.0).min(border + 10.0))),
             overlays,
             frame_line: (i % 4 == 1).then(|| (2 + i % 5, 170)),
             seed: seed ^ (i as u64 + 1),

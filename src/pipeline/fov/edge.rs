@@ -11,6 +11,11 @@ const RAYS: usize = 720;
 const NEIGHBOURS: usize = 4;
 /// A ray whose inside is darker than this fraction of the view's contrast is dark inside.
 const DARK_RAY: f64 = 0.6;
+/// Opposite edge points whose midpoints scatter more than this (median, px)
+/// belong to a view that is not centrally symmetric.
+const MAX_ASYMMETRY_PX: f64 = 2.0;
+/// Mirrored edge points are pulled this far towards the centre.
+const MIRROR_INSET_PX: f64 = 2.0;
 /// The share of the rise to 20 px inside that the edge's step must make.
 const STEP_SHARE: f64 = 0.4;
 /// A rise this far above the view just inside, before its edge, is an overlay.
@@ -92,6 +97,9 @@ pub(super) fn refine_edge(
     let reach = (w + h) as f64;
     let (mut points, mut counted, mut supported) = (Vec::new(), 0usize, 0usize);
     let mut stepped: Vec<(usize, f64)> = Vec::new();
+    // Rays off the frame's edge that found no edge, and the edge point each ray keeps.
+    let mut blind = vec![false; RAYS];
+    let mut kept: Vec<Option<(f64, f64)>> = vec![None; RAYS];
     for i in 0..RAYS {
         let a = i as f64 * std::f64::consts::TAU / RAYS as f64;
         let (dx, dy) = (a.cos(), a.sin());
@@ -140,6 +148,7 @@ pub(super) fn refine_edge(
         }
         let room = room.unwrap_or(0.0);
         counted += 1;
+        blind[i] = true;
         if dark_inside {
             continue;
         }
@@ -152,6 +161,7 @@ pub(super) fn refine_edge(
             && out <= t1.max(border + 0.25 * contrast)
         {
             supported += 1;
+            blind[i] = false;
             stepped.push((i, rho + c));
         }
     }
@@ -173,11 +183,59 @@ pub(super) fn refine_edge(
         if let Some(&m) = near.get(near.len() / 2)
             && r > m + 1.0 + 0.004 * m
         {
+            blind[i] = true;
             continue;
         }
         let a = i as f64 * std::f64::consts::TAU / RAYS as f64;
-        points.push((cx + r * a.cos(), cy + r * a.sin()));
+        kept[i] = Some((cx + r * a.cos(), cy + r * a.sin()));
     }
+    points.extend(kept.iter().flatten());
+    points.extend(mirrored_into_gaps(&kept, &blind, w, h));
     let support = if counted == 0 { 0.0 } else { supported as f64 / counted as f64 };
     Edge { points, support }
+}
+
+/// Scopes draw centrally symmetric views (circle, octagon, rounded rectangle).
+/// Where a ray found no edge (a dark lumen on it, or an overlay), the edge found
+/// opposite, mirrored through the view's centre, bridges the gap, so a lumen
+/// touching the view's edge stays inside the mask. Only when the found edge is
+/// symmetric: the midpoints of opposite edge points agree within 2 px.
+fn mirrored_into_gaps(
+    kept: &[Option<(f64, f64)>],
+    blind: &[bool],
+    w: usize,
+    h: usize,
+) -> Vec<(f64, f64)> {
+    let half = kept.len() / 2;
+    let mids: Vec<(f64, f64)> = (0..half)
+        .filter_map(|i| match (kept[i], kept[i + half]) {
+            (Some(p), Some(q)) => Some((0.5 * (p.0 + q.0), 0.5 * (p.1 + q.1))),
+            _ => None,
+        })
+        .collect();
+    if mids.len() < kept.len() / 40 {
+        return Vec::new();
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_unstable_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (sx, sy) =
+        (median(mids.iter().map(|m| m.0).collect()), median(mids.iter().map(|m| m.1).collect()));
+    let spread = median(mids.iter().map(|m| (m.0 - sx).hypot(m.1 - sy)).collect());
+    if spread > MAX_ASYMMETRY_PX {
+        return Vec::new();
+    }
+    (0..kept.len())
+        .filter(|&i| blind[i])
+        .filter_map(|i| kept[(i + half) % kept.len()])
+        .map(|(x, y)| {
+            // Mirrored, then pulled in: the centre is known to a pixel or two.
+            let (mx, my) = (2.0 * sx - x, 2.0 * sy - y);
+            let d = (mx - sx).hypot(my - sy).max(1e-9);
+            let k = (d - MIRROR_INSET_PX).max(0.0) / d;
+            let (px, py) = (sx + k * (mx - sx), sy + k * (my - sy));
+            (px.clamp(0.0, (w - 1) as f64), py.clamp(0.0, (h - 1) as f64))
+        })
+        .collect()
 }

@@ -98,7 +98,7 @@ pub(super) fn refine_edge(
     let (mut points, mut counted, mut supported) = (Vec::new(), 0usize, 0usize);
     let mut stepped: Vec<(usize, f64)> = Vec::new();
     // Rays off the frame's edge that found no edge, and the edge point each ray keeps.
-    let mut blind = vec![false; RAYS];
+    let mut blind_rays: Vec<usize> = Vec::new();
     let mut kept: Vec<Option<(f64, f64)>> = vec![None; RAYS];
     for i in 0..RAYS {
         let a = i as f64 * std::f64::consts::TAU / RAYS as f64;
@@ -148,7 +148,7 @@ pub(super) fn refine_edge(
         }
         let room = room.unwrap_or(0.0);
         counted += 1;
-        blind[i] = true;
+        blind_rays.push(i);
         if dark_inside {
             continue;
         }
@@ -161,7 +161,7 @@ pub(super) fn refine_edge(
             && out <= t1.max(border + 0.25 * contrast)
         {
             supported += 1;
-            blind[i] = false;
+            blind_rays.pop();
             stepped.push((i, rho + c));
         }
     }
@@ -183,13 +183,17 @@ pub(super) fn refine_edge(
         if let Some(&m) = near.get(near.len() / 2)
             && r > m + 1.0 + 0.004 * m
         {
-            blind[i] = true;
+            blind_rays.push(i);
             continue;
         }
         let a = i as f64 * std::f64::consts::TAU / RAYS as f64;
         kept[i] = Some((cx + r * a.cos(), cy + r * a.sin()));
     }
     points.extend(kept.iter().flatten());
+    let mut blind = vec![false; RAYS];
+    for i in blind_rays {
+        blind[i] = true;
+    }
     points.extend(mirrored_into_gaps(&kept, &blind, w, h));
     let support = if counted == 0 { 0.0 } else { supported as f64 / counted as f64 };
     Edge { points, support }

@@ -17,7 +17,7 @@ use stenoscope::pipeline::stenosis::Reading;
 use stenoscope::pipeline::track::TrackParams;
 use stenoscope::workflow::analyze::{DepthChoice, Stage};
 use stenoscope::workflow::keyframe::KeyframeParams;
-use stenoscope::workflow::{ProcedureAnalysis, Request};
+use stenoscope::workflow::{ProcedureAnalysis, Request, TrackingStart};
 
 #[derive(Parser)]
 #[command(
@@ -203,6 +203,13 @@ struct SynthArgs {
     /// Patient label written to gt.json.
     #[arg(long)]
     patient: Option<String>,
+    /// Begin in the oropharynx (tongue base, epiglottis, bubbles, the scope turning away
+    /// and back) before the final approach to the cords; gt.json gains `tracking_start_interval`.
+    #[arg(long)]
+    oropharynx: bool,
+    /// With --oropharynx: frames of the approach, part of --frames (at least 60).
+    #[arg(long, default_value_t = 110, requires = "oropharynx")]
+    approach_frames: usize,
     /// Write a phantom dataset mirroring the paper's (16 sequences, 11 patients) into OUT instead.
     #[arg(long)]
     dataset: bool,
@@ -230,9 +237,10 @@ enum LensArg {
 /// Keyframe-pass (step 1) parameters shared by the subcommands.
 #[derive(Args, Clone)]
 struct PassArgs {
-    /// Tracking-start frame, 0-based (the paper's pedal press).
-    #[arg(long, default_value_t = 0)]
-    start: usize,
+    /// Tracking start: a 0-based frame (the paper's pedal press) or `auto` (where the scope
+    /// faces the glottis). Without it, the default (frame 0).
+    #[arg(long, value_parser = TrackingStart::parse)]
+    start: Option<TrackingStart>,
     /// Field of view: auto, none (the whole frame) or circle:cx,cy,r in pixels.
     #[arg(long, default_value = "auto")]
     fov: FovSpec,
@@ -314,7 +322,7 @@ impl PassArgs {
             measure: false,
             decoder: self.decoder.into(),
             fov: self.fov,
-            start: self.start,
+            start: self.start.unwrap_or_default(),
             threads: self.threads,
             params: self.params()?,
             ..Request::new(input)
@@ -682,6 +690,7 @@ fn synth(args: &SynthArgs) -> anyhow::Result<()> {
         noise: args.noise,
         seed: args.seed,
         patient: args.patient.clone(),
+        approach_frames: if args.oropharynx { args.approach_frames } else { 0 },
         ..SynthParams::default()
     };
     if args.dataset {

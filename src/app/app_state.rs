@@ -14,6 +14,8 @@ use super::jobs::{self, Job, JobError, JobOptions, Opened, Saver};
 use super::sidecar::SidecarError;
 use super::state::{Analysed, OverlayToggles, Review};
 use crate::render::offscreen::View;
+use crate::workflow::TrackingStart;
+use crate::workflow::analyze::DEFAULT_START;
 use crate::workflow::keyframe::KeyframeParams;
 
 /// The open procedure: its review, frames and jobs.
@@ -39,6 +41,9 @@ pub struct AppState {
     pub depth_model: Option<PathBuf>,
     pub color_by_depth: bool,
     pub params: KeyframeParams,
+    /// Where tracking starts when the video's sidecar sets no start (the
+    /// clinician's "set tracking start here" overrides it).
+    pub start: TrackingStart,
     /// The calibration chosen for each video (also kept in the video's sidecar).
     pub calibrations: BTreeMap<PathBuf, PathBuf>,
     /// Report fields, as the clinician types them.
@@ -73,6 +78,7 @@ impl Default for AppState {
             depth_model: None,
             color_by_depth: false,
             params: KeyframeParams::default(),
+            start: TrackingStart::Default,
             calibrations: BTreeMap::new(),
             label: "unlabelled".into(),
             operator: "unlabelled".into(),
@@ -89,7 +95,29 @@ impl Default for AppState {
 
 impl AppState {
     pub fn job_options(&self) -> JobOptions {
-        JobOptions { params: self.params, depth_model: self.depth_model.clone() }
+        JobOptions { params: self.params, depth_model: self.depth_model.clone(), start: self.start }
+    }
+
+    /// The tracking-start setting's choices for the settings panel: (label, chosen).
+    pub fn start_choices(&self) -> Vec<(String, bool)> {
+        let default = match DEFAULT_START {
+            TrackingStart::Frame(f) => format!("default (frame {f})"),
+            _ => "default (auto)".into(),
+        };
+        [TrackingStart::Default, TrackingStart::Auto, TrackingStart::Frame(0)]
+            .iter()
+            .zip([default, "auto: where the scope faces the glottis".into(), "frame 0 (the paper's)".into()])
+            .map(|(t, label)| (label, *t == self.start))
+            .collect()
+    }
+
+    /// Picks the `i`-th of [`Self::start_choices`].
+    pub fn choose_start(&mut self, i: usize) {
+        self.start = match i {
+            1 => TrackingStart::Auto,
+            2 => TrackingStart::Frame(0),
+            _ => TrackingStart::Default,
+        };
     }
 
     /// Starts opening a procedure (the embedded demo when `None`); once open it

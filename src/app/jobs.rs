@@ -15,7 +15,7 @@ use crate::render::offscreen::Scene;
 use crate::report::{self, ReportError, ReportMeta, scene};
 use crate::workflow::analyze::{AnalysisError, DepthChoice, Stage};
 use crate::workflow::keyframe::KeyframeParams;
-use crate::workflow::{ProcedureAnalysis, Request};
+use crate::workflow::{ProcedureAnalysis, Request, TrackingStart};
 
 /// Half-width of the repeatability band, frames.
 pub const BAND_HALF: usize = 10;
@@ -46,6 +46,8 @@ pub enum JobError {
 pub struct JobOptions {
     pub params: KeyframeParams,
     pub depth_model: Option<PathBuf>,
+    /// The tracking start when the annotations set none.
+    pub start: TrackingStart,
 }
 
 /// A running job with progress: (what, done, total).
@@ -129,7 +131,7 @@ impl<T> Drop for Job<T> {
 pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
     Request {
         calibration: a.calibration.clone(),
-        start: a.tracking_start.unwrap_or(0),
+        start: a.tracking_start.map_or(o.start, TrackingStart::Frame),
         keyframe: a.keyframe_override,
         to_end: true,
         params: o.params,

@@ -144,6 +144,25 @@ impl Review {
         self.edit(|a| a.tracking_start = Some(f))
     }
 
+    /// Drops the clinician's tracking start: the setting's start applies again
+    /// (frame 0, or the automatic start).
+    ///
+    /// # Errors
+    /// [`SidecarError`] when the sidecar cannot be saved.
+    pub fn clear_tracking_start(&mut self) -> Result<(), SidecarError> {
+        self.edit(|a| a.tracking_start = None)
+    }
+
+    /// The tracking start to show: the clinician's, else the analysis's, and
+    /// where it came from (`user`, `default`, `auto: …`).
+    pub fn tracking_start(&self) -> (usize, String) {
+        match (self.annotations.tracking_start, &self.analysis) {
+            (Some(f), _) => (f, "user".into()),
+            (None, Some(a)) => (a.tracking_start, a.tracking_start_source.describe()),
+            (None, None) => (0, "default".into()),
+        }
+    }
+
     /// Overrides the keyframe with the current frame.
     ///
     /// # Errors

@@ -21,7 +21,7 @@ use serde_json::{Value, json};
 
 use super::bench::{Method, SeqResult};
 use super::dataset;
-use crate::workflow::{Request, analyze};
+use crate::workflow::{Request, TrackingStart, analyze};
 
 #[derive(Debug, thiserror::Error)]
 pub enum BatchError {
@@ -231,7 +231,7 @@ pub struct Summary {
 fn line(item: &Item, base: &Request, options: &str) -> Value {
     let req = Request {
         calibration: item.calib.clone().or_else(|| base.calibration.clone()),
-        start: item.start.unwrap_or(base.start),
+        start: item.start.map_or(base.start, TrackingStart::Frame),
         keyframe: item.keyframe.or(base.keyframe),
         ..Request { input: item.path.clone(), ..base.clone() }
     };

@@ -11,7 +11,7 @@ use super::metrics::{mae, paired_t_test};
 use crate::io::FrameSource;
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::slic::SlicParams;
-use crate::workflow::Request;
+use crate::workflow::{Request, TrackingStart};
 use crate::workflow::analyze::{ChooseKeyframe, DepthChoice, analyze_with};
 use crate::workflow::keyframe::{self, KeyframeParams, Segmenter};
 
@@ -114,6 +114,8 @@ pub fn run_one(
     };
     let req = Request {
         calibration: Some(seq.calib.clone()),
+        // The paper's start (frame 0) unless the dataset gives its own, whatever the default.
+        start: TrackingStart::Frame(seq.gt.tracking_start.unwrap_or(0)),
         segmenter,
         keyframe: if method == Method::Manual {
             seq.gt.keyframe_interval.map(|(a, _)| a)

@@ -13,6 +13,8 @@ pub struct GroundTruth {
     pub keyframe_interval: Option<(usize, usize)>,
     pub psa: Option<f64>,
     pub psd: Option<f64>,
+    /// The sequence's own tracking start (its pedal press), when it gives one.
+    pub tracking_start: Option<usize>,
 }
 
 /// One sequence of the dataset.
@@ -88,6 +90,7 @@ pub fn read_gt(path: &Path) -> Result<GroundTruth, DatasetError> {
         keyframe_interval: interval,
         psa: v.get("psa").and_then(Value::as_f64),
         psd: v.get("psd").and_then(Value::as_f64),
+        tracking_start: v.get("tracking_start").and_then(Value::as_u64).map(|s| s as usize),
     })
 }
 

@@ -12,5 +12,6 @@ pub mod section;
 pub mod segment;
 pub mod sfs;
 pub mod slic;
+pub mod start;
 pub mod stenosis;
 pub mod track;

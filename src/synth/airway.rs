@@ -6,6 +6,7 @@
 //! chosen relative semi-axes, centre offset and length, then the trachea
 //! (8 mm) with cartilage rings.
 
+use super::approach::Pharynx;
 use super::noise::{fbm, value_noise};
 
 /// A stenosis, relative to the subglottic radius.
@@ -45,6 +46,9 @@ pub struct Airway {
     /// Where the tube ends (nothing is hit beyond).
     pub end_z: f64,
     pub seed: u64,
+    /// The pharynx in front of the supraglottis (an approach from the
+    /// oropharynx); `None`: the supraglottis goes on at its radius.
+    pub pharynx: Option<Pharynx>,
 }
 
 /// The cross-section at one z.
@@ -90,7 +94,18 @@ impl Airway {
             stenosis,
             end_z: narrowing_begin_z + 6.0 * sigma + 55.0,
             seed,
+            pharynx: None,
         }
+    }
+
+    /// The same airway with the pharynx (tongue base, epiglottis, bubbles) in front.
+    pub fn with_pharynx(self) -> Self {
+        Self { pharynx: Some(Pharynx::new(self.cords_z, self.seed)), ..self }
+    }
+
+    /// The lowest z a ray is followed to.
+    fn begin_z(&self) -> f64 {
+        self.cords_z - if self.pharynx.is_some() { 90.0 } else { 40.0 }
     }
 
     /// The stenosis length scale σ (Gaussian profile), mm.
@@ -114,10 +129,21 @@ impl Airway {
         let gz1 = self.cords_z + self.glottis_half;
         let glottis_a = lerp(1.2, 3.0, open.clamp(0.0, 1.0));
         let (mut a, mut b);
+        let mut tongue_shift = 0.0;
         if z < gz0 {
             let t = smoothstep(gz0 - 3.0, gz0, z);
-            a = lerp(self.supraglottis_r, glottis_a, t);
-            b = lerp(self.supraglottis_r, self.glottis_ap, t);
+            let mut r = self.supraglottis_r;
+            let mut ap = self.supraglottis_r;
+            if let Some(ph) = &self.pharynx {
+                r = lerp(ph.radius, r, smoothstep(ph.inlet_z - 7.0, ph.inlet_z, z));
+                // The tongue base pushes the anterior (−y) wall in.
+                let u = (z - ph.tongue_z) / ph.tongue_sigma;
+                let push = ph.tongue_mm * (-0.5 * u * u).exp();
+                ap = r - 0.5 * push;
+                tongue_shift = 0.5 * push;
+            }
+            a = lerp(r, glottis_a, t);
+            b = lerp(ap, self.glottis_ap, t);
         } else if z <= gz1 {
             a = glottis_a;
             b = self.glottis_ap;
@@ -138,6 +164,7 @@ impl Airway {
             cx = s.ox * self.subglottis_r * g;
             cy = s.oy * self.subglottis_r * g;
         }
+        cy += tongue_shift;
         // Cartilage rings: a slight bulge every 4 mm in the trachea.
         if z > self.trachea_z() {
             let ring = (std::f64::consts::TAU * (z - self.trachea_z()) / 4.0).cos();
@@ -179,12 +206,17 @@ impl Airway {
         }
         for _ in 0..2000 {
             let p = at(t);
-            if p[2] > self.end_z || p[2] < self.cords_z - 40.0 {
+            if p[2] > self.end_z || p[2] < self.begin_z() {
                 return None;
             }
             let s = self.section(p[2], open);
             let rho = (f + 1.0).max(0.0).sqrt();
-            let step = (0.45 * (1.0 - rho) * s.a.min(s.b) / lateral).clamp(0.02, 0.6);
+            // The wide pharynx has no thin features: longer steps there.
+            let max_step = match &self.pharynx {
+                Some(ph) if p[2] < ph.inlet_z - 7.0 => 1.2,
+                _ => 0.6,
+            };
+            let step = (0.45 * (1.0 - rho) * s.a.min(s.b) / lateral).clamp(0.02, max_step);
             let t1 = t + step;
             let f1 = self.implicit(at(t1), open);
             if f1 >= 0.0 {
@@ -237,6 +269,10 @@ impl Airway {
             let anterior = 1.0 - smoothstep(0.4, 0.8, phi.sin());
             let r = 0.55 * ring * anterior * (0.8 + 0.2 * value_noise(arc * 0.3, z, seed + 5));
             c = [lerp(c[0], 0.95, r), lerp(c[1], 0.78, r), lerp(c[2], 0.72, r)];
+        }
+        if let Some(ph) = &self.pharynx {
+            let k = ph.albedo_factor(phi, z);
+            c = c.map(|v| v * k);
         }
         c
     }

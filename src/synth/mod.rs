@@ -2,9 +2,12 @@
 //!
 //! The camera moves from 10 mm in front of the vocal cords, through the glottis,
 //! and stops 3 mm before the narrowing begins, with hand tremor in position and
-//! angle. Frames are rendered with the METHOD light model.
+//! angle. Frames are rendered with the METHOD light model. With an approach
+//! ([`SynthParams::approach_frames`]) the recording begins in the oropharynx
+//! instead ([`approach`]).
 
 pub mod airway;
+pub mod approach;
 pub mod mismatch;
 pub mod noise;
 pub mod output;
@@ -45,6 +48,9 @@ pub struct SynthParams {
     pub patient: Option<String>,
     /// Scales the tremor (1 = default hand tremor).
     pub tremor: f64,
+    /// Frames of an approach from the oropharynx before the ordinary path
+    /// (part of `frames`); 0: the recording begins in front of the cords.
+    pub approach_frames: usize,
 }
 
 impl Default for SynthParams {
@@ -62,6 +68,7 @@ impl Default for SynthParams {
             fps: 25.0,
             patient: None,
             tremor: 1.0,
+            approach_frames: 0,
         }
     }
 }
@@ -87,6 +94,9 @@ pub struct Phantom {
     pub opens: Vec<f64>,
     /// Ground-truth keyframe interval [first, last], inclusive.
     pub interval: Option<(usize, usize)>,
+    /// With an approach: the frames of the final approach in which the scope
+    /// faces the glottis ([`approach::tracking_start_interval`]), inclusive.
+    pub tracking_start_interval: Option<(usize, usize)>,
 }
 
 /// Smooth tremor: a sum of two sinusoids of random frequency and phase.
@@ -137,10 +147,17 @@ impl Phantom {
     /// [`SynthError::Invalid`] for sizes, counts or stenosis values out of range.
     pub fn plan(params: &SynthParams) -> Result<Self, SynthError> {
         let p = params;
-        if p.frames < 60 {
+        if p.approach_frames > 0 && p.approach_frames < approach::MIN_FRAMES {
             return Err(SynthError::Invalid(format!(
-                "--frames must be at least 60, got {}",
-                p.frames
+                "--approach-frames must be at least {}, got {}",
+                approach::MIN_FRAMES,
+                p.approach_frames
+            )));
+        }
+        if p.frames < 60 + p.approach_frames {
+            return Err(SynthError::Invalid(format!(
+                "--frames must be at least 60 plus the approach's {}, got {}",
+                p.approach_frames, p.frames
             )));
         }
         if p.width < 64 || p.height < 64 || p.width % 2 == 1 || p.height % 2 == 1 {
@@ -170,7 +187,10 @@ impl Phantom {
         if !(p.noise >= 0.0 && p.noise <= 50.0) {
             return Err(SynthError::Invalid(format!("--noise must be in 0..50, got {}", p.noise)));
         }
-        let airway = Airway::new(p.stenosis, p.seed);
+        let mut airway = Airway::new(p.stenosis, p.seed);
+        if p.approach_frames > 0 {
+            airway = airway.with_pharynx();
+        }
         let half = (p.fov_deg / 2.0).to_radians();
         let (model, f) = match p.lens {
             Lens::Pinhole => (LensModel::Pinhole, (p.width as f64 / 2.0) / half.tan()),
@@ -201,7 +221,7 @@ impl Phantom {
         let z0 = airway.cords_z - 10.0;
         let z1 = airway.narrowing_begin_z - 3.0;
         let mut rng = Rng::new(p.seed.wrapping_mul(31).wrapping_add(7));
-        let n = p.frames;
+        let n = p.frames - p.approach_frames;
         let tx = tremor_track(&mut rng, n, 0.45 * p.tremor);
         let ty = tremor_track(&mut rng, n, 0.45 * p.tremor);
         let yaw = tremor_track(&mut rng, n, 2.5f64.to_radians() * p.tremor);
@@ -216,7 +236,15 @@ impl Phantom {
                 world_from_camera: *r.matrix(),
                 centre: Vector3::new(tx[i], ty[i], z),
             });
-            let t = ((z - (airway.cords_z - 10.0)) / 7.0).clamp(0.0, 1.0);
+        }
+        let mut tracking_start_interval = None;
+        if p.approach_frames > 0 {
+            let a = approach::plan(p.approach_frames, &poses[0], APPROACH_MM_PER_FRAME, p.seed);
+            poses.splice(0..0, a.poses);
+            tracking_start_interval = approach::tracking_start_interval(&poses, airway.cords_z);
+        }
+        for q in &poses {
+            let t = ((q.centre.z - (airway.cords_z - 10.0)) / 7.0).clamp(0.0, 1.0);
             opens.push(t * t * (3.0 - 2.0 * t));
         }
         // Interval: from the first frame 2.5 mm past the cords to the last frame at least
@@ -228,7 +256,16 @@ impl Phantom {
             (Some(a), Some(b)) if a <= b => Some((a, b)),
             _ => None,
         };
-        Ok(Self { params: p.clone(), airway, camera, optics, poses, opens, interval })
+        Ok(Self {
+            params: p.clone(),
+            airway,
+            camera,
+            optics,
+            poses,
+            opens,
+            interval,
+            tracking_start_interval,
+        })
     }
 
     /// Renders frame `i`.

@@ -155,6 +155,14 @@ pub fn gt_json(ph: &Phantom, depth_frames: &[usize]) -> serde_json::Value {
     if let Some(p) = &ph.params.patient {
         gt["patient"] = json!(p);
     }
+    if ph.params.approach_frames > 0 {
+        gt["tracking_start_interval"] = json!(ph.tracking_start_interval.map(|(x, y)| [x, y]));
+        gt["approach"] = json!({
+            "frames": ph.params.approach_frames,
+            "facing_deg": super::approach::FACING_DEG,
+            "cords_margin_mm": super::approach::CORDS_MARGIN_MM,
+        });
+    }
     gt
 }
 

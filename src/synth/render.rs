@@ -5,6 +5,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use super::airway::Airway;
+use super::approach::Surface;
 use super::noise::Rng;
 use crate::pipeline::camera::Camera;
 use crate::pipeline::frame::RgbFrame;
@@ -77,7 +78,8 @@ pub struct Hit {
 
 /// The first wall hit of pixel `i` (row-major in a `width`-wide image) seen
 /// from `pose`; `None` outside `fov_circle`, outside the lens's range, or when
-/// the ray leaves the tube.
+/// the ray leaves the tube. The pharynx's bubbles and epiglottis are not
+/// seen here (see [`hit_surface`]).
 pub fn hit(
     airway: &Airway,
     rays: &[Option<[f64; 3]>],
@@ -100,6 +102,57 @@ pub fn hit(
     let t = airway.intersect(o, dw, open)?;
     let point = [o[0] + t * dw[0], o[1] + t * dw[1], o[2] + t * dw[2]];
     Some(Hit { ray, dir: dw, t_mm: t, z_mm: t * ray[2], point, normal: airway.normal(point, open) })
+}
+
+/// As [`hit`], with the pharynx's bubbles and epiglottis in front of the wall
+/// when the airway has a pharynx, and what was hit.
+pub fn hit_surface(
+    airway: &Airway,
+    rays: &[Option<[f64; 3]>],
+    pose: &Pose,
+    open: f64,
+    fov_circle: Option<[f64; 3]>,
+    width: usize,
+    i: usize,
+) -> Option<(Hit, Surface)> {
+    let wall = hit(airway, rays, pose, open, fov_circle, width, i);
+    let Some(ph) = &airway.pharynx else { return wall.map(|h| (h, Surface::Wall)) };
+    let (ray, dw) = match &wall {
+        Some(h) => (h.ray, h.dir),
+        None => {
+            let (u, v) = ((i % width) as f64, (i / width) as f64);
+            if let Some([cx, cy, r]) = fov_circle
+                && (u - cx).hypot(v - cy) > r
+            {
+                return None;
+            }
+            let ray = rays.get(i).copied().flatten()?;
+            let d = pose.world_from_camera * Vector3::new(ray[0], ray[1], ray[2]);
+            (ray, [d.x, d.y, d.z])
+        }
+    };
+    let o = [pose.centre.x, pose.centre.y, pose.centre.z];
+    let t_wall = wall.as_ref().map_or(f64::INFINITY, |h| h.t_mm);
+    match ph.intersect(o, dw, t_wall) {
+        Some((t, normal, surface)) => {
+            let point = [o[0] + t * dw[0], o[1] + t * dw[1], o[2] + t * dw[2]];
+            Some((Hit { ray, dir: dw, t_mm: t, z_mm: t * ray[2], point, normal }, surface))
+        }
+        None => wall.map(|h| (h, Surface::Wall)),
+    }
+}
+
+/// Albedo and specular lobe (strength factor, exponent) of a surface: saliva
+/// bubbles are pale and glossy, the pharynx's wall is wet (a sharper, stronger
+/// lobe), the rest is as `optics` says.
+fn material(airway: &Airway, hit: &Hit, surface: Surface, open: f64, optics: &Optics) -> ([f64; 3], f64, f64) {
+    let wet = airway.pharynx.as_ref().is_some_and(|ph| hit.point[2] < ph.inlet_z);
+    match surface {
+        Surface::Bubble => ([0.55, 0.50, 0.50], optics.specular * 8.0, optics.shininess * 4.0),
+        Surface::Epiglottis => (airway.albedo(hit.point, open), optics.specular * 3.0, optics.shininess * 2.0),
+        Surface::Wall if wet => (airway.albedo(hit.point, open), optics.specular * 3.0, optics.shininess * 2.0),
+        Surface::Wall => (airway.albedo(hit.point, open), optics.specular, optics.shininess),
+    }
 }
 
 /// `f(i)` for every pixel `i` of a `width × height` image (row-major), in bands of
@@ -146,14 +199,18 @@ pub fn render(
 ) -> Rendered {
     let (w, h) = (camera.width, camera.height);
     let shaded = per_pixel(w, h, ([0f32; 3], f32::INFINITY), |i| {
-        let hit = hit(airway, rays, pose, open, optics.fov_circle, w, i)?;
-        let (t, ray, dw, n, p) = (hit.t_mm, hit.ray, hit.dir, hit.normal, hit.point);
+        let (hit, surface) = hit_surface(airway, rays, pose, open, optics.fov_circle, w, i)?;
+        let (t, ray, dw, n) = (hit.t_mm, hit.ray, hit.dir, hit.normal);
         // Outward normal n; the light sits at the camera, so n·ωi = n·d.
-        let n_dot_l = (n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2]).max(0.0);
+        // (A bubble's or the epiglottis's normal faces the camera: n·d < 0.)
+        let n_dot_l = match surface {
+            Surface::Wall => (n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2]).max(0.0),
+            _ => (-(n[0] * dw[0] + n[1] * dw[1] + n[2] * dw[2])).max(0.0),
+        };
         let cos_psi = ray[2];
         let e = optics.light.linear(t.max(0.5), cos_psi, 1.0);
-        let alb = airway.albedo(p, open);
-        let spec = optics.specular * n_dot_l.powf(optics.shininess) * e * std::f64::consts::PI;
+        let (alb, specular, shininess) = material(airway, &hit, surface, open, optics);
+        let spec = specular * n_dot_l.powf(shininess) * e * std::f64::consts::PI;
         let l = alb.map(|a| (a * n_dot_l * e + spec) as f32);
         Some((l, hit.z_mm as f32))
     });

@@ -32,6 +32,8 @@ struct Wire<'a> {
     decoder: &'static str,
     calibration: Option<&'a Path>,
     tracking_start: usize,
+    /// `user`, `default`, or `auto: ` and why.
+    tracking_start_source: String,
     fov: FovReport,
     keyframe: Option<usize>,
     #[serde(flatten)]
@@ -222,6 +224,7 @@ impl Serialize for ProcedureAnalysis {
             decoder: self.source.backend,
             calibration: self.calibration.as_ref().map(|c| c.0.as_path()),
             tracking_start: self.tracking_start,
+            tracking_start_source: self.tracking_start_source.describe(),
             fov: self.fov.report(),
             keyframe: self.keyframe(),
             measured: self.measured.as_ref().map(|m| measured_wire(self, m)),

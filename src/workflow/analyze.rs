@@ -14,7 +14,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::keyframe::{
-    self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter,
+    self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter, StartSpec,
 };
 use super::measure::{self, Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
 use super::uncertainty::{self, Interval};
@@ -24,6 +24,7 @@ use crate::io::{self as fio, Decoder, FrameSource, SourceError, SourceInfo};
 use crate::pipeline::camera::CameraError;
 use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::{FovMask, FovSpec};
+use crate::pipeline::start::{StartParams, StartReason};
 use crate::pipeline::stenosis::{self, MeasureParams, Measurement, Reading, SectionOverride};
 
 /// The depth estimator to use.
@@ -87,6 +88,77 @@ impl KeyframeSource {
     }
 }
 
+/// Where tracking starts, as a consumer asks for it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackingStart {
+    /// Nothing given: [`DEFAULT_START`], the one default of the app and the CLI.
+    #[default]
+    Default,
+    /// A frame given by the user (the paper's pedal press).
+    Frame(usize),
+    /// Found where the scope faces the glottis ([`crate::pipeline::start`]).
+    Auto,
+}
+
+/// What [`TrackingStart::Default`] means, for the app and the CLI alike.
+///
+/// Frame 0 (the paper's behaviour): `auto` would become the default only if it
+/// gave the same keyframe as frame 0 on every procedure that starts in front of
+/// the cords, and on the test phantoms it does not (`tests/auto_start.rs`
+/// prints the comparison).
+pub const DEFAULT_START: TrackingStart = TrackingStart::Frame(0);
+
+impl TrackingStart {
+    /// Reads `auto` or a 0-based frame number (the CLI's `--start`).
+    ///
+    /// # Errors
+    /// A message naming the value when it is neither.
+    pub fn parse(spec: &str) -> Result<Self, String> {
+        if spec == "auto" {
+            return Ok(Self::Auto);
+        }
+        spec.parse::<usize>()
+            .map(Self::Frame)
+            .map_err(|_| format!("--start must be 'auto' or a frame number, got '{spec}'"))
+    }
+
+    /// What the pass runs with: the default resolved.
+    pub fn spec(self) -> StartSpec {
+        match self {
+            Self::Default => match DEFAULT_START {
+                Self::Frame(f) => StartSpec::Frame(f),
+                _ => StartSpec::Auto(StartParams::default()),
+            },
+            Self::Frame(f) => StartSpec::Frame(f),
+            Self::Auto => StartSpec::Auto(StartParams::default()),
+        }
+    }
+}
+
+/// Where the tracking start of an analysis came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartSource {
+    /// Given by the user.
+    User,
+    /// Nothing given; the default frame.
+    Default,
+    /// Found automatically, and why.
+    Auto(StartReason),
+}
+
+impl StartSource {
+    /// `user`, `default`, or `auto: ` and the reason (the JSON's `tracking_start_source`).
+    pub fn describe(&self) -> String {
+        match self {
+            Self::User => "user".into(),
+            Self::Default => "default".into(),
+            Self::Auto(r) => format!("auto: {}", r.describe()),
+        }
+    }
+}
+
 /// What to analyse, and how.
 #[derive(Clone, Debug)]
 pub struct Request {
@@ -101,8 +173,8 @@ pub struct Request {
     pub decoder: Decoder,
     /// The field of view; `Auto` takes the calibration's circle when it has one.
     pub fov: FovSpec,
-    /// The tracking start (the paper's pedal press).
-    pub start: usize,
+    /// The tracking start (the paper's pedal press, or found automatically).
+    pub start: TrackingStart,
     /// Measure this frame instead of the automatic keyframe.
     pub keyframe: Option<usize>,
     /// Run the pass to the end of the video (per-frame records for every frame)
@@ -132,7 +204,7 @@ impl Request {
             measure: true,
             decoder: Decoder::Auto,
             fov: FovSpec::Auto,
-            start: 0,
+            start: TrackingStart::Default,
             keyframe: None,
             to_end: false,
             threads: 0,
@@ -238,7 +310,9 @@ pub struct ProcedureAnalysis {
     pub params: KeyframeParams,
     /// The calibration file and the calibration at the video's size.
     pub calibration: Option<(PathBuf, Calibration)>,
+    /// The tracking start used, and where it came from.
     pub tracking_start: usize,
+    pub tracking_start_source: StartSource,
     pub fov: FovMask,
     /// The keyframe of the intensity pass (step 1).
     pub auto_keyframe: Option<usize>,
@@ -344,7 +418,7 @@ pub fn analyze_with(
         });
     }
     let opts = KeyframeOptions {
-        start: req.start,
+        start: req.start.spec(),
         stop_at_keyframe: !req.to_end,
         threads: req.threads,
         fov,
@@ -380,7 +454,12 @@ pub fn analyze_with(
         source: info,
         params: req.params,
         calibration,
-        tracking_start: req.start,
+        tracking_start: pass.start,
+        tracking_start_source: match (req.start, pass.start_reason) {
+            (_, Some(reason)) => StartSource::Auto(reason),
+            (TrackingStart::Default, None) => StartSource::Default,
+            _ => StartSource::User,
+        },
         fov: pass.fov,
         auto_keyframe: pass.keyframe,
         per_frame: pass.per_frame,
@@ -395,7 +474,7 @@ pub fn analyze_with(
     let mut frames = fio::open(&req.input)?;
     let chosen = match method {
         Some(m) => m
-            .choose(frames.as_mut(), &out.fov, &req.params, req.start)
+            .choose(frames.as_mut(), &out.fov, &req.params, out.tracking_start)
             .map_err(|reason| AnalysisError::Method { path: req.input.clone(), reason })?,
         None => out.auto_keyframe,
     };

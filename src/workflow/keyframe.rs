@@ -15,6 +15,7 @@ use crate::pipeline::fov::{FovError, FovMask, FovSpec};
 use crate::pipeline::frame::{BoxXywh, RgbFrame};
 use crate::pipeline::segment::{self, SegmentError, SegmentParams};
 use crate::pipeline::slic::{self, SlicParams};
+use crate::pipeline::start::{self as auto, FrameCue, StartParams, StartReason};
 use crate::pipeline::track::{KeyframeSelector, TrackParams};
 
 /// Everything step 1 is configured by.
@@ -35,11 +36,27 @@ pub enum Segmenter {
     Slic(SlicParams),
 }
 
+/// Where tracking starts.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum StartSpec {
+    /// At this frame (the paper's "pedal press"; frame 0 without one).
+    Frame(usize),
+    /// Where the scope faces the glottis ([`crate::pipeline::start`]): every
+    /// frame is segmented, the start found, and the tracker run from it.
+    Auto(StartParams),
+}
+
+impl Default for StartSpec {
+    fn default() -> Self {
+        Self::Frame(0)
+    }
+}
+
 /// How to run step 1.
 #[derive(Clone, Copy, Debug)]
 pub struct KeyframeOptions {
-    /// The tracking-start frame (the paper's "pedal press"); 0 by default.
-    pub start: usize,
+    /// The tracking start; frame 0 by default.
+    pub start: StartSpec,
     /// Stop decoding once the keyframe is known.
     pub stop_at_keyframe: bool,
     /// Worker threads; 0 picks the number of cores.
@@ -51,7 +68,7 @@ pub struct KeyframeOptions {
 impl Default for KeyframeOptions {
     fn default() -> Self {
         Self {
-            start: 0,
+            start: StartSpec::Frame(0),
             stop_at_keyframe: true,
             threads: 0,
             fov: FovSpec::Auto,
@@ -110,6 +127,10 @@ pub struct FrameRecord {
 #[derive(Clone, Debug)]
 pub struct KeyframeResult {
     pub fov: FovMask,
+    /// The tracking start used.
+    pub start: usize,
+    /// Why, when the start was found automatically.
+    pub start_reason: Option<StartReason>,
     pub keyframe: Option<usize>,
     /// Frames from the tracking start up to the keyframe (or the end).
     pub per_frame: Vec<FrameRecord>,
@@ -170,7 +191,31 @@ type Segmented = (Vec<BoxXywh>, Option<(i64, i64)>);
 /// A worker's answer for frame `.0`: its detections, or `None` when it could not be decoded.
 type WorkerMsg = Result<(usize, Option<Segmented>), KeyframeError>;
 
-/// Runs step 1: segments every frame from `opts.start`, tracks, and finds the keyframe.
+/// Feeds frame `f`'s segmentation (or `None`: undecodable) to the tracker and
+/// returns its record and whether it is the keyframe.
+fn track_frame(
+    selector: &mut KeyframeSelector,
+    f: usize,
+    segmented: Option<&Segmented>,
+) -> (FrameRecord, bool) {
+    let decode_error = segmented.is_none();
+    // An undecodable frame is fed as one where no component qualifies.
+    let (dets, darkest) = segmented.map_or((&[][..], None), |s| (s.0.as_slice(), s.1));
+    let step = selector.push(f, dets);
+    let record = FrameRecord {
+        frame: f,
+        detection: dets.first().copied(),
+        track: step.outcome.track.map(|t| t.bbox),
+        iou: step.outcome.iou,
+        darkest,
+        reused_previous: step.reused_previous,
+        decode_error,
+    };
+    (record, step.is_keyframe)
+}
+
+/// Runs step 1: segments every frame from the tracking start (from frame 0
+/// when it is found automatically), tracks, and finds the keyframe.
 ///
 /// # Arguments
 /// * `progress` - called with (frames done, frames to do) as frames are tracked.
@@ -186,18 +231,94 @@ pub fn run(
     cancel: &AtomicBool,
 ) -> Result<KeyframeResult, KeyframeError> {
     let info = source.info().clone();
-    if opts.start >= info.frames {
+    let from = match opts.start {
+        StartSpec::Frame(s) => s,
+        StartSpec::Auto(_) => 0,
+    };
+    if from >= info.frames {
         return Err(KeyframeError::StartOutOfRange {
             path: info.path.clone(),
-            start: opts.start,
+            start: from,
             frames: info.frames,
         });
     }
-    let fov = field_of_view(source, opts.fov, opts.start)?;
-    // Chunks [a, b) covering start..frames.
+    let fov = field_of_view(source, opts.fov, from)?;
+    let mut selector = KeyframeSelector::new(params.track);
+    let mut per_frame = Vec::new();
+    let (keyframe, start, start_reason) = match opts.start {
+        StartSpec::Frame(start) => {
+            let done = segment_frames(source, params, opts, &fov, start, progress, cancel, &mut |f, seg| {
+                let (record, is_keyframe) = track_frame(&mut selector, f, seg.as_ref());
+                per_frame.push(record);
+                !(is_keyframe && opts.stop_at_keyframe)
+            })?;
+            if done < info.frames - start && selector.keyframe().is_none() {
+                // A worker stopped without an error message: treat as a decoding failure.
+                return Err(SourceError::Decode {
+                    path: info.path,
+                    frame: start + done,
+                    reason: "decoding stopped".into(),
+                }
+                .into());
+            }
+            (selector.keyframe(), start, None)
+        }
+        StartSpec::Auto(sp) => {
+            // Every frame is segmented once; the start is found over the cues and
+            // the tracker replayed from it over the same segmentations.
+            let mut all: Vec<Option<Segmented>> = Vec::with_capacity(info.frames);
+            let done = segment_frames(source, params, opts, &fov, 0, progress, cancel, &mut |_, seg| {
+                all.push(seg);
+                true
+            })?;
+            if done < info.frames {
+                return Err(SourceError::Decode {
+                    path: info.path,
+                    frame: done,
+                    reason: "decoding stopped".into(),
+                }
+                .into());
+            }
+            let cues: Vec<FrameCue<'_>> = all
+                .iter()
+                .map(|s| FrameCue {
+                    darkest: s.as_ref().and_then(|s| s.1),
+                    detections: s.as_ref().map_or(&[][..], |s| s.0.as_slice()),
+                })
+                .collect();
+            let found = auto::auto_start(&cues, fov.bbox(), info.fps, params.track, &sp);
+            for (f, seg) in all.iter().enumerate().skip(found.start) {
+                let (record, is_keyframe) = track_frame(&mut selector, f, seg.as_ref());
+                per_frame.push(record);
+                if is_keyframe && opts.stop_at_keyframe {
+                    break;
+                }
+            }
+            (selector.keyframe(), found.start, Some(found.reason))
+        }
+    };
+    Ok(KeyframeResult { fov, start, start_reason, keyframe, per_frame })
+}
+
+/// Decodes and segments frames `from..` on worker threads and hands them to
+/// `on_frame` in frame order (`None`: the frame could not be decoded) until it
+/// returns `false` or the frames run out. Returns how many frames were handed.
+#[allow(clippy::too_many_arguments)]
+fn segment_frames(
+    source: &mut dyn FrameSource,
+    params: &KeyframeParams,
+    opts: &KeyframeOptions,
+    fov: &FovMask,
+    from: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    cancel: &AtomicBool,
+    on_frame: &mut dyn FnMut(usize, Option<Segmented>) -> bool,
+) -> Result<usize, KeyframeError> {
+    let info = source.info().clone();
+    // Chunks [a, b) covering from..frames.
     let mut bounds: Vec<usize> =
-        source.chunk_starts().into_iter().filter(|&s| s > opts.start && s < info.frames).collect();
-    bounds.insert(0, opts.start);
+        source.chunk_starts().into_iter().filter(|&s| s > from && s < info.frames).collect();
+    bounds.insert(0, from);
     bounds.push(info.frames);
     let chunks: Vec<(usize, usize)> = bounds.windows(2).map(|w| (w[0], w[1])).collect();
     let threads = if opts.threads == 0 {
@@ -206,11 +327,10 @@ pub fn run(
         opts.threads
     }
     .clamp(1, chunks.len().max(1));
-    let total = info.frames - opts.start;
+    let total = info.frames - from;
     let next_chunk = AtomicUsize::new(0);
     let stop = AtomicBool::new(false);
-    let mut selector = KeyframeSelector::new(params.track);
-    let mut per_frame = Vec::new();
+    let mut handed = 0;
     let mut outcome: Result<(), KeyframeError> = Ok(());
 
     std::thread::scope(|scope| {
@@ -226,8 +346,7 @@ pub fn run(
                     break;
                 }
             };
-            let (chunks, next_chunk, stop, fov, seg) =
-                (&chunks, &next_chunk, &stop, &fov, &params.segment);
+            let (chunks, next_chunk, stop, seg) = (&chunks, &next_chunk, &stop, &params.segment);
             let segmenter = opts.segmenter;
             let path = info.path.clone();
             handles.push(scope.spawn(move || {
@@ -280,8 +399,8 @@ pub fn run(
             stop.store(true, Ordering::SeqCst);
         }
         let mut waiting: BTreeMap<usize, Option<Segmented>> = BTreeMap::new();
-        let mut next = opts.start;
-        while outcome.is_ok() && next < info.frames {
+        let mut next = from;
+        'receive: while outcome.is_ok() && next < info.frames {
             if cancel.load(Ordering::Relaxed) {
                 outcome = Err(KeyframeError::Cancelled);
                 break;
@@ -297,24 +416,12 @@ pub fn run(
                 }
             }
             while let Some(segmented) = waiting.remove(&next) {
-                let decode_error = segmented.is_none();
-                // An undecodable frame is fed as one where no component qualifies.
-                let (dets, darkest) = segmented.unwrap_or_default();
-                let step = selector.push(next, &dets);
-                per_frame.push(FrameRecord {
-                    frame: next,
-                    detection: dets.first().copied(),
-                    track: step.outcome.track.map(|t| t.bbox),
-                    iou: step.outcome.iou,
-                    darkest,
-                    reused_previous: step.reused_previous,
-                    decode_error,
-                });
+                let go_on = on_frame(next, segmented);
                 next += 1;
-                progress(next - opts.start, total);
-                if step.is_keyframe && opts.stop_at_keyframe {
-                    next = info.frames;
-                    break;
+                handed += 1;
+                progress(next - from, total);
+                if !go_on {
+                    break 'receive;
                 }
             }
         }
@@ -330,17 +437,7 @@ pub fn run(
         }
     });
     outcome?;
-    if per_frame.len() < total && selector.keyframe().is_none() {
-        // A worker stopped without an error message: treat as a decoding failure.
-        let frame = opts.start + per_frame.len();
-        return Err(SourceError::Decode {
-            path: info.path,
-            frame,
-            reason: "decoding stopped".into(),
-        }
-        .into());
-    }
-    Ok(KeyframeResult { fov, keyframe: selector.keyframe(), per_frame })
+    Ok(handed)
 }
 
 /// One frame and its step-1 segmentation with the given FOV and thresholds

@@ -8,4 +8,4 @@ pub mod keyframe;
 pub mod measure;
 pub mod uncertainty;
 
-pub use analyze::{AnalysisError, ProcedureAnalysis, Request, analyze};
+pub use analyze::{AnalysisError, ProcedureAnalysis, Request, TrackingStart, analyze};

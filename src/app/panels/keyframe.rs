@@ -21,9 +21,14 @@ pub fn keyframe_ui(ui: &mut egui::Ui, state: &mut AppState) {
     if ui.button("Use auto keyframe").clicked() {
         edit = Some(r.clear_keyframe_override());
     }
-    if ui.button("Set tracking start here").clicked() {
-        edit = Some(r.set_tracking_start_here());
-    }
+    ui.horizontal(|ui| {
+        if ui.button("Set tracking start here").clicked() {
+            edit = Some(r.set_tracking_start_here());
+        }
+        if r.annotations.tracking_start.is_some() && ui.button("Use setting's start").clicked() {
+            edit = Some(r.clear_tracking_start());
+        }
+    });
     ui.horizontal(|ui| {
         if ui.button("Interval start here").clicked() {
             edit = Some(r.interval_start_here());
@@ -42,7 +47,7 @@ pub fn keyframe_ui(ui: &mut egui::Ui, state: &mut AppState) {
     let a = &r.annotations;
     ui.label(format!(
         "Tracking start: {}   Interval: {}",
-        a.tracking_start.map_or("0".into(), |v| v.to_string()),
+        r.tracking_start().0,
         a.optimal_interval.map_or("—".into(), |[x, y]| format!("{x}–{y}"))
     ));
     let export = ui.button("Export annotations as gt.json…").clicked();

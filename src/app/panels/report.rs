@@ -39,6 +39,18 @@ pub fn settings_ui(ui: &mut egui::Ui, state: &mut AppState) {
                 .logarithmic(true)
                 .text("minimum area (share of FOV)"),
         );
+        let mut pick = None;
+        ui.horizontal(|ui| {
+            ui.label("Tracking start");
+            for (i, (label, chosen)) in state.start_choices().into_iter().enumerate() {
+                if ui.selectable_label(chosen, label).clicked() {
+                    pick = Some(i);
+                }
+            }
+        });
+        if let Some(i) = pick {
+            state.choose_start(i);
+        }
         let mut model =
             state.depth_model.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
         ui.horizontal(|ui| {

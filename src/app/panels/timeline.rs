@@ -46,9 +46,10 @@ pub fn timeline_ui(ui: &mut egui::Ui, state: &mut AppState) {
         .map(|f| [f.frame as f64, if f.track.is_some() { 1.05 } else { 0.0 }])
         .collect();
     let ann = &r.annotations;
+    let (start, start_source) = r.tracking_start();
     let mut marks: Vec<Mark<'_>> = vec![
         (r.current as f64, egui::Color32::WHITE, "current"),
-        (ann.tracking_start.unwrap_or(0) as f64, egui::Color32::GRAY, "tracking start"),
+        (start as f64, egui::Color32::GRAY, "tracking start"),
     ];
     if let Some(k) = a.auto_keyframe {
         marks.push((k as f64, egui::Color32::from_rgb(255, 200, 0), "auto keyframe"));
@@ -71,6 +72,7 @@ pub fn timeline_ui(ui: &mut egui::Ui, state: &mut AppState) {
     }
     let legend = if lost.is_empty() { "" } else { ", frames that could not be decoded (red)" };
     ui.label(format!("IoU per frame (blue) and track alive (grey){legend}"));
+    ui.label(format!("Tracking start: frame {start} ({start_source})"));
     let mut series = vec![
         (iou.as_slice(), egui::Color32::from_rgb(90, 160, 255)),
         (tracked.as_slice(), egui::Color32::GRAY),

@@ -106,7 +106,11 @@ impl AppState {
         };
         [TrackingStart::Default, TrackingStart::Auto, TrackingStart::Frame(0)]
             .iter()
-            .zip([default, "auto: where the scope faces the glottis".into(), "frame 0 (the paper's)".into()])
+            .zip([
+                default,
+                "auto: where the scope faces the glottis".into(),
+                "frame 0 (the paper's)".into(),
+            ])
             .map(|(t, label)| (label, *t == self.start))
             .collect()
     }

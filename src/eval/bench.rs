@@ -11,9 +11,9 @@ use super::metrics::{mae, paired_t_test};
 use crate::io::FrameSource;
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::slic::SlicParams;
-use crate::workflow::{Request, TrackingStart};
 use crate::workflow::analyze::{ChooseKeyframe, DepthChoice, analyze_with};
 use crate::workflow::keyframe::{self, KeyframeParams, Segmenter};
+use crate::workflow::{Request, TrackingStart};
 
 /// A keyframe-selection method (paper §4.2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]

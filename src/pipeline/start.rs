@@ -24,13 +24,21 @@
 //! 3. Runs of steady frames, bridging up to [`StartParams::max_gap_s`] of
 //!    unsteady ones, at least [`StartParams::min_run_s`] long, are the
 //!    candidates, in time order.
-//! 4. The start is the first frame of the first candidate run that lasts until
-//!    the paper's tracker, started there, last matches its track: the scope
-//!    faced the lumen for the whole life of the track that gives the keyframe.
-//!    The tracker is the paper's, replayed over the frames' detections (no
-//!    second decode).
-//! 5. Without such a run the start is frame 0 (the paper's behaviour), and the
-//!    reason says so.
+//! 4. In each candidate run the paper's tracker is replayed over the frames'
+//!    detections (no second decode) from the run's first frame. Its track is
+//!    the final approach when it ends (the keyframe) while the view is still
+//!    steady, the stenosis taking the lumen from the tracker in the middle of
+//!    the view, and when it held the lumen for at least
+//!    [`StartParams::min_life_s`]; the start is then the frame where that
+//!    track was born (from the run's start to there nothing qualified, so
+//!    the keyframe is the same). Only frames where the track matched a box of
+//!    the frame's own count, not boxes fed again by the paper's quirk. A
+//!    shorter life (a dark patch that qualified for a moment on the way in,
+//!    then fed again) is passed over and the tracker replayed from
+//!    where it ended; a track that outlives the run (the scope turned away
+//!    first) rules the run out.
+//! 5. Without such a track the start is frame 0 (the paper's behaviour), and
+//!    the reason says so.
 //!
 //! On a procedure that begins in front of the cords the first run starts at
 //! frame 0 and lasts to the end of the track, so the keyframe is the paper's.
@@ -66,6 +74,8 @@ pub struct StartParams {
     pub max_gap_s: f64,
     /// The shortest run that counts, seconds.
     pub min_run_s: f64,
+    /// The shortest track life (birth to last match) that counts, seconds.
+    pub min_life_s: f64,
 }
 
 impl Default for StartParams {
@@ -76,6 +86,7 @@ impl Default for StartParams {
             max_step_fraction: 0.03,
             max_gap_s: 0.2,
             min_run_s: 1.0,
+            min_life_s: 0.6,
         }
     }
 }
@@ -84,9 +95,11 @@ impl Default for StartParams {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StartReason {
-    /// The lumen was steady and central from `from` until the track's last match at `until`.
-    Steady { from: usize, until: usize },
-    /// No steady view lasted a track's life: frame 0, as the paper.
+    /// The view was steady and central from `steady_from`; the lumen was
+    /// tracked from `from` (the start) to its last match at `until`, and the
+    /// track ended at `keyframe` (`None`: it lasted to the end).
+    Tracked { steady_from: usize, from: usize, until: usize, keyframe: Option<usize> },
+    /// No steady view held a track's life: frame 0, as the paper.
     NoSteadyView,
 }
 
@@ -94,11 +107,14 @@ impl StartReason {
     /// The reason as a sentence fragment for the JSON and the timeline.
     pub fn describe(&self) -> String {
         match self {
-            Self::Steady { from, until } => format!(
-                "the dark lumen stayed central and steady from frame {from} until the track's last match at frame {until}"
+            Self::Tracked { steady_from, from, until, keyframe } => format!(
+                "lumen central and steady from frame {steady_from}, tracked from frame {from} to frame {until}{}",
+                keyframe.map_or(", to the end".to_string(), |k| format!(
+                    ", track ended at frame {k} in a steady view"
+                ))
             ),
             Self::NoSteadyView => {
-                "no steady central view of the lumen lasted a track's life; frame 0 (the paper's start)"
+                "no steady central view of the lumen held a track; frame 0 (the paper's start)"
                     .into()
             }
         }
@@ -143,52 +159,89 @@ fn smoothed(cues: &[FrameCue<'_>], half: usize) -> Vec<Option<(f64, f64)>> {
         .collect()
 }
 
-/// Steady frames (rule steps 1–2).
-fn steady(cues: &[FrameCue<'_>], region: BoxXywh, p: &StartParams) -> Vec<bool> {
-    let (cx, cy) = (region.x as f64 + region.w as f64 / 2.0, region.y as f64 + region.h as f64 / 2.0);
+/// Steady frames (rule steps 1–2); `None` where the frame has no darkest pixel
+/// (it could not be decoded), which neither extends nor breaks a run.
+fn steady(cues: &[FrameCue<'_>], region: BoxXywh, p: &StartParams) -> Vec<Option<bool>> {
+    let (cx, cy) =
+        (region.x as f64 + region.w as f64 / 2.0, region.y as f64 + region.h as f64 / 2.0);
     let radius = p.central_fraction * region.w.min(region.h) as f64;
     let step = p.max_step_fraction * (region.w as f64).hypot(region.h as f64);
     let pos = smoothed(cues, p.median_half);
     let mut prev: Option<(f64, f64)> = None;
-    pos.iter()
-        .map(|q| {
-            let ok = q.is_some_and(|(x, y)| {
-                (x - cx).hypot(y - cy) <= radius
-                    && prev.is_none_or(|(px, py)| (x - px).hypot(y - py) <= step)
-            });
-            prev = *q;
-            ok
+    cues.iter()
+        .zip(&pos)
+        .map(|(c, q)| {
+            let (x, y) = match (c.darkest, q) {
+                (Some(_), Some(q)) => *q,
+                _ => return None,
+            };
+            let ok = (x - cx).hypot(y - cy) <= radius
+                && prev.is_none_or(|(px, py)| (x - px).hypot(y - py) <= step);
+            prev = Some((x, y));
+            Some(ok)
         })
         .collect()
 }
 
-/// Runs [first, last] of steady frames with gaps of at most `gap` frames bridged.
-fn runs(steady: &[bool], gap: usize) -> Vec<(usize, usize)> {
+/// Runs [first, last] of steady frames with up to `gap` unsteady frames
+/// bridged; frames without a cue (`None`) are bridged whatever their number.
+fn runs(steady: &[Option<bool>], gap: usize) -> Vec<(usize, usize)> {
     let mut out: Vec<(usize, usize)> = Vec::new();
-    for (f, _) in steady.iter().enumerate().filter(|(_, s)| **s) {
-        match out.last_mut() {
-            Some(r) if f - r.1 <= gap + 1 => r.1 = f,
-            _ => out.push((f, f)),
+    let mut unsteady = 0;
+    for (f, s) in steady.iter().enumerate() {
+        match s {
+            Some(true) => {
+                match out.last_mut() {
+                    Some(r) if unsteady <= gap => r.1 = f,
+                    _ => out.push((f, f)),
+                }
+                unsteady = 0;
+            }
+            Some(false) => unsteady += 1,
+            None => {}
         }
     }
     out
 }
 
-/// The last frame at which the paper's tracker, started at `start`, matched its
-/// track before the keyframe (or before the end): `None` when no track formed.
-pub fn last_match(cues: &[FrameCue<'_>], start: usize, track: TrackParams) -> Option<usize> {
+/// One life of the paper's tracker replayed from a start.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Life {
+    /// The first frame with a track.
+    pub birth: usize,
+    /// The last frame at which the track matched.
+    pub last_match: usize,
+    /// The first frame without a track after it (the keyframe), if any.
+    pub keyframe: Option<usize>,
+    /// Frames at which the track matched a detection of the frame's own (not
+    /// one fed again by the paper's quirk).
+    pub own_matches: usize,
+}
+
+/// The paper's tracker replayed from `start` over the frames' detections, up to
+/// its keyframe: `None` when no track forms.
+pub fn replay(cues: &[FrameCue<'_>], start: usize, track: TrackParams) -> Option<Life> {
     let mut selector = KeyframeSelector::new(track);
-    let mut last = None;
+    let mut life: Option<Life> = None;
     for (f, c) in cues.iter().enumerate().skip(start) {
         let step = selector.push(f, c.detections);
         if step.is_keyframe {
-            break;
+            return life.map(|l| Life { keyframe: Some(f), ..l });
         }
         if step.outcome.track.is_some_and(|t| t.lost == 0) {
-            last = Some(f);
+            let own = usize::from(!step.reused_previous);
+            match life.as_mut() {
+                Some(l) => {
+                    l.last_match = f;
+                    l.own_matches += own;
+                }
+                None => {
+                    life = Some(Life { birth: f, last_match: f, keyframe: None, own_matches: own });
+                }
+            }
         }
     }
-    last
+    life
 }
 
 /// Finds the tracking start (see the module doc).
@@ -200,7 +253,7 @@ pub fn last_match(cues: &[FrameCue<'_>], start: usize, track: TrackParams) -> Op
 /// * `track` - the paper's tracker parameters.
 ///
 /// # Returns
-/// The start and why; frame 0 when no steady run qualifies.
+/// The start and why; frame 0 when no steady run holds a track.
 pub fn auto_start(
     cues: &[FrameCue<'_>],
     region: BoxXywh,
@@ -209,8 +262,12 @@ pub fn auto_start(
     params: &StartParams,
 ) -> AutoStart {
     let fps = if fps.is_finite() && fps > 0.0 { fps } else { 25.0 };
-    let gap = (params.max_gap_s * fps).round() as usize;
-    let min_len = ((params.min_run_s * fps).round() as usize).max(1);
+    let frames = |s: f64| (s * fps).round() as usize;
+    let (gap, min_len, min_life) = (
+        frames(params.max_gap_s),
+        frames(params.min_run_s).max(1),
+        frames(params.min_life_s).max(1),
+    );
     let fallback = AutoStart { start: 0, reason: StartReason::NoSteadyView };
     if region.w <= 0 || region.h <= 0 {
         return fallback;
@@ -219,10 +276,22 @@ pub fn auto_start(
         if b + 1 - a < min_len {
             continue;
         }
-        if let Some(m) = last_match(cues, a, track)
-            && m <= b
-        {
-            return AutoStart { start: a, reason: StartReason::Steady { from: a, until: m } };
+        let mut s = a;
+        while let Some(life) = replay(cues, s, track) {
+            if life.birth > b || life.keyframe.is_some_and(|k| k > b + gap) || life.last_match > b {
+                // The view changed before the track ended: not the final approach.
+                break;
+            }
+            let reason = StartReason::Tracked {
+                steady_from: a,
+                from: life.birth,
+                until: life.last_match,
+                keyframe: life.keyframe,
+            };
+            match life.keyframe {
+                Some(k) if life.own_matches < min_life => s = k,
+                _ => return AutoStart { start: life.birth, reason },
+            }
         }
     }
     fallback
@@ -246,12 +315,16 @@ mod tests {
     #[test]
     fn a_procedure_that_begins_in_front_of_the_cords_starts_at_frame_0() {
         // Steady central lumen for 60 frames, then the stenosis fills the view.
-        let mut f: Vec<_> = (0..60).map(|i| (Some((100 + i % 3, 80)), lumen(100 + i % 3, 80))).collect();
+        let mut f: Vec<_> =
+            (0..60).map(|i| (Some((100 + i % 3, 80)), lumen(100 + i % 3, 80))).collect();
         f.extend((60..120).map(|_| (Some((100, 80)), vec![BoxXywh::new(90, 70, 8, 8)])));
         let c = cues(&f);
         let s = auto_start(&c, REGION, 25.0, TrackParams::default(), &StartParams::default());
         assert_eq!(s.start, 0);
-        assert_eq!(s.reason, StartReason::Steady { from: 0, until: 59 });
+        assert_eq!(
+            s.reason,
+            StartReason::Tracked { steady_from: 0, from: 0, until: 59, keyframe: Some(85) }
+        );
     }
 
     #[test]
@@ -275,13 +348,31 @@ mod tests {
         }
         let c = cues(&f);
         let s = auto_start(&c, REGION, 25.0, TrackParams::default(), &StartParams::default());
-        assert!((70..75).contains(&s.start), "start {}", s.start);
-        assert!(matches!(s.reason, StartReason::Steady { until: 129, .. }), "{:?}", s.reason);
+        assert!((70..=73).contains(&s.start), "{:?}", s.reason);
+        assert!(matches!(s.reason, StartReason::Tracked { until: 129, .. }), "{:?}", s.reason);
+    }
+
+    #[test]
+    fn a_transient_dark_patch_on_the_way_in_is_passed_over() {
+        // Steady from 0; a patch qualifies at 10–14 only; the lumen from 50 to 99.
+        let mut f: Vec<_> = (0..50).map(|_| (Some((100, 80)), vec![])).collect();
+        for i in 10..15 {
+            f[i].1 = vec![BoxXywh::new(140, 20, 30, 30)];
+        }
+        f.extend((50..100).map(|_| (Some((100, 80)), lumen(100, 80))));
+        f.extend((100..160).map(|_| (Some((100, 80)), vec![BoxXywh::new(96, 76, 6, 6)])));
+        let c = cues(&f);
+        let s = auto_start(&c, REGION, 25.0, TrackParams::default(), &StartParams::default());
+        // From 15 the patch's box is fed again (the paper's quirk) and matches
+        // until 49, but only 5 frames held it: the tracker is replayed from its end.
+        assert_eq!(s.start, 75, "{:?}", s.reason);
+        assert!(matches!(s.reason, StartReason::Tracked { until: 99, .. }), "{:?}", s.reason);
     }
 
     #[test]
     fn no_steady_view_falls_back_to_frame_0() {
-        let f: Vec<_> = (0..100i64).map(|i| (Some(((i * 37) % 200, (i * 53) % 160)), vec![])).collect();
+        let f: Vec<_> =
+            (0..100i64).map(|i| (Some(((i * 37) % 200, (i * 53) % 160)), vec![])).collect();
         let c = cues(&f);
         let s = auto_start(&c, REGION, 25.0, TrackParams::default(), &StartParams::default());
         assert_eq!(s, AutoStart { start: 0, reason: StartReason::NoSteadyView });
@@ -290,8 +381,11 @@ mod tests {
 
     #[test]
     fn runs_bridge_short_gaps_only() {
-        let s = [true, true, false, true, false, false, false, true];
+        let s = [true, true, false, true, false, false, false, true].map(Some);
         assert_eq!(runs(&s, 1), vec![(0, 3), (7, 7)]);
         assert_eq!(runs(&s, 3), vec![(0, 7)]);
+        // Undecodable frames (no cue) do not break a run, however many.
+        let s = [Some(true), None, None, None, None, Some(true), Some(false), Some(true)];
+        assert_eq!(runs(&s, 0), vec![(0, 5), (7, 7)]);
     }
 }

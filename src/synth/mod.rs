@@ -4,10 +4,11 @@
 //! and stops 3 mm before the narrowing begins, with hand tremor in position and
 //! angle. Frames are rendered with the METHOD light model. With an approach
 //! ([`SynthParams::approach_frames`]) the recording begins in the oropharynx
-//! instead ([`approach`]).
+//! instead ([`approach`], [`approach_path`]).
 
 pub mod airway;
 pub mod approach;
+pub mod approach_path;
 pub mod mismatch;
 pub mod noise;
 pub mod output;
@@ -95,7 +96,7 @@ pub struct Phantom {
     /// Ground-truth keyframe interval [first, last], inclusive.
     pub interval: Option<(usize, usize)>,
     /// With an approach: the frames of the final approach in which the scope
-    /// faces the glottis ([`approach::tracking_start_interval`]), inclusive.
+    /// faces the glottis ([`approach_path::tracking_start_interval`]), inclusive.
     pub tracking_start_interval: Option<(usize, usize)>,
 }
 
@@ -147,10 +148,10 @@ impl Phantom {
     /// [`SynthError::Invalid`] for sizes, counts or stenosis values out of range.
     pub fn plan(params: &SynthParams) -> Result<Self, SynthError> {
         let p = params;
-        if p.approach_frames > 0 && p.approach_frames < approach::MIN_FRAMES {
+        if p.approach_frames > 0 && p.approach_frames < approach_path::MIN_FRAMES {
             return Err(SynthError::Invalid(format!(
                 "--approach-frames must be at least {}, got {}",
-                approach::MIN_FRAMES,
+                approach_path::MIN_FRAMES,
                 p.approach_frames
             )));
         }
@@ -239,9 +240,12 @@ impl Phantom {
         }
         let mut tracking_start_interval = None;
         if p.approach_frames > 0 {
-            let a = approach::plan(p.approach_frames, &poses[0], APPROACH_MM_PER_FRAME, p.seed);
+            let a =
+                approach_path::plan(p.approach_frames, &poses[0], APPROACH_MM_PER_FRAME, p.seed);
             poses.splice(0..0, a.poses);
-            tracking_start_interval = approach::tracking_start_interval(&poses, airway.cords_z);
+            let tip_z = airway.pharynx.as_ref().map_or(airway.cords_z, |ph| ph.epiglottis_tip_z());
+            tracking_start_interval =
+                approach_path::tracking_start_interval(&poses, airway.cords_z, tip_z);
         }
         for q in &poses {
             let t = ((q.centre.z - (airway.cords_z - 10.0)) / 7.0).clamp(0.0, 1.0);

@@ -159,8 +159,9 @@ pub fn gt_json(ph: &Phantom, depth_frames: &[usize]) -> serde_json::Value {
         gt["tracking_start_interval"] = json!(ph.tracking_start_interval.map(|(x, y)| [x, y]));
         gt["approach"] = json!({
             "frames": ph.params.approach_frames,
-            "facing_deg": super::approach::FACING_DEG,
-            "cords_margin_mm": super::approach::CORDS_MARGIN_MM,
+            "facing_deg": super::approach_path::FACING_DEG,
+            "cords_margin_mm": super::approach_path::CORDS_MARGIN_MM,
+            "epiglottis_tip_z": ph.airway.pharynx.as_ref().map(super::approach::Pharynx::epiglottis_tip_z),
         });
     }
     gt

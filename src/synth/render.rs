@@ -145,12 +145,22 @@ pub fn hit_surface(
 /// Albedo and specular lobe (strength factor, exponent) of a surface: saliva
 /// bubbles are pale and glossy, the pharynx's wall is wet (a sharper, stronger
 /// lobe), the rest is as `optics` says.
-fn material(airway: &Airway, hit: &Hit, surface: Surface, open: f64, optics: &Optics) -> ([f64; 3], f64, f64) {
+fn material(
+    airway: &Airway,
+    hit: &Hit,
+    surface: Surface,
+    open: f64,
+    optics: &Optics,
+) -> ([f64; 3], f64, f64) {
     let wet = airway.pharynx.as_ref().is_some_and(|ph| hit.point[2] < ph.inlet_z);
     match surface {
         Surface::Bubble => ([0.55, 0.50, 0.50], optics.specular * 8.0, optics.shininess * 4.0),
-        Surface::Epiglottis => (airway.albedo(hit.point, open), optics.specular * 3.0, optics.shininess * 2.0),
-        Surface::Wall if wet => (airway.albedo(hit.point, open), optics.specular * 3.0, optics.shininess * 2.0),
+        Surface::Epiglottis => {
+            (airway.albedo(hit.point, open), optics.specular * 3.0, optics.shininess * 2.0)
+        }
+        Surface::Wall if wet => {
+            (airway.albedo(hit.point, open), optics.specular * 3.0, optics.shininess * 2.0)
+        }
         Surface::Wall => (airway.albedo(hit.point, open), optics.specular, optics.shininess),
     }
 }

@@ -247,11 +247,20 @@ pub fn run(
     let mut per_frame = Vec::new();
     let (keyframe, start, start_reason) = match opts.start {
         StartSpec::Frame(start) => {
-            let done = segment_frames(source, params, opts, &fov, start, progress, cancel, &mut |f, seg| {
-                let (record, is_keyframe) = track_frame(&mut selector, f, seg.as_ref());
-                per_frame.push(record);
-                !(is_keyframe && opts.stop_at_keyframe)
-            })?;
+            let done = segment_frames(
+                source,
+                params,
+                opts,
+                &fov,
+                start,
+                progress,
+                cancel,
+                &mut |f, seg| {
+                    let (record, is_keyframe) = track_frame(&mut selector, f, seg.as_ref());
+                    per_frame.push(record);
+                    !(is_keyframe && opts.stop_at_keyframe)
+                },
+            )?;
             if done < info.frames - start && selector.keyframe().is_none() {
                 // A worker stopped without an error message: treat as a decoding failure.
                 return Err(SourceError::Decode {
@@ -267,10 +276,11 @@ pub fn run(
             // Every frame is segmented once; the start is found over the cues and
             // the tracker replayed from it over the same segmentations.
             let mut all: Vec<Option<Segmented>> = Vec::with_capacity(info.frames);
-            let done = segment_frames(source, params, opts, &fov, 0, progress, cancel, &mut |_, seg| {
-                all.push(seg);
-                true
-            })?;
+            let done =
+                segment_frames(source, params, opts, &fov, 0, progress, cancel, &mut |_, seg| {
+                    all.push(seg);
+                    true
+                })?;
             if done < info.frames {
                 return Err(SourceError::Decode {
                     path: info.path,

@@ -15,6 +15,8 @@ use stenoscope::synth::airway::Stenosis;
 /// The generator's source: a change to it invalidates every cached phantom.
 const GENERATOR: &str = concat!(
     include_str!("../../src/synth/airway.rs"),
+    include_str!("../../src/synth/approach.rs"),
+    include_str!("../../src/synth/approach_path.rs"),
     include_str!("../../src/synth/render.rs"),
     include_str!("../../src/synth/mod.rs"),
     include_str!("../../src/synth/output.rs"),
@@ -65,6 +67,46 @@ pub fn cases() -> Vec<(&'static str, SynthParams)> {
         ("short", SynthParams { seed: 22, ..small(s(0.5, 0.5, 0.0, 0.0, 3.0)) }),
         ("healthy", SynthParams { seed: 8, ..small(None) }),
     ]
+}
+
+/// Phantoms that begin in the oropharynx (a 72–88-frame approach, then the
+/// ordinary 100 frames, 120 for a long stenosis), small: 128×96, with stenoses mild to severe, eccentric,
+/// long and short, healthy airways, pinhole and fisheye, with and without a FOV border.
+pub fn oropharynx_cases() -> Vec<(String, SynthParams)> {
+    use stenoscope::synth::Lens;
+    let s = |ax, ay, ox, oy, length_mm| Some(Stenosis { ax, ay, ox, oy, length_mm });
+    let stenoses = [
+        s(0.5, 0.55, 0.0, 0.0, 5.5),
+        s(0.8, 0.85, 0.0, 0.0, 5.5),
+        s(0.3, 0.3, 0.1, 0.0, 5.5),
+        s(0.45, 0.5, 0.3, -0.2, 5.5),
+        s(0.5, 0.5, 0.0, 0.0, 14.0),
+        s(0.6, 0.6, 0.0, 0.1, 3.0),
+        None,
+    ];
+    (0..20u64)
+        .map(|i| {
+            let fisheye = i % 3 == 1;
+            let stenosis = stenoses[(i as usize) % stenoses.len()];
+            // The ordinary path after the approach; a long stenosis is reached later.
+            let ordinary = if stenosis.is_some_and(|s| s.length_mm > 10.0) { 120 } else { 100 };
+            let approach = 72 + 4 * (i % 5) as usize;
+            let params = SynthParams {
+                frames: approach + ordinary,
+                approach_frames: approach,
+                width: 128,
+                height: 96,
+                lens: if fisheye { Lens::Fisheye } else { Lens::Pinhole },
+                fov_deg: if fisheye { 120.0 } else { 110.0 },
+                fov_border: i % 5 == 4,
+                stenosis,
+                noise: 2.0 + 0.5 * (i % 3) as f64,
+                seed: 100 + i,
+                ..SynthParams::default()
+            };
+            (format!("oro{i:02}"), params)
+        })
+        .collect()
 }
 
 /// A hash of the generator's source and `what`: the cache key of a fixture made from `what`.

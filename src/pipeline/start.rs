@@ -308,7 +308,10 @@ mod tests {
         vec![BoxXywh::new(x - 20, y - 20, 40, 40)]
     }
 
-    fn cues(frames: &[(Option<(i64, i64)>, Vec<BoxXywh>)]) -> Vec<FrameCue<'_>> {
+    /// A frame's darkest pixel and detections.
+    type Frame = (Option<(i64, i64)>, Vec<BoxXywh>);
+
+    fn cues(frames: &[Frame]) -> Vec<FrameCue<'_>> {
         frames.iter().map(|(d, b)| FrameCue { darkest: *d, detections: b }).collect()
     }
 
@@ -356,8 +359,8 @@ mod tests {
     fn a_transient_dark_patch_on_the_way_in_is_passed_over() {
         // Steady from 0; a patch qualifies at 10–14 only; the lumen from 50 to 99.
         let mut f: Vec<_> = (0..50).map(|_| (Some((100, 80)), vec![])).collect();
-        for i in 10..15 {
-            f[i].1 = vec![BoxXywh::new(140, 20, 30, 30)];
+        for frame in f.iter_mut().take(15).skip(10) {
+            frame.1 = vec![BoxXywh::new(140, 20, 30, 30)];
         }
         f.extend((50..100).map(|_| (Some((100, 80)), lumen(100, 80))));
         f.extend((100..160).map(|_| (Some((100, 80)), vec![BoxXywh::new(96, 76, 6, 6)])));

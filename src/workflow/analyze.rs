@@ -103,10 +103,12 @@ pub enum TrackingStart {
 
 /// What [`TrackingStart::Default`] means, for the app and the CLI alike.
 ///
-/// Frame 0 (the paper's behaviour): `auto` would become the default only if it
-/// gave the same keyframe as frame 0 on every procedure that starts in front of
-/// the cords, and on the test phantoms it does not (`tests/auto_start.rs`
-/// prints the comparison).
+/// Frame 0 (the paper's behaviour). `auto` may become the default only if it
+/// gives the same keyframe as frame 0 on every procedure that starts in front
+/// of the cords. `tests/auto_start.rs` checks that it does on the test
+/// phantoms, the demo (also with a damaged packet) and the benchmark's
+/// phantoms, but not every recording of the test suite has been checked, so
+/// the default stays the paper's.
 pub const DEFAULT_START: TrackingStart = TrackingStart::Frame(0);
 
 impl TrackingStart {

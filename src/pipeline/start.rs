@@ -50,8 +50,15 @@
 //! a slow drift off the lumen (no turn) would be taken for the final approach,
 //! and the keyframe would fall in the pharynx, as with the paper's start. A
 //! lumen held far off-centre all the way down (beyond the central fraction)
-//! gives no run and falls back to frame 0. The constants are stated in the
-//! units of the view (fractions of the FOV, seconds), not of any one phantom.
+//! gives no run and falls back to frame 0. A first track that holds the lumen
+//! with fewer than [`StartParams::min_life_s`] of its own detections (the
+//! lumen qualifying only now and then, the paper's quirk feeding the last box
+//! again in between) is taken for a passing patch: the start moves past it and
+//! the keyframe is lost. Measured: on 2 of the 25 mismatch-suite phantoms
+//! (working seeds; `combo_all_eccentric`, `combo_scene_severe`, 12 frames of
+//! own detections) auto finds no keyframe where frame 0 finds one, which is
+//! why frame 0 stays the default. The constants are stated in the units of
+//! the view (fractions of the FOV, seconds), not of any one phantom.
 
 use serde::{Deserialize, Serialize};
 

@@ -105,10 +105,10 @@ pub enum TrackingStart {
 ///
 /// Frame 0 (the paper's behaviour). `auto` may become the default only if it
 /// gives the same keyframe as frame 0 on every procedure that starts in front
-/// of the cords. `tests/auto_start.rs` checks that it does on the test
-/// phantoms, the demo (also with a damaged packet) and the benchmark's
-/// phantoms, but not every recording of the test suite has been checked, so
-/// the default stays the paper's.
+/// of the cords. It does on the test phantoms, the demo (also with a damaged
+/// packet) and the benchmark's phantoms (`tests/auto_start.rs`), but not on 2
+/// of the 25 mismatch-suite phantoms (see [`crate::pipeline::start`]), so the
+/// default stays the paper's.
 pub const DEFAULT_START: TrackingStart = TrackingStart::Frame(0);
 
 impl TrackingStart {

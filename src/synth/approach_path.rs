@@ -1,13 +1,13 @@
 //! The camera's path of an approach from the oropharynx (the pharynx itself
-//! is [`super::approach`]). The camera starts about 40 mm before the cords
-//! and goes through three phases:
+//! is [`super::approach`]). The camera starts 30–40 mm before the cords (for
+//! 80–110 approach frames) and goes through three phases:
 //!
 //! 1. *wander*: it advances slowly while its view swings by 15–25° and its
 //!    centre drifts sideways, so the dark region wanders over the image;
 //! 2. *turn away*: it turns 60–80° towards the pharyngeal wall, holds there
 //!    (no lumen in view) and turns back;
-//! 3. *final approach*: it faces the glottis, with the ordinary hand tremor,
-//!    and advances at the approach speed to the start of the ordinary path
+//! 3. *final approach*: it faces the glottis, with a small tremor of its own
+//!    (2°, fading into the ordinary path's), and advances at the approach speed to the start of the ordinary path
 //!    (10 mm before the cords), which it then follows.
 //!
 //! The ground truth `tracking_start_interval` is the frames of phase 3 in

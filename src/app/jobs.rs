@@ -16,7 +16,7 @@ use crate::render::offscreen::Scene;
 use crate::report::{self, ReportError, ReportMeta, scene};
 use crate::workflow::analyze::{AnalysisError, DepthChoice, Stage};
 use crate::workflow::keyframe::KeyframeParams;
-use crate::workflow::{ProcedureAnalysis, Request};
+use crate::workflow::{ProcedureAnalysis, Request, TrackingStart};
 
 /// Half-width of the repeatability band, frames.
 pub const BAND_HALF: usize = 10;
@@ -47,6 +47,8 @@ pub enum JobError {
 pub struct JobOptions {
     pub params: KeyframeParams,
     pub depth_model: Option<PathBuf>,
+    /// The tracking start when the annotations set none.
+    pub start: TrackingStart,
 }
 
 /// A running job with progress: (what, done, total).
@@ -130,7 +132,7 @@ impl<T> Drop for Job<T> {
 pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
     Request {
         calibration: a.calibration.clone(),
-        start: a.tracking_start.unwrap_or(0),
+        start: a.tracking_start.map_or(o.start, TrackingStart::Frame),
         keyframe: a.keyframe_override,
         to_end: true,
         params: o.params,

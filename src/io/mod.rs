@@ -6,6 +6,7 @@ pub mod calib;
 pub mod ffmpeg;
 pub mod folder;
 pub mod mp4;
+pub mod mp4_boxes;
 pub mod mp4_writer;
 pub mod npy;
 pub mod onnx_depth;

@@ -1,7 +1,8 @@
 //! H.264 in MP4 through openh264, behind our own sample index.
 //!
 //! The index is built from the container's tables (`stts`, `ctts`, `stss`,
-//! `stsc`, `stsz`, `stco`/`co64`), never from a container seek. Frame `n` is the
+//! `stsc`, `stsz`, `stco`/`co64`, read by [`super::mp4_boxes`]), never from a
+//! container seek. Frame `n` is the
 //! n-th sample in presentation order (decode time + composition offset). To read
 //! it, the decoder restarts at the last sync sample at or before it in decode
 //! order and decodes forward; with B-frames the decoder emits pictures in
@@ -15,6 +16,7 @@ use openh264::OpenH264API;
 use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
 
+use super::mp4_boxes::{self, Track};
 use super::source::{FrameSource, SourceError, SourceInfo};
 use crate::pipeline::frame::RgbFrame;
 
@@ -106,51 +108,80 @@ fn bad(path: &Path, reason: impl Into<String>) -> SourceError {
     SourceError::BadMp4 { path: path.to_path_buf(), reason: reason.into() }
 }
 
+/// The most samples an index holds (77 hours at 60 fps): with the file-size
+/// bound below, it keeps every index table far below a gigabyte.
+const MAX_SAMPLES: u64 = 1 << 24;
+/// The largest sample read: no H.264 picture comes near it.
+const MAX_SAMPLE_BYTES: u32 = 256 << 20;
+
+/// Builds the sample index of `track` from its tables. Every count is checked
+/// against the file's `len` bytes before anything is allocated, and every loop
+/// is bounded by the sample count, so a damaged table costs an error, never a
+/// hang or a huge allocation.
 fn build_index(
     path: &Path,
-    track: &mp4::Mp4Track,
+    track: &Track,
     movie_timescale: u32,
+    len: u64,
 ) -> Result<Index, SourceError> {
-    let stbl = &track.trak.mdia.minf.stbl;
-    let n = stbl.stsz.sample_count as usize;
-    if n == 0 {
+    let n64 = u64::from(track.sample_count);
+    if n64 == 0 {
         return Err(SourceError::NoVideoFrames { path: path.to_path_buf() });
     }
+    // Every sample holds at least a NAL length and a NAL header.
+    if n64 > MAX_SAMPLES || n64 > len / 2 {
+        return Err(bad(
+            path,
+            format!(
+                "the size table (stsz) counts {n64} samples, more than a {len}-byte file holds"
+            ),
+        ));
+    }
+    let n = n64 as usize;
     // Sizes.
-    let sizes: Vec<u32> = if stbl.stsz.sample_size != 0 {
-        vec![stbl.stsz.sample_size; n]
-    } else if stbl.stsz.sample_sizes.len() == n {
-        stbl.stsz.sample_sizes.clone()
+    let sizes: Vec<u32> = if track.sample_size != 0 {
+        if n64 * u64::from(track.sample_size) > len {
+            return Err(bad(
+                path,
+                format!(
+                    "the size table (stsz) describes {n} samples of {} bytes, more than the file's {len} bytes",
+                    track.sample_size
+                ),
+            ));
+        }
+        vec![track.sample_size; n]
+    } else if track.sample_sizes.len() == n {
+        track.sample_sizes.clone()
     } else {
         return Err(bad(path, "sample size table (stsz) is inconsistent"));
     };
-    // Offsets from chunks.
-    let chunk_offsets: Vec<u64> = match (&stbl.stco, &stbl.co64) {
-        (Some(c), _) => c.entries.iter().map(|&o| u64::from(o)).collect(),
-        (None, Some(c)) => c.entries.clone(),
-        _ => return Err(bad(path, "no chunk offset table (stco/co64)")),
-    };
-    let stsc = &stbl.stsc.entries;
+    // Offsets from chunks: the stsc entry in force advances with the chunk number.
+    let chunk_offsets = track
+        .chunk_offsets
+        .as_ref()
+        .ok_or_else(|| bad(path, "no chunk offset table (stco/co64)"))?;
+    let stsc = &track.stsc;
     if stsc.is_empty() {
         return Err(bad(path, "empty sample-to-chunk table (stsc)"));
     }
     let mut offsets = Vec::with_capacity(n);
-    let mut sample = 0usize;
+    let mut entry = 0usize;
     for (ci, &chunk_off) in chunk_offsets.iter().enumerate() {
-        let chunk_no = ci as u32 + 1;
-        let per_chunk = stsc
-            .iter()
-            .rev()
-            .find(|e| e.first_chunk <= chunk_no)
-            .map_or(0, |e| e.samples_per_chunk) as usize;
+        if offsets.len() >= n {
+            break;
+        }
+        let chunk_no = ci as u64 + 1;
+        while stsc.get(entry + 1).is_some_and(|e| u64::from(e.0) <= chunk_no) {
+            entry += 1;
+        }
+        let per_chunk = match stsc[entry] {
+            (first, per) if u64::from(first) <= chunk_no => per as usize,
+            _ => 0,
+        };
         let mut off = chunk_off;
-        for _ in 0..per_chunk {
-            if sample >= n {
-                break;
-            }
+        for &size in sizes.iter().skip(offsets.len()).take(per_chunk) {
             offsets.push(off);
-            off += u64::from(sizes[sample]);
-            sample += 1;
+            off = off.saturating_add(u64::from(size));
         }
     }
     if offsets.len() != n {
@@ -159,29 +190,32 @@ fn build_index(
             format!("chunk tables describe {} samples, the size table {n}", offsets.len()),
         ));
     }
-    // Decode times and composition offsets.
+    // Decode times and composition offsets, each run clamped to the samples left.
     let mut dts = Vec::with_capacity(n);
     let mut t = 0i64;
-    for e in &stbl.stts.entries {
-        for _ in 0..e.sample_count {
-            if dts.len() < n {
-                dts.push(t);
-            }
-            t += i64::from(e.sample_delta);
+    for &(count, delta) in &track.stts {
+        for _ in 0..(count as usize).min(n - dts.len()) {
+            dts.push(t);
+            t = t.saturating_add(i64::from(delta));
+        }
+        if dts.len() == n {
+            break;
         }
     }
     while dts.len() < n {
         dts.push(t);
     }
     let mut cts: Vec<i64> = dts.clone();
-    if let Some(ctts) = &stbl.ctts {
+    if let Some(ctts) = &track.ctts {
         let mut i = 0usize;
-        for e in &ctts.entries {
-            for _ in 0..e.sample_count {
-                if let Some(c) = cts.get_mut(i) {
-                    *c += i64::from(e.sample_offset);
-                }
-                i += 1;
+        for &(count, offset) in ctts {
+            let run = (count as usize).min(n - i);
+            for c in &mut cts[i..i + run] {
+                *c = c.saturating_add(offset);
+            }
+            i += run;
+            if i == n {
+                break;
             }
         }
     }
@@ -190,86 +224,73 @@ fn build_index(
     // The edit list (ISO 14496-12 §8.6.6): the first edit that is not empty
     // shows the media from `media_time` for `segment_duration` (movie timescale);
     // frames outside it are decoded (as references) but never presented.
-    let (first_shown, shown) = match track.trak.edts.as_ref().and_then(|e| e.elst.as_ref()) {
-        Some(elst) => {
-            let empty = |t: u64| t == u64::MAX || t == u64::from(u32::MAX);
-            match elst.entries.iter().find(|e| !empty(e.media_time)) {
-                Some(e) => {
-                    let media_scale = f64::from(track.trak.mdia.mdhd.timescale.max(1));
-                    let start = e.media_time as f64;
-                    let end = if e.segment_duration == 0 {
-                        f64::INFINITY
-                    } else {
-                        start
-                            + e.segment_duration as f64 * media_scale
-                                / f64::from(movie_timescale.max(1))
-                    };
-                    let visible: Vec<usize> = order
-                        .iter()
-                        .enumerate()
-                        .filter(|(_, d)| {
-                            let t = cts[**d] as f64;
-                            t >= start - 0.5 && t < end - 0.5
-                        })
-                        .map(|(p, _)| p)
-                        .collect();
-                    match (visible.first(), visible.last()) {
-                        (Some(&a), Some(&b)) => (a, b + 1 - a),
-                        _ => return Err(SourceError::NoVideoFrames { path: path.to_path_buf() }),
-                    }
+    let (first_shown, shown) = match &track.edits {
+        Some(edits) => match edits.iter().find(|e| e.1 >= 0) {
+            Some(&(segment_duration, media_time)) => {
+                let media_scale = f64::from(track.media_timescale.max(1));
+                let start = media_time as f64;
+                let end = if segment_duration == 0 {
+                    f64::INFINITY
+                } else {
+                    start
+                        + segment_duration as f64 * media_scale / f64::from(movie_timescale.max(1))
+                };
+                let visible = |d: &usize| {
+                    let t = cts[*d] as f64;
+                    t >= start - 0.5 && t < end - 0.5
+                };
+                match (order.iter().position(visible), order.iter().rposition(visible)) {
+                    (Some(a), Some(b)) => (a, b + 1 - a),
+                    _ => return Err(SourceError::NoVideoFrames { path: path.to_path_buf() }),
                 }
-                None => (0, n),
             }
-        }
+            None => (0, n),
+        },
         None => (0, n),
     };
     let mut pres = vec![0usize; n];
     for (p, &d) in order.iter().enumerate() {
         pres[d] = p;
     }
-    let sync_set: Option<std::collections::HashSet<usize>> = stbl
-        .stss
-        .as_ref()
-        .map(|s| s.entries.iter().map(|&e| (e as usize).saturating_sub(1)).collect());
+    let mut is_sync = vec![track.stss.is_none(); n];
+    for &e in track.stss.iter().flatten() {
+        if let Some(s) = (e as usize).checked_sub(1).and_then(|i| is_sync.get_mut(i)) {
+            *s = true;
+        }
+    }
     let samples: Vec<Sample> = (0..n)
-        .map(|i| Sample {
-            offset: offsets[i],
-            size: sizes[i],
-            is_sync: sync_set.as_ref().is_none_or(|s| s.contains(&i)),
-            pres: pres[i],
-        })
+        .map(|i| Sample { offset: offsets[i], size: sizes[i], is_sync: is_sync[i], pres: pres[i] })
         .collect();
     let syncs: Vec<usize> = (0..n).filter(|&i| samples[i].is_sync).collect();
     if syncs.first() != Some(&0) {
         return Err(bad(path, "the first sample is not a sync sample"));
     }
-    let avc1 =
-        track.trak.mdia.minf.stbl.stsd.avc1.as_ref().ok_or_else(|| SourceError::NoVideoTrack {
-            path: path.to_path_buf(),
-            reason: "the track has no avc1 sample description".into(),
-        })?;
-    if let Some(sps) = avc1.avcc.sequence_parameter_sets.first()
-        && let Some(format) = unsupported_format(&sps.bytes)
+    let avcc = track.avcc.as_ref().ok_or_else(|| SourceError::NoVideoTrack {
+        path: path.to_path_buf(),
+        reason: "the track has no avc1 sample description".into(),
+    })?;
+    if let Some(sps) = avcc.sps.first()
+        && let Some(format) = unsupported_format(sps)
     {
         return Err(SourceError::UnsupportedH264 { path: path.to_path_buf(), format });
     }
     let mut headers = Vec::new();
-    for nal in avc1.avcc.sequence_parameter_sets.iter().chain(&avc1.avcc.picture_parameter_sets) {
+    for nal in avcc.sps.iter().chain(&avcc.pps) {
         headers.extend_from_slice(&[0, 0, 0, 1]);
-        headers.extend_from_slice(&nal.bytes);
+        headers.extend_from_slice(nal);
     }
     // The display matrix [a b; c d] (16.16) turns the picture by atan2(b, a) in its
     // own convention; as clockwise quarter turns on screen this is the way the
     // ffmpeg CLI and players turn it (tests/sources.rs compares the two).
-    let m = &track.trak.tkhd.matrix;
-    let degrees = f64::from(m.b).atan2(f64::from(m.a)).to_degrees().rem_euclid(360.0);
+    let (a, b) = (track.matrix[0], track.matrix[1]);
+    let degrees = f64::from(b).atan2(f64::from(a)).to_degrees().rem_euclid(360.0);
     let quarter_turns = ((degrees / 90.0).round() as u32) % 4;
     Ok(Index {
         samples,
         decode_of_pres: order,
         syncs,
         headers,
-        nal_length_size: usize::from(avc1.avcc.length_size_minus_one & 3) + 1,
+        nal_length_size: avcc.length_size,
         quarter_turns,
         first_shown,
         shown,
@@ -364,31 +385,29 @@ impl Mp4Source {
             .metadata()
             .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?
             .len();
-        let reader = BufReader::new(file);
-        let mp4 = mp4::Mp4Reader::read_header(reader, size)
-            .map_err(|e| bad(path, format!("{e}; the file may be truncated or damaged")))?;
-        if mp4.is_fragmented() {
+        let mut reader = BufReader::new(file);
+        let movie = mp4_boxes::read_movie(&mut reader, size).map_err(|e| bad(path, e))?;
+        if movie.fragmented {
             return Err(bad(
                 path,
                 "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`",
             ));
         }
-        let mut tracks: Vec<&mp4::Mp4Track> = mp4.tracks().values().collect();
-        tracks.sort_by_key(|t| t.track_id());
-        let video = tracks.iter().find(|t| matches!(t.track_type(), Ok(mp4::TrackType::Video)));
-        let Some(track) = video else {
+        let mut tracks: Vec<&Track> = movie.tracks.iter().collect();
+        tracks.sort_by_key(|t| t.id);
+        let Some(track) = tracks.into_iter().find(|t| &t.handler == b"vide") else {
             return Err(SourceError::NoVideoTrack {
                 path: path.to_path_buf(),
                 reason: "the file has no video track".into(),
             });
         };
-        if !matches!(track.media_type(), Ok(mp4::MediaType::H264)) {
+        if track.codec.as_ref() != Some(b"avc1") {
             return Err(SourceError::NoVideoTrack {
                 path: path.to_path_buf(),
                 reason: "the video track is not H.264".into(),
             });
         }
-        let index = build_index(path, track, mp4.moov.mvhd.timescale)?;
+        let index = build_index(path, track, movie.timescale, size)?;
         let last = index.samples.iter().map(|s| s.offset + u64::from(s.size)).max().unwrap_or(0);
         if last > size {
             return Err(bad(
@@ -398,8 +417,8 @@ impl Mp4Source {
                 ),
             ));
         }
-        let timescale = f64::from(track.trak.mdia.mdhd.timescale.max(1));
-        let duration = track.trak.mdia.mdhd.duration as f64 / timescale;
+        let timescale = f64::from(track.media_timescale.max(1));
+        let duration = track.media_duration as f64 / timescale;
         let fps = if duration > 0.0 { index.samples.len() as f64 / duration } else { 0.0 };
         let frames = index.shown;
         let file = File::open(path)
@@ -522,6 +541,12 @@ fn read_annex_b(
     path: &Path,
 ) -> Result<Vec<u8>, SourceError> {
     let s = index.samples[i];
+    if s.size > MAX_SAMPLE_BYTES {
+        return Err(bad(
+            path,
+            format!("sample {i} claims {} bytes of NAL units, more than any picture holds", s.size),
+        ));
+    }
     buf.resize(s.size as usize, 0);
     reader
         .seek(SeekFrom::Start(s.offset))

@@ -6,6 +6,16 @@
 //! `ort` needs; otherwise the pure-Rust tract. A failure to load ONNX Runtime
 //! falls back to tract silently; [`backend_note`] says why. Sessions always use
 //! graph optimisation level 3 (tract is about 4× slower without it).
+//!
+//! tract aborts the process on some malformed models: it panics inside ort's
+//! C ABI (`CreateSession`), where a panic cannot unwind. The fuzz suite
+//! (`tests/fuzz_parsers.rs`) found three: an output name missing from the
+//! graph, an error message with a NUL byte (ort's status string), and a
+//! convolution whose patch geometry tract cannot lay out. So with tract as the
+//! backend, [`open_session`] first takes the model through the steps
+//! ort-tract's `CreateSession` takes (read, parse, resolve the inputs,
+//! optimise), here in Rust where a panic is caught, and hands ort only a model
+//! that passes. It costs one more parse and optimisation per load.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -113,6 +123,9 @@ pub fn open_session(path: &Path, what: &'static str) -> Result<Session, ModelErr
         backend: rt.backend,
         reason: e.clone(),
     })?;
+    if rt.backend == "tract" {
+        check_with_tract(path).map_err(|reason| ModelError::NotOnnx { what, path: p(), reason })?;
+    }
     let backend_err =
         |reason: String| ModelError::Backend { what, path: p(), backend: rt.backend, reason };
     Session::builder(env)
@@ -121,4 +134,34 @@ pub fn open_session(path: &Path, what: &'static str) -> Result<Session, ModelErr
         .map_err(|e| backend_err(e.to_string()))?
         .commit_from_file(path)
         .map_err(|e| ModelError::NotOnnx { what, path: p(), reason: e.to_string() })
+}
+
+/// ort-tract's session steps (`Session::from_buffer`: read, parse with the
+/// model's folder for external data, resolve the inputs, optimise), with a
+/// panic caught and reported as the reason.
+fn check_with_tract(path: &Path) -> Result<(), String> {
+    use tract_onnx::prelude::{Framework, InferenceModelExt};
+    let data = std::fs::read(path).map_err(|e| format!("cannot read: {e}"))?;
+    let dir = path.parent().and_then(Path::to_str).map(str::to_owned);
+    let steps = move || -> Result<(), String> {
+        let onnx = tract_onnx::onnx();
+        let proto = onnx.proto_model_for_read(&mut data.as_slice()).map_err(|e| e.to_string())?;
+        let parsed = onnx.parse(&proto, dir.as_deref()).map_err(|e| e.to_string())?;
+        if !parsed.unresolved_inputs.is_empty() {
+            return Err("failed to resolve some inputs".into());
+        }
+        parsed.model.into_optimized().map_err(|e| e.to_string())?;
+        Ok(())
+    };
+    match std::panic::catch_unwind(steps) {
+        Ok(result) => result.map_err(|e| e.replace('\0', "\\0")),
+        Err(panic) => {
+            let why = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("no message");
+            Err(format!("tract cannot load it (it failed inside: {why})"))
+        }
+    }
 }

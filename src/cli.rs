@@ -398,14 +398,36 @@ fn run(req: &Request) -> anyhow::Result<ProcedureAnalysis> {
     Ok(a?)
 }
 
-fn write_json(value: &serde_json::Value, out: Option<&Path>) -> anyhow::Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    println!("{text}");
+/// Prints `value` as pretty JSON and writes it to `out` when given, serialized
+/// straight into each stream: no `Value` tree and no text of the whole document.
+fn write_json(value: &impl serde::Serialize, out: Option<&Path>) -> anyhow::Result<()> {
+    use std::io::Write;
+    let pretty = |w: &mut dyn Write| -> std::io::Result<()> {
+        let mut w = std::io::BufWriter::new(w);
+        serde_json::to_writer_pretty(&mut w, value)?;
+        writeln!(w)?;
+        w.flush()
+    };
+    pretty(&mut std::io::stdout().lock()).context("cannot write to stdout")?;
     if let Some(path) = out {
-        std::fs::write(path, format!("{text}\n"))
+        std::fs::File::create(path)
+            .and_then(|mut f| pretty(&mut f))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
+}
+
+/// The keyframe JSON: the analysis' fields, then `per_frame` serialized from the
+/// records themselves. A 20-minute recording has 30 000 of them; as a `Value`
+/// tree, printed to a string and copied once more for the file, they cost tens
+/// of megabytes at the end of the run (below the decoding peak on the
+/// recordings of `tools/memory-bench.sh`, but growing with the length).
+#[derive(serde::Serialize)]
+struct KeyframeJson<'a> {
+    #[serde(flatten)]
+    head: &'a serde_json::Value,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    per_frame: Option<&'a [stenoscope::workflow::keyframe::FrameRecord]>,
 }
 
 /// Measures as `analyze` says, writes the mesh if asked, and returns the analysis and its JSON.
@@ -547,12 +569,10 @@ fn bench(args: &BenchArgs) -> anyhow::Result<()> {
 fn keyframe(args: &KeyframeArgs) -> anyhow::Result<()> {
     let req = Request { to_end: args.per_frame, ..args.pass.request(&args.input)? };
     let a = run(&req)?;
-    let mut out = serde_json::to_value(&a)?;
-    out["elapsed_ms"] = json!(a.timings.keyframe);
-    if args.per_frame {
-        out["per_frame"] = serde_json::to_value(&a.per_frame)?;
-    }
-    write_json(&out, args.json.as_deref())
+    let mut head = serde_json::to_value(&a)?;
+    head["elapsed_ms"] = json!(a.timings.keyframe);
+    let per_frame = args.per_frame.then_some(a.per_frame.as_slice());
+    write_json(&KeyframeJson { head: &head, per_frame }, args.json.as_deref())
 }
 
 fn batch(args: &BatchArgs) -> anyhow::Result<()> {

@@ -177,13 +177,8 @@ fn fuzz_child() {
     let scratch = tempfile::tempdir().unwrap();
     let file = scratch.path().join(t.file);
     std::fs::create_dir_all(file.parent().unwrap()).unwrap();
-    let (mut valid, mut failed) = (0, 0);
-    let mut check = |i: usize, errors: Vec<String>| {
-        if errors.is_empty() {
-            valid += 1;
-        } else {
-            failed += 1;
-        }
+    let check = |i: usize, errors: Vec<String>| {
+        let valid = errors.is_empty();
         for e in errors {
             assert!(
                 e.contains(t.names),
@@ -191,6 +186,7 @@ fn fuzz_child() {
                 t.names
             );
         }
+        valid
     };
     if parts[1] == "corpus" {
         let (first, count): (usize, usize) = (parts[2].parse().unwrap(), parts[3].parse().unwrap());
@@ -198,8 +194,8 @@ fn fuzz_child() {
         for (i, p) in files.iter().enumerate().skip(first).take(count) {
             harness::begin(i);
             std::fs::write(&file, std::fs::read(p).unwrap()).unwrap();
-            check(i, (t.run)(scratch.path()));
-            harness::end(i);
+            let valid = check(i, (t.run)(scratch.path()));
+            harness::end(i, valid);
         }
     } else {
         let (first, count): (usize, usize) = (parts[1].parse().unwrap(), parts[2].parse().unwrap());
@@ -207,11 +203,11 @@ fn fuzz_child() {
         for i in first..first + count {
             harness::begin(i);
             std::fs::write(&file, mutated(t, &seeds, i)).unwrap();
-            check(i, (t.run)(scratch.path()));
-            harness::end(i);
+            let valid = check(i, (t.run)(scratch.path()));
+            harness::end(i, valid);
         }
     }
-    harness::done(valid, failed);
+    harness::done();
 }
 
 /// Rewrites `fuzz/seeds/mp4/openh264.mp4` and `fuzz/seeds/h264/openh264.mp4`, the

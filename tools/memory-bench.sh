@@ -8,9 +8,10 @@
 #
 # Needs ffmpeg (libx264) and GNU time (/usr/bin/time). Builds the release
 # binary, encodes both clips (testsrc2 at 1920x1080, 25 fps, ultrafast, a sync
-# sample every 2 s), runs the pass with each decoder and prints peak RSS
-# (GNU time's "Maximum resident set size", the largest of the process and the
-# children it waited for, i.e. ffmpeg too). Set KEEP=1 to keep the clips.
+# sample every 2 s), runs the pass with each decoder and prints peak RSS: GNU
+# time's "Maximum resident set size" (the largest of stenoscope and the ffmpeg
+# children it waited for) and stenoscope's own VmHWM, read from /proc while it
+# runs. Set KEEP=1 to keep the clips.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work="${1:-$(mktemp -d)}"
@@ -32,18 +33,26 @@ make_clip() { # minutes -> path
   echo "$out"
 }
 
-peak_kib() { # decoder clip -> peak RSS in KiB
+peak_kib() { # decoder clip -> "tree own": peak RSS in KiB of the process tree and of stenoscope alone
   /usr/bin/time -v "$bin" keyframe "$2" --per-frame --decoder "$1" --json "$work/out.json" \
-    2> "$work/time.txt" >/dev/null
-  awk -F': ' '/Maximum resident set size/ {print $2}' "$work/time.txt"
+    2> "$work/time.txt" >/dev/null &
+  local tpid=$! spid="" own=0 hwm
+  while [ -z "$spid" ] && kill -0 "$tpid" 2>/dev/null; do spid=$(pgrep -P "$tpid" || true); sleep 0.1; done
+  # VmHWM is the process's own peak; read it until the process ends.
+  while [ -n "$spid" ] && hwm=$(awk '/VmHWM/ {print $2}' "/proc/$spid/status" 2>/dev/null) && [ -n "$hwm" ]; do
+    own=$hwm; sleep 0.5
+  done
+  wait "$tpid"
+  echo "$(awk -F': ' '/Maximum resident set size/ {print $2}' "$work/time.txt") $own"
 }
 
 short=$(make_clip 1)
 long=$(make_clip 20)
-printf '%-9s %14s %14s %8s\n' decoder "1-min (MiB)" "20-min (MiB)" growth
+echo "peak RSS in MiB: 'tree' is GNU time's maximum (stenoscope or an ffmpeg child it ran), 'own' stenoscope's VmHWM"
+printf '%-9s %12s %12s %8s %12s %12s %8s\n' decoder "tree 1-min" "tree 20-min" growth "own 1-min" "own 20-min" growth
 for dec in ${DECODERS:-ffmpeg openh264}; do
-  a=$(peak_kib "$dec" "$short")
-  b=$(peak_kib "$dec" "$long")
-  awk -v d="$dec" -v a="$a" -v b="$b" \
-    'BEGIN { printf "%-9s %14.1f %14.1f %7.1f%%\n", d, a/1024, b/1024, (b-a)*100/a }'
+  read -r ta oa < <(peak_kib "$dec" "$short")
+  read -r tb ob < <(peak_kib "$dec" "$long")
+  awk -v d="$dec" -v ta="$ta" -v tb="$tb" -v oa="$oa" -v ob="$ob" \
+    'BEGIN { printf "%-9s %12.1f %12.1f %7.1f%% %12.1f %12.1f %7.1f%%\n", d, ta/1024, tb/1024, (tb-ta)*100/ta, oa/1024, ob/1024, (ob-oa)*100/oa }'
 done

@@ -359,7 +359,8 @@ fn unsupported_format(sps: &[u8]) -> Option<String> {
     if chroma == 3 {
         b.bit()?;
     }
-    let (luma_bits, chroma_bits) = (b.ue()? + 8, b.ue()? + 8);
+    // ue(v) reaches 2^32 − 2: saturate rather than wrap.
+    let (luma_bits, chroma_bits) = (b.ue()?.saturating_add(8), b.ue()?.saturating_add(8));
     if chroma == 1 && luma_bits == 8 && chroma_bits == 8 {
         return None;
     }

@@ -130,8 +130,11 @@ impl<'a> Bytes<'a> {
     }
 }
 
+/// A box's type and body.
+type Child<'a> = ([u8; 4], &'a [u8]);
+
 /// The child boxes of `data` as (type, body), each checked to lie inside `data`.
-fn children(data: &[u8]) -> Result<Vec<([u8; 4], &[u8])>, String> {
+fn children(data: &[u8]) -> Result<Vec<Child<'_>>, String> {
     let mut out = Vec::new();
     let mut p = 0usize;
     while p < data.len() {
@@ -442,4 +445,34 @@ fn parse_avcc(data: &[u8]) -> Result<Avcc, String> {
     let n_pps = usize::from(b.u8()?);
     let pps = sets(n_pps, &mut b)?;
     Ok(Avcc { length_size, sps, pps })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn boxed(ty: &[u8; 4], body: &[u8]) -> Vec<u8> {
+        let mut v = ((body.len() + 8) as u32).to_be_bytes().to_vec();
+        v.extend_from_slice(ty);
+        v.extend_from_slice(body);
+        v
+    }
+
+    #[test]
+    fn a_box_larger_than_its_parent_is_refused() {
+        let mut inner = boxed(b"trak", &[0; 8]);
+        inner[..4].copy_from_slice(&1000u32.to_be_bytes());
+        let e = children(&inner).unwrap_err();
+        assert!(e.contains("'trak'") && e.contains("1000"), "{e}");
+    }
+
+    #[test]
+    fn a_count_beyond_its_box_is_refused_before_allocating() {
+        // stsz: version/flags, sample_size 0, sample_count u32::MAX, no entries.
+        let mut body = vec![0u8; 8];
+        body.extend_from_slice(&u32::MAX.to_be_bytes());
+        let stbl = boxed(b"stsz", &body);
+        let e = parse_stbl(&stbl, &mut Track::default()).unwrap_err();
+        assert!(e.contains("'stsz'") && e.contains("4294967295"), "{e}");
+    }
 }

@@ -57,7 +57,9 @@ pub fn read_f32(path: &Path) -> Result<(usize, usize, Vec<f32>), NpyError> {
     let dims: Vec<usize> = shape.split(',').filter_map(|s| s.trim().parse().ok()).collect();
     let [h, w] = dims.as_slice() else { return Err(bad("expected a 2D shape")) };
     let body = &bytes[10 + hlen..];
-    if body.len() != w * h * 4 {
+    // Checked: a shape such as (1, 2^62) would wrap to 0 bytes and pass for an empty body.
+    let want = w.checked_mul(*h).and_then(|n| n.checked_mul(4));
+    if want != Some(body.len()) {
         return Err(bad("data length does not match the shape"));
     }
     let data = body.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
@@ -77,5 +79,19 @@ mod tests {
         let bytes = std::fs::read(&p).unwrap();
         assert_eq!((10 + usize::from(u16::from_le_bytes([bytes[8], bytes[9]]))) % 64, 0);
         assert_eq!(read_f32(&p).unwrap(), (3, 2, data));
+    }
+
+    #[test]
+    fn a_shape_whose_size_overflows_is_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("d.npy");
+        let header =
+            "{'descr': '<f4', 'fortran_order': False, 'shape': (1, 4611686018427387904), }\n";
+        let mut bytes = b"\x93NUMPY\x01\x00".to_vec();
+        bytes.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        bytes.extend_from_slice(header.as_bytes());
+        std::fs::write(&p, bytes).unwrap();
+        let e = read_f32(&p).unwrap_err().to_string();
+        assert!(e.contains("d.npy") && e.contains("does not match the shape"), "{e}");
     }
 }

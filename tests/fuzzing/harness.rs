@@ -102,10 +102,10 @@ pub fn begin(i: usize) {
     let _ = out.flush();
 }
 
-/// Marks the end of input `i`.
-pub fn end(i: usize) {
+/// Marks the end of input `i`, which ended in a valid result or an error.
+pub fn end(i: usize, valid: bool) {
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "\n@@fuzz end {i}");
+    let _ = writeln!(out, "\n@@fuzz end {i} {}", if valid { "valid" } else { "error" });
     let _ = out.flush();
 }
 
@@ -116,10 +116,10 @@ pub struct Tally {
     pub errors: usize,
 }
 
-/// The child's last line: how its inputs ended.
-pub fn done(valid: usize, errors: usize) {
+/// The child's last line.
+pub fn done() {
     let mut out = std::io::stdout().lock();
-    let _ = writeln!(out, "\n@@fuzz done {valid} {errors}");
+    let _ = writeln!(out, "\n@@fuzz done");
     let _ = out.flush();
 }
 
@@ -226,13 +226,14 @@ fn run_child(spec: &str, tally: &mut Tally) -> ChildEnd {
                 let (kind, i) = (words.next(), words.next().and_then(|w| w.parse::<usize>().ok()));
                 match (kind, i) {
                     (Some("begin"), Some(i)) => current = Some(i),
-                    (Some("end"), Some(_)) => current = None,
-                    (Some("done"), Some(valid)) => {
-                        finished = true;
-                        tally.valid += valid;
-                        tally.errors +=
-                            words.next().and_then(|w| w.parse::<usize>().ok()).unwrap_or(0);
+                    (Some("end"), Some(_)) => {
+                        current = None;
+                        match words.next() {
+                            Some("valid") => tally.valid += 1,
+                            _ => tally.errors += 1,
+                        }
                     }
+                    (Some("done"), _) => finished = true,
                     _ => {}
                 }
             }

@@ -362,7 +362,8 @@ fn jpeg_fields(buf: &[u8]) -> Vec<Field> {
     out
 }
 
-/// Replaces one number literal with 0, −1 or a maximum (u32, u64, f64, beyond f64).
+/// Replaces one number literal with 0, −1 or a maximum (u32, u64, f64, beyond f64),
+/// or 2⁶², which wraps to 0 when multiplied by 4.
 fn text_number(buf: &mut Vec<u8>, rng: &mut Rng) {
     let mut spans = Vec::new();
     let mut i = 0;
@@ -385,8 +386,9 @@ fn text_number(buf: &mut Vec<u8>, rng: &mut Rng) {
     if spans.is_empty() {
         return;
     }
-    const VALUES: [&str; 9] = [
+    const VALUES: [&str; 10] = [
         "0",
+        "4611686018427387904",
         "-1",
         "4294967295",
         "18446744073709551615",
@@ -400,8 +402,11 @@ fn text_number(buf: &mut Vec<u8>, rng: &mut Rng) {
     buf.splice(s..e, VALUES[rng.below(VALUES.len())].bytes());
 }
 
+/// A byte range [start, end).
+type Span = (usize, usize);
+
 /// The byte ranges of an MP4 that hold H.264: every `mdat` payload and the avcC body.
-fn h264_regions(buf: &[u8]) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
+fn h264_regions(buf: &[u8]) -> (Vec<Span>, Vec<Span>) {
     let (mut mdat, mut avcc) = (Vec::new(), Vec::new());
     let mut stack = vec![(0usize, buf.len())];
     while let Some((start, end)) = stack.pop() {
@@ -426,7 +431,7 @@ fn h264_regions(buf: &[u8]) -> (Vec<(usize, usize)>, Vec<(usize, usize)>) {
 }
 
 /// The 4-byte NAL length fields of an mdat payload whose samples lie back to back.
-fn nal_lengths(buf: &[u8], (start, end): (usize, usize)) -> Vec<usize> {
+fn nal_lengths(buf: &[u8], (start, end): Span) -> Vec<usize> {
     let mut out = Vec::new();
     let mut p = start;
     while let Some(len) = be32(buf, p) {

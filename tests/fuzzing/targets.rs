@@ -101,7 +101,8 @@ pub const TARGETS: &[Target] = &[
         name: "npy",
         inputs: 10_000,
         chunk: 5_000,
-        fields: Fields::Binary,
+        // The integer fields of an .npy are the shape's numbers in its text header.
+        fields: Fields::Text,
         file: "depth.npy",
         names: "depth.npy",
         run: run_npy,

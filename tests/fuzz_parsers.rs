@@ -163,6 +163,11 @@ fn npy_depth_maps() {
 }
 
 #[test]
+fn field_of_view_masks() {
+    fuzz("fov_png");
+}
+
+#[test]
 fn onnx_models() {
     fuzz("onnx");
 }

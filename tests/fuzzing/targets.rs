@@ -108,6 +108,15 @@ pub const TARGETS: &[Target] = &[
         run: run_npy,
     },
     Target {
+        name: "fov_png",
+        inputs: 10_000,
+        chunk: 5_000,
+        fields: Fields::Png,
+        file: "mask.png",
+        names: "mask.png",
+        run: run_fov_png,
+    },
+    Target {
         name: "onnx",
         inputs: 1_000,
         chunk: 500,
@@ -196,6 +205,17 @@ fn run_gt(dir: &Path) -> Vec<String> {
     match stenoscope::eval::dataset::read_gt(&dir.join("gt.json")) {
         Ok(gt) => {
             assert!(gt.keyframe_interval.is_none_or(|(a, b)| a <= b), "{gt:?}");
+            Vec::new()
+        }
+        Err(e) => vec![e.to_string()],
+    }
+}
+
+/// Reads a `--fov mask:PNG` for a 16×16 video (the seeds' size).
+fn run_fov_png(dir: &Path) -> Vec<String> {
+    match stenoscope::io::fov_png::read(&dir.join("mask.png"), 16, 16) {
+        Ok(m) => {
+            assert!(m.area_px() > 0 && m.area_px() <= 256, "{m:?}");
             Vec::new()
         }
         Err(e) => vec![e.to_string()],

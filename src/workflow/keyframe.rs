@@ -247,24 +247,16 @@ pub fn run(
         });
     }
     let fov = field_of_view(source, &opts.fov, from)?;
+    let pass = Pass { params, opts, fov: &fov, progress, cancel };
     let mut selector = KeyframeSelector::new(params.track);
     let mut per_frame = Vec::new();
     let (keyframe, start, start_reason) = match opts.start {
         StartSpec::Frame(start) => {
-            let done = segment_frames(
-                source,
-                params,
-                opts,
-                &fov,
-                start,
-                progress,
-                cancel,
-                &mut |f, seg| {
-                    let (record, is_keyframe) = track_frame(&mut selector, f, seg.as_ref());
-                    per_frame.push(record);
-                    !(is_keyframe && opts.stop_at_keyframe)
-                },
-            )?;
+            let done = segment_frames(source, &pass, start, &mut |f, seg| {
+                let (record, is_keyframe) = track_frame(&mut selector, f, seg.as_ref());
+                per_frame.push(record);
+                !(is_keyframe && opts.stop_at_keyframe)
+            })?;
             if done < info.frames - start && selector.keyframe().is_none() {
                 // A worker stopped without an error message: treat as a decoding failure.
                 return Err(SourceError::Decode {
@@ -280,11 +272,10 @@ pub fn run(
             // Every frame is segmented once; the start is found over the cues and
             // the tracker replayed from it over the same segmentations.
             let mut all: Vec<Option<Segmented>> = Vec::with_capacity(info.frames);
-            let done =
-                segment_frames(source, params, opts, &fov, 0, progress, cancel, &mut |_, seg| {
-                    all.push(seg);
-                    true
-                })?;
+            let done = segment_frames(source, &pass, 0, &mut |_, seg| {
+                all.push(seg);
+                true
+            })?;
             if done < info.frames {
                 return Err(SourceError::Decode {
                     path: info.path,
@@ -314,20 +305,26 @@ pub fn run(
     Ok(KeyframeResult { fov, start, start_reason, keyframe, per_frame })
 }
 
+/// What a segmenting pass runs with, besides its source and first frame.
+#[derive(Clone, Copy)]
+struct Pass<'a> {
+    params: &'a KeyframeParams,
+    opts: &'a KeyframeOptions,
+    fov: &'a FovMask,
+    progress: &'a (dyn Fn(usize, usize) + Sync),
+    cancel: &'a AtomicBool,
+}
+
 /// Decodes and segments frames `from..` on worker threads and hands them to
 /// `on_frame` in frame order (`None`: the frame could not be decoded) until it
 /// returns `false` or the frames run out. Returns how many frames were handed.
-#[allow(clippy::too_many_arguments)]
 fn segment_frames(
     source: &mut dyn FrameSource,
-    params: &KeyframeParams,
-    opts: &KeyframeOptions,
-    fov: &FovMask,
+    pass: &Pass<'_>,
     from: usize,
-    progress: &(dyn Fn(usize, usize) + Sync),
-    cancel: &AtomicBool,
     on_frame: &mut dyn FnMut(usize, Option<Segmented>) -> bool,
 ) -> Result<usize, KeyframeError> {
+    let Pass { params, opts, fov, progress, cancel } = *pass;
     let info = source.info().clone();
     // Chunks [a, b) covering from..frames.
     let mut bounds: Vec<usize> =

@@ -61,7 +61,7 @@ const MIN_DARK_OUTSIDE: f64 = 0.5;
 /// Overlays on the border are at least this much brighter than the view's edge.
 const OVERLAY_ABOVE_VIEW: f64 = 40.0;
 /// A border thinner than this fraction of the frame is no border.
-const MIN_BORDER_FRACTION: f64 = 0.004;
+const MIN_BORDER_FRACTION: f64 = 0.001;
 /// The detected mask stays this far inside the view's hull (pixels).
 const EDGE_MARGIN_PX: f64 = 1.5;
 /// The confidence of the whole frame when the corners look like a border but no

@@ -134,8 +134,13 @@ pub(super) fn refine_edge(
         // is darker than the view (a lumen's rim) the edge is not pushed out.
         let half = border + 0.5 * contrast.max(view_contrast);
         if let Some(room) = frame_edge {
-            // The view meets the frame's edge here, unless its own edge comes first.
-            let exit = if dark_inside || f(room).is_none_or(|v| v >= half) {
+            // The view meets the frame's edge here, unless its own edge comes
+            // first. Dark all the way may be a lumen or a corner of border: no
+            // point, so the hull bridges it from its neighbours and never takes
+            // border in.
+            let exit = if dark_inside {
+                None
+            } else if f(room).is_none_or(|v| v >= half) {
                 Some(rho + room)
             } else {
                 crossing(&f, -5.0, room, level, contrast, half).map(|c| rho + c)

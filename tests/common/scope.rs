@@ -10,19 +10,16 @@
 use stenoscope::pipeline::fov::{FovKind, FovMask};
 use stenoscope::pipeline::frame::RgbFrame;
 
-/// A small deterministic generator (SplitMix64).
-pub struct Rng(u64);
+/// The project's SplitMix64 (`synth::noise::Rng`) with a seeding of this file's own.
+pub struct Rng(stenoscope::synth::noise::Rng);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Self(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03)
+        let state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 0xD1B5_4A32_D192_ED03;
+        Self(stenoscope::synth::noise::Rng::from_state(state))
     }
     pub fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
     /// Uniform in [a, b).
     pub fn range(&mut self, a: f64, b: f64) -> f64 {

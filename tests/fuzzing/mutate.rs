@@ -5,20 +5,16 @@
 //! Input `i` of a target is a pure function of (base seed, target, i), so the
 //! parent process can regenerate exactly the input a child crashed or hung on.
 
-/// SplitMix64 (Steele, Lea and Flood 2014): tiny, seedable, good enough to pick mutations.
-pub struct Rng(u64);
+/// The project's SplitMix64 (`synth::noise::Rng`) seeded with the input's number.
+pub struct Rng(stenoscope::synth::noise::Rng);
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Self(seed)
+        Self(stenoscope::synth::noise::Rng::from_state(seed))
     }
 
     pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
+        self.0.next_u64()
     }
 
     /// Uniform in `0..n` (0 when `n` is 0).

@@ -36,7 +36,7 @@
 //! pixels is taken as border-free, with low confidence when it was a close call.
 
 use super::edge::{MIN_CONTRAST, refine_edge};
-use super::morph::{open_disc, open_gray, sq_distance};
+use super::morph::{open_disc, open_gray};
 use super::shape::{classify, convex_hull, fill_convex};
 use super::{FovError, FovKind, FovMask};
 use crate::pipeline::frame::GrayPlane;
@@ -264,14 +264,15 @@ fn view_hull(o: &[u8], w: usize, h: usize, t: f64, disc_r: f32) -> Option<Vec<(f
 /// The median level of the view 3 to 10 px inside its hull's edge (the frame's
 /// edge does not count as the view's edge).
 fn level_inside_edge(o: &[u8], hull: &[(f64, f64)], w: usize, h: usize) -> f64 {
-    let mask = FovMask::from_spans(FovKind::Full, w, h, &fill_convex(hull, w, h, 0.0));
-    let outside: Vec<bool> = mask.to_bitmap().iter().map(|&b| !b).collect();
-    let d = sq_distance(&outside, w, h);
+    // The ring between the hull moved 2 and 9 px inwards (its edges on the
+    // frame's edge stay): 3 to 10 px from the nearest pixel outside it.
+    let (outer, inner) = (fill_convex(hull, w, h, 2.0), fill_convex(hull, w, h, 9.0));
     let mut hist = [0u64; 256];
     let mut n = 0u64;
-    for (i, &di) in d.iter().enumerate() {
-        if (9.0..=100.0).contains(&di) {
-            hist[usize::from(o[i])] += 1;
+    for (y, (&(a, b), &(c, d))) in outer.iter().zip(&inner).enumerate() {
+        let hole = if d > c { c..d } else { 0..0 };
+        for x in (a..b).filter(|x| !hole.contains(x)) {
+            hist[usize::from(o[y * w + x as usize])] += 1;
             n += 1;
         }
     }

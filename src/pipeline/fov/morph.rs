@@ -12,28 +12,35 @@
 //! P. Felzenszwalb, D. Huttenlocher, "Distance transforms of sampled functions",
 //! Theory of Computing 8 (2012): the lower envelope of parabolas, O(n) per line.
 
-/// Running minimum (`max == false`) or maximum over a window of `2·r + 1` along
-/// lines of `len` samples spaced `stride` apart, starting at each of `starts`.
-fn running(
-    src: &[u8],
-    dst: &mut [u8],
-    starts: impl Iterator<Item = usize>,
-    len: usize,
-    stride: usize,
-    r: usize,
-    max: bool,
-) {
-    for s in starts {
-        for i in 0..len {
-            let (lo, hi) = (i.saturating_sub(r), (i + r).min(len - 1));
-            let mut v = if max { u8::MIN } else { u8::MAX };
-            for j in lo..=hi {
-                let p = src[s + j * stride];
-                v = if max { v.max(p) } else { v.min(p) };
-            }
-            dst[s + i * stride] = v;
+/// Elementwise minimum (`max == false`) or maximum of `b` into `a`.
+fn combine(a: &mut [u8], b: &[u8], max: bool) {
+    if max {
+        a.iter_mut().zip(b).for_each(|(x, &y)| *x = (*x).max(y));
+    } else {
+        a.iter_mut().zip(b).for_each(|(x, &y)| *x = (*x).min(y));
+    }
+}
+
+/// Running minimum or maximum over a `(2·r + 1)²` square (clipped at the
+/// frame's edge): along rows, then along columns, each as elementwise
+/// operations on whole rows, which the compiler vectorises.
+fn running_2d(src: &[u8], w: usize, h: usize, r: usize, max: bool) -> Vec<u8> {
+    let mut rows = src.to_vec();
+    for (s, d) in src.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        for k in 1..=r.min(w - 1) {
+            combine(&mut d[..w - k], &s[k..], max);
+            combine(&mut d[k..], &s[..w - k], max);
         }
     }
+    let mut out = vec![0u8; w * h];
+    for (y, d) in out.chunks_exact_mut(w).enumerate() {
+        let (lo, hi) = (y.saturating_sub(r), (y + r).min(h - 1));
+        d.copy_from_slice(&rows[lo * w..(lo + 1) * w]);
+        for yy in lo + 1..=hi {
+            combine(d, &rows[yy * w..(yy + 1) * w], max);
+        }
+    }
+    out
 }
 
 /// Gray opening of a `w`×`h` plane with a `(2·r + 1)²` square.
@@ -41,13 +48,7 @@ pub(super) fn open_gray(data: &[u8], w: usize, h: usize, r: usize) -> Vec<u8> {
     if w == 0 || h == 0 || data.len() != w * h {
         return data.to_vec();
     }
-    let mut a = data.to_vec();
-    let mut b = vec![0u8; w * h];
-    for max in [false, true] {
-        running(&a, &mut b, (0..h).map(|y| y * w), w, 1, r, max);
-        running(&b, &mut a, 0..w, h, w, r, max);
-    }
-    a
+    running_2d(&running_2d(data, w, h, r, false), w, h, r, true)
 }
 
 /// One line of the squared distance transform: `f` holds 0 at targets and a

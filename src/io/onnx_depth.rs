@@ -263,20 +263,8 @@ impl DepthEstimator for OnnxDepth {
         camera: &Camera,
         fov: &FovMask,
     ) -> Result<DepthMap, DepthError> {
+        depth::check_sizes(frame, camera, fov)?;
         let (w, h) = (frame.width, frame.height);
-        if (w, h) != (camera.width, camera.height)
-            || (w, h) != (fov.width, fov.height)
-            || frame.data.len() != w * h * 3
-            || w == 0
-            || h == 0
-        {
-            return Err(DepthError::SizeMismatch {
-                got_w: w,
-                got_h: h,
-                want_w: camera.width,
-                want_h: camera.height,
-            });
-        }
         let (mh, mw) = self.size;
         let (dw, dh, raw) = self.run(to_nchw(frame, mh, mw))?;
         let mut z = vec![f32::NAN; w * h];

@@ -58,6 +58,29 @@ pub enum DepthError {
     Model(String),
 }
 
+/// Checks that a frame, the camera and the FOV mask agree in size, and that the
+/// frame holds its pixels: the precondition of every [`DepthEstimator`].
+///
+/// # Errors
+/// [`DepthError::SizeMismatch`] naming the frame's and the camera's sizes.
+pub fn check_sizes(frame: &RgbFrame, camera: &Camera, fov: &FovMask) -> Result<(), DepthError> {
+    let (w, h) = (frame.width, frame.height);
+    if (w, h) != (camera.width, camera.height)
+        || (w, h) != (fov.width, fov.height)
+        || frame.data.len() != w * h * 3
+        || w == 0
+        || h == 0
+    {
+        return Err(DepthError::SizeMismatch {
+            got_w: w,
+            got_h: h,
+            want_w: camera.width,
+            want_h: camera.height,
+        });
+    }
+    Ok(())
+}
+
 /// Anything that maps a frame to an up-to-scale z-depth map.
 pub trait DepthEstimator: Send {
     /// A short description for reports, e.g. "photometric" or "model.onnx (tract)".
@@ -353,15 +376,8 @@ impl DepthEstimator for Photometric {
         camera: &Camera,
         fov: &FovMask,
     ) -> Result<DepthMap, DepthError> {
+        check_sizes(frame, camera, fov)?;
         let (w, h) = (frame.width, frame.height);
-        if (w, h) != (camera.width, camera.height) || (w, h) != (fov.width, fov.height) {
-            return Err(DepthError::SizeMismatch {
-                got_w: w,
-                got_h: h,
-                want_w: camera.width,
-                want_h: camera.height,
-            });
-        }
         let light = self.light;
         let (sat, floor) = (self.saturation, self.dark_floor);
         let rays = self.rays(camera).to_vec();

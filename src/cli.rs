@@ -407,11 +407,10 @@ fn run(req: &Request) -> anyhow::Result<ProcedureAnalysis> {
     let a = a?;
     if a.fov.is_low_confidence() {
         eprintln!(
-            "warning: {}: the field of view ({:?}) was found with low confidence {:.2}; \
+            "warning: {}: the field of view ({}) was found with low confidence; \
              check it, and if it is wrong {}",
             req.input.display(),
-            a.fov.kind,
-            a.fov.confidence,
+            a.fov.summary(),
             stenoscope::pipeline::fov::GIVE_BY_HAND
         );
     }

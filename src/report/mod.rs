@@ -102,9 +102,8 @@ pub fn build(
         keyframe_source: source.name().to_string(),
         depth_model: measured.depth_model.clone(),
         fov: format!(
-            "{:?}, confidence {:.2}{}",
-            a.fov.kind,
-            a.fov.confidence,
+            "{}{}",
+            a.fov.summary(),
             if a.fov.is_low_confidence() { " (uncertain: check the white outline)" } else { "" }
         ),
         result: fa

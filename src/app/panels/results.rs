@@ -83,7 +83,7 @@ fn results_ui(ui: &mut egui::Ui, state: &AppState) {
         if let Some(m) = &a.measured {
             ui.label(format!("Depth model: {}", m.depth_model));
         }
-        ui.label(format!("Field of view: {:?}, confidence {:.2}", a.fov.kind, a.fov.confidence));
+        ui.label(format!("Field of view: {}", a.fov.summary()));
         ui.label("Areas are in relative units (depth up to scale).");
     }
     match o.review.keyframe() {

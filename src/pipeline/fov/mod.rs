@@ -336,6 +336,11 @@ impl FovMask {
         }
     }
 
+    /// The shape and confidence as shown to the user: "Circle, confidence 0.93".
+    pub fn summary(&self) -> String {
+        format!("{:?}, confidence {:.2}", self.kind, self.confidence)
+    }
+
     /// True when the mask is too uncertain to use without telling the user.
     pub fn is_low_confidence(&self) -> bool {
         self.confidence < LOW_CONFIDENCE

@@ -87,7 +87,15 @@ fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
     if frames == 0 {
         return Err(SourceError::NoVideoFrames { path: path.to_path_buf() });
     }
-    Ok(SourceInfo { path: path.to_path_buf(), frames, fps, width, height, backend: "ffmpeg" })
+    Ok(SourceInfo {
+        path: path.to_path_buf(),
+        frames,
+        fps,
+        width,
+        height,
+        backend: "ffmpeg",
+        study: None,
+    })
 }
 
 /// Raises the pipe buffer from 64 KiB to 1 MiB: whole frames then cross in a

@@ -95,6 +95,7 @@ impl FolderSource {
                 width: w as usize,
                 height: h as usize,
                 backend: "image-folder",
+                study: None,
             },
             files,
         })

@@ -3,6 +3,7 @@
 
 pub mod atomic;
 pub mod calib;
+pub mod dicom;
 pub mod ffmpeg;
 pub mod folder;
 pub mod fov_png;

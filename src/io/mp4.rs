@@ -432,6 +432,7 @@ impl Mp4Source {
                 width: 0,
                 height: 0,
                 backend: "openh264",
+                study: None,
             },
             index: std::sync::Arc::new(index),
             reader: BufReader::with_capacity(1 << 20, file),

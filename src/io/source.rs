@@ -17,6 +17,8 @@ pub struct SourceInfo {
     pub height: usize,
     /// A short name of the decoder, e.g. "openh264", "png-folder", "ffmpeg".
     pub backend: &'static str,
+    /// The patient, study and series of a DICOM recording; `None` for other inputs.
+    pub study: Option<std::sync::Arc<super::dicom::StudyInfo>>,
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -54,6 +54,17 @@ enum Command {
     Batch(BatchArgs),
     /// Combine batch outputs (shards) and write the benchmark tables where ground truth is present.
     Merge(MergeArgs),
+    /// List the series a DICOMDIR, a folder of DICOM files or a DICOM file holds (no patient values).
+    Series(SeriesArgs),
+}
+
+#[derive(Args)]
+struct SeriesArgs {
+    /// A DICOMDIR, a folder of DICOM files, or one DICOM file.
+    path: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -84,6 +95,9 @@ struct BatchArgs {
     /// Half-width of the repeatability band, frames (0: none).
     #[arg(long, default_value_t = 10)]
     band: usize,
+    /// Put DICOM inputs' patient and study values in the lines (else only the UIDs).
+    #[arg(long)]
+    include_patient: bool,
 }
 
 #[derive(Args)]
@@ -266,6 +280,10 @@ struct PassArgs {
     /// Camera calibration (calib.json or vicalib XML); its FOV circle replaces auto-detection.
     #[arg(long)]
     calib: Option<PathBuf>,
+    /// Put a DICOM input's patient name, ID, birth date, sex and study values in the JSON
+    /// (and patient ID and study date on a report). Without it only the UIDs are written.
+    #[arg(long)]
+    include_patient: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -326,6 +344,7 @@ impl PassArgs {
             start: self.start.unwrap_or_default(),
             threads: self.threads,
             params: self.params()?,
+            include_patient: self.include_patient,
             ..Request::new(input)
         })
     }
@@ -419,6 +438,19 @@ fn run(req: &Request) -> anyhow::Result<ProcedureAnalysis> {
 
 /// Prints `value` as pretty JSON and writes it to `out` when given, serialized
 /// straight into each stream: no `Value` tree and no text of the whole document.
+fn series(args: &SeriesArgs) -> anyhow::Result<()> {
+    use stenoscope::io::dicom::series;
+    let found = series::list(&args.path)?;
+    if args.json {
+        return write_json(&found, None);
+    }
+    if found.is_empty() {
+        anyhow::bail!("{}: holds no DICOM files", args.path.display());
+    }
+    print!("{}", series::describe(&found));
+    Ok(())
+}
+
 fn write_json(value: &impl serde::Serialize, out: Option<&Path>) -> anyhow::Result<()> {
     use std::io::Write;
     let pretty = |w: &mut dyn Write| -> std::io::Result<()> {
@@ -613,6 +645,7 @@ fn batch(args: &BatchArgs) -> anyhow::Result<()> {
     let base = Request {
         depth: DepthChoice::parse(&args.depth).map_err(anyhow::Error::msg)?,
         band: args.band,
+        include_patient: args.include_patient,
         ..Request::new(Path::new(""))
     };
     let options = format!("depth={}|band={}", args.depth, args.band);
@@ -791,6 +824,7 @@ pub fn main() -> ExitCode {
         Command::Report(a) => report(a),
         Command::Batch(a) => batch(a),
         Command::Merge(a) => merge(a),
+        Command::Series(a) => series(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -50,7 +50,7 @@ fn diff(a: &RgbFrame, b: &RgbFrame) -> f64 {
 /// The checks every odd file must pass.
 fn reads_like_ffmpeg(path: &Path) {
     let name = path.file_name().unwrap().to_string_lossy().into_owned();
-    let mut ours = io::mp4::Mp4Source::open(path).unwrap_or_else(|e| panic!("{e}"));
+    let mut ours = io::mp4::open(path).unwrap_or_else(|e| panic!("{e}"));
     let n = ours.info().frames;
     assert_eq!(n, ffprobe_frames(path), "{name}: frame count");
     // The opener gives ffmpeg the container's own count, as here.
@@ -164,7 +164,7 @@ fn sixty_four_bit_chunk_offsets() {
     std::fs::write(&out, to_co64(&data)).unwrap();
     assert!(std::fs::read(&out).unwrap().windows(4).any(|w| w == b"co64"));
     reads_like_ffmpeg(&out);
-    let (mut a, mut b) = (io::open(&plain).unwrap(), io::mp4::Mp4Source::open(&out).unwrap());
+    let (mut a, mut b) = (io::open(&plain).unwrap(), io::mp4::open(&out).unwrap());
     for k in [0, 40, 95] {
         assert!(a.frame(k).unwrap() == b.frame(k).unwrap(), "frame {k}");
     }

@@ -235,7 +235,7 @@ fn h264_beyond_8_bit_4_2_0_is_read_through_ffmpeg_or_refused_clearly() {
             .unwrap()
             .success();
         assert!(ok, "{name}");
-        let e = io::mp4::Mp4Source::open(&out).err().unwrap().to_string();
+        let e = io::mp4::open(&out).err().unwrap().to_string();
         assert!(e.contains(name) && e.contains(format) && e.contains("install ffmpeg"), "{e}");
         let mut s = io::open(&out).unwrap();
         assert_eq!(s.info().backend, "ffmpeg", "{name}");
@@ -254,7 +254,7 @@ fn h264_beyond_8_bit_4_2_0_is_read_through_ffmpeg_or_refused_clearly() {
 fn rotation_metadata_turns_the_frames_as_players_do() {
     assert!(io::ffmpeg::available(), "ffmpeg must be installed for this test (see .ci/run)");
     let dir = tempfile::tempdir().unwrap();
-    let mut upright = io::mp4::Mp4Source::open(&data("bframes_high.mp4")).unwrap();
+    let mut upright = io::mp4::open(&data("bframes_high.mp4")).unwrap();
     let plain = upright.frame(10).unwrap();
     for degrees in [90u32, 180, 270] {
         let out = dir.path().join(format!("rot{degrees}.mp4"));
@@ -267,7 +267,7 @@ fn rotation_metadata_turns_the_frames_as_players_do() {
             .unwrap()
             .success();
         assert!(ok);
-        let mut ours = io::mp4::Mp4Source::open(&out).unwrap();
+        let mut ours = io::mp4::open(&out).unwrap();
         let mut theirs = io::ffmpeg::FfmpegSource::open(&out).unwrap();
         let quarter = degrees % 180 == 90;
         let want = if quarter { (128, 160) } else { (160, 128) };

@@ -41,12 +41,19 @@ impl Drop for Stream {
 
 pub struct FfmpegSource {
     info: SourceInfo,
+    /// What ffmpeg reads: the user's file, or a stream copied out of it.
+    input: PathBuf,
+    /// False for a raw stream: a seek then decodes from its start.
+    seekable: bool,
+    /// Keeps a copied stream alive while any handle reads it.
+    keep: Option<std::sync::Arc<dyn std::any::Any + Send + Sync>>,
     stream: Option<Stream>,
     /// Frames where decoding can start cheaply (keyframes), when known.
     chunks: Vec<usize>,
 }
 
-fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
+/// Probes `input`, naming `path` (the user's file) in errors and in the info.
+fn probe(path: &Path, input: &Path) -> Result<SourceInfo, SourceError> {
     let out = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v:0", "-count_packets"])
         .args([
@@ -54,7 +61,7 @@ fn probe(path: &Path) -> Result<SourceInfo, SourceError> {
             "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets:stream_side_data=rotation",
         ])
         .args(["-of", "default=noprint_wrappers=1"])
-        .arg(path)
+        .arg(input)
         .output()
         .map_err(|_| SourceError::FfmpegMissing { path: path.to_path_buf() })?;
     if !out.status.success() {
@@ -122,7 +129,44 @@ impl FfmpegSource {
         if !available() {
             return Err(SourceError::FfmpegMissing { path: path.to_path_buf() });
         }
-        Ok(Self { info: probe(path)?, stream: None, chunks: vec![0] })
+        Ok(Self {
+            info: probe(path, path)?,
+            input: path.to_path_buf(),
+            seekable: true,
+            keep: None,
+            stream: None,
+            chunks: vec![0],
+        })
+    }
+
+    /// A raw video stream at `input`, copied out of the file `path` (named in
+    /// errors); `keep` is held while any handle reads it. Raw streams carry no
+    /// timestamps, so a seek decodes from the start of the stream.
+    ///
+    /// # Errors
+    /// As [`FfmpegSource::open`].
+    pub fn open_stream(
+        path: &Path,
+        input: PathBuf,
+        keep: std::sync::Arc<dyn std::any::Any + Send + Sync>,
+    ) -> Result<Self, SourceError> {
+        if !available() {
+            return Err(SourceError::FfmpegMissing { path: path.to_path_buf() });
+        }
+        Ok(Self {
+            info: probe(path, &input)?,
+            input,
+            seekable: false,
+            keep: Some(keep),
+            stream: None,
+            chunks: vec![0],
+        })
+    }
+
+    /// The DICOM study the frames belong to.
+    pub fn with_study(mut self, study: Option<std::sync::Arc<super::dicom::StudyInfo>>) -> Self {
+        self.info.study = study;
+        self
     }
 
     /// Declares keyframe positions (from a container index), so that several
@@ -139,7 +183,7 @@ impl FfmpegSource {
     }
 
     pub fn with_chunks(mut self, chunks: Vec<usize>) -> Self {
-        if chunks.first() != Some(&0) {
+        if chunks.first() != Some(&0) || !self.seekable {
             return self;
         }
         let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
@@ -160,6 +204,7 @@ impl FfmpegSource {
 
     fn start(&mut self, index: usize) -> Result<(), SourceError> {
         let path: PathBuf = self.info.path.clone();
+        let index = if self.seekable { index } else { 0 };
         let mut cmd = Command::new("ffmpeg");
         cmd.args(["-v", "error", "-nostdin"]);
         if self.chunks.len() > 1 {
@@ -171,7 +216,7 @@ impl FfmpegSource {
             let t = (index as f64 - 0.5) / self.info.fps;
             cmd.args(["-ss", &format!("{t:.6}")]);
         }
-        cmd.arg("-i").arg(&path);
+        cmd.arg("-i").arg(&self.input);
         cmd.args([
             "-map",
             "0:v:0",
@@ -212,9 +257,40 @@ impl FrameSource for FfmpegSource {
 
     fn frame_into(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
         self.check_index(index)?;
-        if self.stream.as_ref().is_none_or(|s| s.next != index) {
-            self.start(index)?;
+        let next = self.stream.as_ref().map(|s| s.next);
+        if next != Some(index) {
+            let behind = next.is_some_and(|n| n < index);
+            if self.seekable || !behind {
+                self.start(index)?;
+            }
+            // A raw stream starts at frame 0: decode forward to `index`.
+            while self.stream.as_ref().is_some_and(|s| s.next < index) {
+                let n = self.stream.as_ref().map_or(0, |s| s.next);
+                self.read_next(n, dst)?;
+            }
         }
+        self.read_next(index, dst)
+    }
+
+    fn chunk_starts(&self) -> Vec<usize> {
+        self.chunks.clone()
+    }
+
+    fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
+        Ok(Box::new(Self {
+            info: self.info.clone(),
+            input: self.input.clone(),
+            seekable: self.seekable,
+            keep: self.keep.clone(),
+            stream: None,
+            chunks: self.chunks.clone(),
+        }))
+    }
+}
+
+impl FfmpegSource {
+    /// Reads the stream's next frame, which is frame `index`, into `dst`.
+    fn read_next(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
         let (w, h) = (self.info.width, self.info.height);
         dst.width = w;
         dst.height = h;
@@ -232,13 +308,5 @@ impl FrameSource for FfmpegSource {
         }
         stream.next += 1;
         Ok(())
-    }
-
-    fn chunk_starts(&self) -> Vec<usize> {
-        self.chunks.clone()
-    }
-
-    fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
-        Ok(Box::new(Self { info: self.info.clone(), stream: None, chunks: self.chunks.clone() }))
     }
 }

@@ -7,6 +7,7 @@ pub mod dicom;
 pub mod ffmpeg;
 pub mod folder;
 pub mod fov_png;
+pub mod h264;
 pub mod mp4;
 pub mod mp4_boxes;
 pub mod mp4_writer;

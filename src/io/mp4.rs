@@ -1,84 +1,17 @@
-//! H.264 in MP4 through openh264, behind our own sample index.
-//!
-//! The index is built from the container's tables (`stts`, `ctts`, `stss`,
-//! `stsc`, `stsz`, `stco`/`co64`, read by [`super::mp4_boxes`]), never from a
-//! container seek. Frame `n` is the
-//! n-th sample in presentation order (decode time + composition offset). To read
-//! it, the decoder restarts at the last sync sample at or before it in decode
-//! order and decodes forward; with B-frames the decoder emits pictures in
-//! presentation order, so the k-th picture out is the k-th frame of the GOP.
+//! H.264 in MP4: the sample index of [`super::h264::H264Source`], built from
+//! the container's tables (`stts`, `ctts`, `stss`, `stsc`, `stsz`,
+//! `stco`/`co64`, read by [`super::mp4_boxes`]), never from a container seek.
+//! Frame `n` is the n-th sample in presentation order (decode time +
+//! composition offset), after the edit list.
 
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{BufReader, Read};
 use std::path::Path;
 
-use openh264::OpenH264API;
-use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
-use openh264::formats::YUVSource;
-
+use super::h264::bits::unsupported_format;
+use super::h264::{H264Source, Index, Packets, Sample};
 use super::mp4_boxes::{self, Track};
-use super::source::{FrameSource, SourceError, SourceInfo};
-use crate::pipeline::frame::RgbFrame;
-
-/// One sample of the video track, in decode order.
-#[derive(Clone, Copy, Debug)]
-struct Sample {
-    offset: u64,
-    size: u32,
-    is_sync: bool,
-    /// Presentation index of this sample.
-    pres: usize,
-}
-
-/// The per-track index: samples in decode order and the decode index of each presentation index.
-#[derive(Clone, Debug)]
-struct Index {
-    samples: Vec<Sample>,
-    decode_of_pres: Vec<usize>,
-    /// Decode indices of sync samples, ascending.
-    syncs: Vec<usize>,
-    /// SPS and PPS in Annex B form, fed at every decoder restart.
-    headers: Vec<u8>,
-    nal_length_size: usize,
-    /// Clockwise quarter turns of the track's display matrix (tkhd): frames are
-    /// turned as a player shows them.
-    quarter_turns: u32,
-    /// The presentation frames the edit list shows: `shown` from `first_shown`.
-    /// Frame i of the source is presentation frame `first_shown + i`.
-    first_shown: usize,
-    shown: usize,
-}
-
-/// Decoder state between reads.
-struct Cursor {
-    decoder: Decoder,
-    /// Next sample to feed, in decode order.
-    next_sample: usize,
-    /// Presentation index of the next picture the decoder will emit.
-    next_pres: usize,
-    /// Pictures already emitted but not yet asked for.
-    pending: std::collections::VecDeque<(usize, RgbFrame)>,
-    /// The decoder has been flushed at the end of the stream.
-    drained: bool,
-}
-
-impl Index {
-    /// The GOP (position in `syncs`) that holds decode index `d`.
-    fn gop_of(&self, d: usize) -> usize {
-        match self.syncs.binary_search(&d) {
-            Ok(k) => k,
-            Err(k) => k.saturating_sub(1),
-        }
-    }
-}
-
-pub struct Mp4Source {
-    info: SourceInfo,
-    index: std::sync::Arc<Index>,
-    reader: BufReader<File>,
-    cursor: Option<Cursor>,
-    buf: Vec<u8>,
-}
+use super::source::{SourceError, SourceInfo};
 
 /// True when the file starts like an ISO media file (an `ftyp`, `moov`, `mdat`, `free` or `wide` box).
 /// Files named `.mp4`/`.m4v`/`.mov` that do not are reported as bad MP4s.
@@ -111,8 +44,6 @@ fn bad(path: &Path, reason: impl Into<String>) -> SourceError {
 /// The most samples an index holds (77 hours at 60 fps): with the file-size
 /// bound below, it keeps every index table far below a gigabyte.
 const MAX_SAMPLES: u64 = 1 << 24;
-/// The largest sample read: no H.264 picture comes near it.
-const MAX_SAMPLE_BYTES: u32 = 256 << 20;
 
 /// Builds the sample index of `track` from its tables. Every count is checked
 /// against the file's `len` bytes before anything is allocated, and every loop
@@ -290,355 +221,65 @@ fn build_index(
         decode_of_pres: order,
         syncs,
         headers,
-        nal_length_size: avcc.length_size,
+        packets: Packets::LengthPrefixed(avcc.length_size),
         quarter_turns,
         first_shown,
         shown,
     })
 }
-
-/// Reads the bits of an RBSP (emulation-prevention bytes removed).
-struct Bits {
-    data: Vec<u8>,
-    pos: usize,
-}
-
-impl Bits {
-    fn new(nal: &[u8]) -> Self {
-        let mut data = Vec::with_capacity(nal.len());
-        let mut zeros = 0;
-        for &b in nal {
-            if zeros >= 2 && b == 3 {
-                zeros = 0;
-                continue;
-            }
-            zeros = if b == 0 { zeros + 1 } else { 0 };
-            data.push(b);
-        }
-        Self { data, pos: 0 }
-    }
-
-    fn bit(&mut self) -> Option<u32> {
-        let byte = *self.data.get(self.pos / 8)?;
-        let b = (byte >> (7 - self.pos % 8)) & 1;
-        self.pos += 1;
-        Some(u32::from(b))
-    }
-
-    fn bits(&mut self, n: u32) -> Option<u32> {
-        (0..n).try_fold(0u32, |v, _| Some((v << 1) | self.bit()?))
-    }
-
-    /// Exp-Golomb ue(v).
-    fn ue(&mut self) -> Option<u32> {
-        let mut zeros = 0;
-        while self.bit()? == 0 {
-            zeros += 1;
-            if zeros > 31 {
-                return None;
-            }
-        }
-        Some((1u32 << zeros) - 1 + self.bits(zeros)?)
-    }
-}
-
-/// The format of an SPS that openh264 cannot decode ("High 4:2:2 10-bit"), or
-/// `None` for 8-bit 4:2:0 (or an SPS too short to tell: the decoder then says).
-/// H.264 §7.3.2.1.1: profile_idc, constraint flags, level_idc, seq_parameter_set_id,
-/// then for the high profiles chroma_format_idc and the luma and chroma bit depths.
-fn unsupported_format(sps: &[u8]) -> Option<String> {
-    let mut b = Bits::new(sps.get(1..)?);
-    let profile = b.bits(8)?;
-    b.bits(16)?;
-    b.ue()?;
-    if !matches!(profile, 100 | 110 | 122 | 244 | 44 | 83 | 86 | 118 | 128 | 138 | 139 | 134 | 135)
-    {
-        return None;
-    }
-    let chroma = b.ue()?;
-    if chroma == 3 {
-        b.bit()?;
-    }
-    // ue(v) reaches 2^32 − 2: saturate rather than wrap.
-    let (luma_bits, chroma_bits) = (b.ue()?.saturating_add(8), b.ue()?.saturating_add(8));
-    if chroma == 1 && luma_bits == 8 && chroma_bits == 8 {
-        return None;
-    }
-    let sampling = match chroma {
-        0 => "monochrome 4:0:0",
-        1 => "4:2:0",
-        2 => "4:2:2",
-        _ => "4:4:4",
-    };
-    Some(format!("{sampling} {luma_bits}-bit"))
-}
-
-impl Mp4Source {
-    /// Opens an MP4 and indexes its first H.264 video track. Decodes the first
-    /// frame to learn the picture size and to fail early on a broken stream.
-    ///
-    /// # Errors
-    /// [`SourceError`] naming the file: not an MP4, truncated, no H.264 track, undecodable.
-    pub fn open(path: &Path) -> Result<Self, SourceError> {
-        let file = File::open(path)
-            .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
-        let size = file
-            .metadata()
-            .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?
-            .len();
-        let mut reader = BufReader::new(file);
-        let movie = mp4_boxes::read_movie(&mut reader, size).map_err(|e| bad(path, e))?;
-        if movie.fragmented {
-            return Err(bad(
-                path,
-                "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`",
-            ));
-        }
-        let mut tracks: Vec<&Track> = movie.tracks.iter().collect();
-        tracks.sort_by_key(|t| t.id);
-        let Some(track) = tracks.into_iter().find(|t| &t.handler == b"vide") else {
-            return Err(SourceError::NoVideoTrack {
-                path: path.to_path_buf(),
-                reason: "the file has no video track".into(),
-            });
-        };
-        if track.codec.as_ref() != Some(b"avc1") {
-            return Err(SourceError::NoVideoTrack {
-                path: path.to_path_buf(),
-                reason: "the video track is not H.264".into(),
-            });
-        }
-        let index = build_index(path, track, movie.timescale, size)?;
-        let last = index.samples.iter().map(|s| s.offset + u64::from(s.size)).max().unwrap_or(0);
-        if last > size {
-            return Err(bad(
-                path,
-                format!(
-                    "the file is truncated: samples run to byte {last} but the file has {size} bytes"
-                ),
-            ));
-        }
-        let timescale = f64::from(track.media_timescale.max(1));
-        let duration = track.media_duration as f64 / timescale;
-        let fps = if duration > 0.0 { index.samples.len() as f64 / duration } else { 0.0 };
-        let frames = index.shown;
-        let file = File::open(path)
-            .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
-        let mut source = Self {
-            info: SourceInfo {
-                path: path.to_path_buf(),
-                frames,
-                fps,
-                width: 0,
-                height: 0,
-                backend: "openh264",
-                study: None,
-            },
-            index: std::sync::Arc::new(index),
-            reader: BufReader::with_capacity(1 << 20, file),
-            cursor: None,
-            buf: Vec::new(),
-        };
-        let first = source.frame(0)?;
-        source.info.width = first.width;
-        source.info.height = first.height;
-        Ok(source)
-    }
-
-    /// A decoding error at presentation frame `frame` of the media, named as
-    /// the source's own frame (after the edit list).
-    fn decode_error(&self, frame: usize, reason: impl std::fmt::Display) -> SourceError {
-        let frame = frame.saturating_sub(self.index.first_shown);
-        SourceError::Decode { path: self.info.path.clone(), frame, reason: reason.to_string() }
-    }
-
-    /// Restarts the decoder at the sync sample that precedes frame `pres`.
-    fn seek_to(&mut self, pres: usize) -> Result<(), SourceError> {
-        let d = self.index.decode_of_pres[pres];
-        let g = self.index.syncs[self.index.gop_of(d)];
-        let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
-        let mut decoder = Decoder::with_api_config(OpenH264API::from_source(), config)
-            .map_err(|e| self.decode_error(pres, e))?;
-        decoder.decode(&self.index.headers).map_err(|e| self.decode_error(pres, e))?;
-        self.cursor = Some(Cursor {
-            decoder,
-            next_sample: g,
-            next_pres: self.index.samples[g].pres,
-            pending: Default::default(),
-            drained: false,
-        });
-        Ok(())
-    }
-
-    /// Feeds samples until the decoder has emitted frame `target`.
-    fn advance_to(&mut self, target: usize) -> Result<RgbFrame, SourceError> {
-        let mut cur =
-            self.cursor.take().ok_or_else(|| self.decode_error(target, "decoder not started"))?;
-        let result = self.advance_cursor(&mut cur, target);
-        if result.is_ok() {
-            self.cursor = Some(cur);
-        }
-        result
-    }
-
-    fn advance_cursor(&mut self, cur: &mut Cursor, target: usize) -> Result<RgbFrame, SourceError> {
-        let n = self.index.samples.len();
-        loop {
-            while cur.pending.front().is_some_and(|(p, _)| *p < target) {
-                cur.pending.pop_front();
-            }
-            if cur.pending.front().is_some_and(|(p, _)| *p == target)
-                && let Some((_, f)) = cur.pending.pop_front()
-            {
-                return Ok(f);
-            }
-            if cur.drained {
-                return Err(
-                    self.decode_error(target, "the stream ended before this frame was decoded")
-                );
-            }
-            let emitted: Vec<RgbFrame> = if cur.next_sample >= n {
-                // End of stream: drain what the decoder still holds.
-                cur.drained = true;
-                let frames =
-                    cur.decoder.flush_remaining().map_err(|e| self.decode_error(target, e))?;
-                frames.iter().map(to_rgb).collect()
-            } else {
-                let i = cur.next_sample;
-                cur.next_sample += 1;
-                let packet =
-                    read_annex_b(&mut self.reader, &mut self.buf, &self.index, i, &self.info.path)
-                        // A length field past the sample's end is a damaged packet, not a damaged file.
-                        .map_err(|e| match e {
-                            SourceError::BadMp4 { reason, .. } if reason.contains("NAL unit") => {
-                                self.decode_error(target, reason)
-                            }
-                            e => e,
-                        })?;
-                let options = DecodeOptions::new().flush_after_decode(Flush::NoFlush);
-                match cur.decoder.decode_with_options(&packet, options) {
-                    // Pictures before the target need no colour conversion.
-                    Ok(Some(_)) if cur.next_pres < target => {
-                        vec![RgbFrame { width: 0, height: 0, data: Vec::new() }]
-                    }
-                    Ok(Some(yuv)) => vec![to_rgb(&yuv)],
-                    Ok(None) => Vec::new(),
-                    Err(e) => return Err(self.decode_error(target, e)),
-                }
-            };
-            for f in emitted {
-                cur.pending.push_back((cur.next_pres, f));
-                cur.next_pres += 1;
-            }
-        }
-    }
-}
-
-/// Reads sample `i` and rewrites its length-prefixed NAL units as Annex B.
-fn read_annex_b(
-    reader: &mut BufReader<File>,
-    buf: &mut Vec<u8>,
-    index: &Index,
-    i: usize,
-    path: &Path,
-) -> Result<Vec<u8>, SourceError> {
-    let s = index.samples[i];
-    if s.size > MAX_SAMPLE_BYTES {
+/// Opens an MP4 and indexes its first H.264 video track. Decodes the first
+/// frame to learn the picture size and to fail early on a broken stream.
+///
+/// # Errors
+/// [`SourceError`] naming the file: not an MP4, truncated, no H.264 track, undecodable.
+pub fn open(path: &Path) -> Result<H264Source, SourceError> {
+    let file =
+        File::open(path).map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?;
+    let size =
+        file.metadata().map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?.len();
+    let mut reader = BufReader::new(file);
+    let movie = mp4_boxes::read_movie(&mut reader, size).map_err(|e| bad(path, e))?;
+    if movie.fragmented {
         return Err(bad(
             path,
-            format!("sample {i} claims {} bytes of NAL units, more than any picture holds", s.size),
+            "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`",
         ));
     }
-    buf.resize(s.size as usize, 0);
-    reader
-        .seek(SeekFrom::Start(s.offset))
-        .and_then(|_| reader.read_exact(buf))
-        .map_err(|e| bad(path, format!("cannot read sample {i}: {e}")))?;
-    let ls = index.nal_length_size;
-    let mut out = Vec::with_capacity(buf.len() + 16);
-    let mut p = 0usize;
-    while p + ls <= buf.len() {
-        let len = buf[p..p + ls].iter().fold(0usize, |a, &b| (a << 8) | usize::from(b));
-        p += ls;
-        let end = p
-            .checked_add(len)
-            .filter(|&e| e <= buf.len())
-            .ok_or_else(|| bad(path, format!("sample {i} has a NAL unit running past its end")))?;
-        out.extend_from_slice(&[0, 0, 0, 1]);
-        out.extend_from_slice(&buf[p..end]);
-        p = end;
-    }
-    Ok(out)
-}
-
-fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> RgbFrame {
-    let (w, h) = yuv.dimensions();
-    let mut data = vec![0u8; w * h * 3];
-    yuv.write_rgb8(&mut data);
-    RgbFrame { width: w, height: h, data }
-}
-
-impl FrameSource for Mp4Source {
-    fn info(&self) -> &SourceInfo {
-        &self.info
-    }
-
-    fn frame(&mut self, shown: usize) -> Result<RgbFrame, SourceError> {
-        self.check_index(shown)?;
-        // Presentation frame `index` of the media is frame `shown` of the edit.
-        let index = shown + self.index.first_shown;
-        let d = self.index.decode_of_pres[index];
-        let reuse = self.cursor.as_ref().is_some_and(|c| {
-            let pending = c.pending.iter().any(|(p, _)| *p == index);
-            let ahead = index >= c.next_pres;
-            // Within the GOP being decoded, or the very next frame: keep decoding.
-            let fed_gop = self.index.gop_of(c.next_sample.saturating_sub(1));
-            pending || (ahead && (index == c.next_pres || self.index.gop_of(d) <= fed_gop))
+    let mut tracks: Vec<&Track> = movie.tracks.iter().collect();
+    tracks.sort_by_key(|t| t.id);
+    let Some(track) = tracks.into_iter().find(|t| &t.handler == b"vide") else {
+        return Err(SourceError::NoVideoTrack {
+            path: path.to_path_buf(),
+            reason: "the file has no video track".into(),
         });
-        if !reuse {
-            self.seek_to(index)?;
-        }
-        let mut frame = self.advance_to(index)?;
-        if frame.data.is_empty() {
-            return Err(self.decode_error(index, "no picture"));
-        }
-        if self.index.quarter_turns != 0 {
-            frame = frame.rotated_cw(self.index.quarter_turns);
-        }
-        if self.info.width != 0
-            && (frame.width != self.info.width || frame.height != self.info.height)
-        {
-            return Err(self.decode_error(
-                index,
-                format!("picture size changed to {}x{}", frame.width, frame.height),
-            ));
-        }
-        Ok(frame)
+    };
+    if track.codec.as_ref() != Some(b"avc1") {
+        return Err(SourceError::NoVideoTrack {
+            path: path.to_path_buf(),
+            reason: "the video track is not H.264".into(),
+        });
     }
-
-    fn chunk_starts(&self) -> Vec<usize> {
-        let first = self.index.first_shown;
-        let mut starts: Vec<usize> = self
-            .index
-            .syncs
-            .iter()
-            .map(|&d| self.index.samples[d].pres)
-            .filter(|&p| p > first && p < first + self.index.shown)
-            .map(|p| p - first)
-            .collect();
-        starts.insert(0, 0);
-        starts
+    let index = build_index(path, track, movie.timescale, size)?;
+    let last = index.samples.iter().map(|s| s.offset + u64::from(s.size)).max().unwrap_or(0);
+    if last > size {
+        return Err(bad(
+            path,
+            format!(
+                "the file is truncated: samples run to byte {last} but the file has {size} bytes"
+            ),
+        ));
     }
-
-    fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
-        let file = File::open(&self.info.path)
-            .map_err(|e| SourceError::Io { path: self.info.path.clone(), source: e })?;
-        Ok(Box::new(Self {
-            info: self.info.clone(),
-            index: self.index.clone(),
-            reader: BufReader::with_capacity(1 << 20, file),
-            cursor: None,
-            buf: Vec::new(),
-        }))
-    }
+    let timescale = f64::from(track.media_timescale.max(1));
+    let duration = track.media_duration as f64 / timescale;
+    let fps = if duration > 0.0 { index.samples.len() as f64 / duration } else { 0.0 };
+    let info = SourceInfo {
+        path: path.to_path_buf(),
+        frames: 0,
+        fps,
+        width: 0,
+        height: 0,
+        backend: "openh264",
+        study: None,
+    };
+    H264Source::new(info, index)
 }

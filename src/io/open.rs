@@ -1,12 +1,14 @@
 //! The opener: picks the frame source for a path (a folder of frames, an H.264
-//! MP4 through openh264, or the ffmpeg command line) and the decoder for a pass.
+//! MP4 through openh264, a DICOM file, DICOMDIR or folder, or the ffmpeg
+//! command line) and the decoder for a pass.
 //! It sits above the sources, so no source imports it.
 
 use std::path::Path;
 
+use super::dicom;
 use super::ffmpeg::{self, FfmpegSource};
 use super::folder::FolderSource;
-use super::mp4::{self, Mp4Source};
+use super::mp4;
 use super::source::{FrameSource, SourceError};
 
 /// Which decoder reads a video file.
@@ -30,12 +32,24 @@ pub enum Decoder {
 /// # Errors
 /// As [`open`]; [`SourceError::FfmpegMissing`] when ffmpeg is asked for and missing.
 pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, SourceError> {
+    let resolved = dicom_video(path)?;
+    let path = resolved.as_deref().unwrap_or(path);
     let is_file = std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.len() > 0);
     let use_ffmpeg = match choice {
         Decoder::Openh264 => false,
         Decoder::Ffmpeg => true,
         Decoder::Auto => ffmpeg::available(),
     };
+    if is_file && use_ffmpeg && dicom::is_dicom(path)? {
+        // The DICOM's H.264 through ffmpeg, as an MP4's would be, with the
+        // frame count of our own index.
+        let header = dicom::read_header(path)?;
+        if dicom::coding(&header.transfer_syntax) == Some(dicom::Coding::H264) {
+            let frames = dicom::video::open_h264(path, &header)?.info().frames;
+            return dicom::video::open_ffmpeg_with(path, &header, Some(frames));
+        }
+        return dicom::open(path);
+    }
     if is_file && use_ffmpeg {
         // Reject renamed non-MP4 files with the same message either way.
         if mp4::looks_like_mp4(path)? {
@@ -43,7 +57,7 @@ pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, S
             // the keyframes, so chunks decode in parallel, and a frame count that
             // honours the edit list, as ffmpeg's output does (the probe counts
             // packets, including frames the edit list hides).
-            let own = match Mp4Source::open(path) {
+            let own = match mp4::open(path) {
                 Ok(m) => Some((m.info().frames, m.chunk_starts())),
                 Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => None,
                 Err(e) => return Err(e),
@@ -69,14 +83,20 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
         std::io::ErrorKind::NotFound => SourceError::NotFound { path: path.to_path_buf() },
         _ => SourceError::Io { path: path.to_path_buf(), source: e },
     })?;
+    if let Some(file) = dicom_video(path)? {
+        return dicom::open(&file);
+    }
     if meta.is_dir() {
         return Ok(Box::new(FolderSource::open(path)?));
     }
     if meta.len() == 0 {
         return Err(SourceError::Empty { path: path.to_path_buf() });
     }
+    if dicom::is_dicom(path)? {
+        return dicom::open(path);
+    }
     if mp4::looks_like_mp4(path)? {
-        match Mp4Source::open(path) {
+        match mp4::open(path) {
             Ok(s) => return Ok(Box::new(s)),
             // An MP4 whose video is not H.264 (HEVC, MPEG-4 part 2, …) goes to ffmpeg.
             // … and so does H.264 that openh264 cannot decode (4:2:2, 4:4:4, 10-bit).
@@ -86,4 +106,21 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
         }
     }
     Ok(Box::new(FfmpegSource::open(path)?))
+}
+
+/// The video file that a DICOMDIR, or a folder of DICOM files (and no image
+/// frames), holds; `None` for any other path.
+///
+/// # Errors
+/// [`SourceError::Dicom`] listing the series when there is no video or more than one.
+fn dicom_video(path: &Path) -> Result<Option<std::path::PathBuf>, SourceError> {
+    let holds_dicom = if path.is_dir() {
+        path.join("DICOMDIR").is_file()
+            || (super::folder::list_frames(path).is_err()
+                && !path.join("frames").is_dir()
+                && !dicom::series::list(path)?.is_empty())
+    } else {
+        dicom::series::is_dicomdir(path)
+    };
+    if holds_dicom { dicom::series::single_video(path).map(Some) } else { Ok(None) }
 }

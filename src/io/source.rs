@@ -64,6 +64,8 @@ pub enum SourceError {
         "{path}: frame {index} is out of range (the video has {frames} frames, indexed from 0)"
     )]
     OutOfRange { path: PathBuf, index: usize, frames: usize },
+    #[error("{path}: {reason}")]
+    Dicom { path: PathBuf, reason: String },
     #[error("{path}: the video has no frames")]
     NoVideoFrames { path: PathBuf },
 }

@@ -31,6 +31,14 @@ struct Wire<'a> {
     height: usize,
     decoder: &'static str,
     calibration: Option<&'a Path>,
+    /// A DICOM input's study, series and instance (null otherwise): results link
+    /// back to the archive without names.
+    study_instance_uid: Option<&'a str>,
+    series_instance_uid: Option<&'a str>,
+    sop_instance_uid: Option<&'a str>,
+    /// Only with `--include-patient`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    patient: Option<PatientWire<'a>>,
     tracking_start: usize,
     /// `user`, `default`, or `auto: ` and why.
     tracking_start_source: String,
@@ -38,6 +46,17 @@ struct Wire<'a> {
     keyframe: Option<usize>,
     #[serde(flatten)]
     measured: Option<MeasuredWire<'a>>,
+}
+
+#[derive(Serialize)]
+struct PatientWire<'a> {
+    name: &'a str,
+    id: &'a str,
+    birth_date: &'a str,
+    sex: &'a str,
+    study_date: &'a str,
+    study_description: &'a str,
+    accession_number: &'a str,
 }
 
 #[derive(Serialize)]
@@ -208,6 +227,7 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
 impl Serialize for ProcedureAnalysis {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         let p = &self.params;
+        let study = self.source.study.as_deref();
         Wire {
             version: env!("CARGO_PKG_VERSION"),
             params: Params {
@@ -223,6 +243,18 @@ impl Serialize for ProcedureAnalysis {
             height: self.source.height,
             decoder: self.source.backend,
             calibration: self.calibration.as_ref().map(|c| c.0.as_path()),
+            study_instance_uid: study.map(|s| s.study_instance_uid.as_str()),
+            series_instance_uid: study.map(|s| s.series_instance_uid.as_str()),
+            sop_instance_uid: study.map(|s| s.sop_instance_uid.as_str()),
+            patient: study.filter(|_| self.include_patient).map(|s| PatientWire {
+                name: &s.patient_name,
+                id: &s.patient_id,
+                birth_date: &s.patient_birth_date,
+                sex: &s.patient_sex,
+                study_date: &s.study_date,
+                study_description: &s.study_description,
+                accession_number: &s.accession_number,
+            }),
             tracking_start: self.tracking_start,
             tracking_start_source: self.tracking_start_source.describe(),
             fov: self.fov.report(),

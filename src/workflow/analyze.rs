@@ -195,6 +195,9 @@ pub struct Request {
     /// Measure the keyframe again with the light model perturbed (photometric
     /// depth) for the interval; the band is always part of it.
     pub uncertainty: bool,
+    /// Put a DICOM input's patient and study values in the JSON (`--include-patient`);
+    /// without it the JSON names the study and series by their UIDs only.
+    pub include_patient: bool,
 }
 
 impl Request {
@@ -217,6 +220,7 @@ impl Request {
             sections: SectionOverride::default(),
             band: 10,
             uncertainty: true,
+            include_patient: false,
         }
     }
 }
@@ -323,6 +327,8 @@ pub struct ProcedureAnalysis {
     /// `None` when only the keyframe pass was asked for.
     pub measured: Option<Measured>,
     pub timings: Timings,
+    /// The JSON carries the patient and study values ([`Request::include_patient`]).
+    pub include_patient: bool,
 }
 
 impl ProcedureAnalysis {
@@ -467,6 +473,7 @@ pub fn analyze_with(
         per_frame: pass.per_frame,
         measured: None,
         timings,
+        include_patient: req.include_patient,
     };
     let (Some(depth), Some((_, cal))) = (depth.as_mut(), out.calibration.as_ref()) else {
         return Ok(out);

@@ -134,7 +134,7 @@ pub fn target(name: &str) -> &'static Target {
 /// Opens the MP4, reads up to 24 frames in order, then seeks back and forth.
 fn run_mp4(dir: &Path) -> Vec<String> {
     let path = dir.join("input.mp4");
-    let mut source = match stenoscope::io::mp4::Mp4Source::open(&path) {
+    let mut source = match stenoscope::io::mp4::open(&path) {
         Ok(s) => s,
         Err(e) => return vec![e.to_string()],
     };

@@ -1,0 +1,363 @@
+//! H.264 through openh264 behind our own sample index, for MP4 (samples of
+//! length-prefixed NAL units, [`super::mp4`]) and for the Annex-B streams of
+//! DICOM video ([`annexb`], [`super::dicom`]).
+//!
+//! Frame `n` is the n-th sample in presentation order. To read it, the decoder
+//! restarts at the last sync sample at or before it in decode order and decodes
+//! forward; with B-frames the decoder emits pictures in presentation order, so
+//! the k-th picture out is the k-th frame of the GOP.
+
+pub mod annexb;
+pub(crate) mod bits;
+
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+
+use openh264::OpenH264API;
+use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
+use openh264::formats::YUVSource;
+
+use super::source::{FrameSource, SourceError, SourceInfo};
+use crate::pipeline::frame::RgbFrame;
+
+/// The largest sample read: no H.264 picture comes near it.
+const MAX_SAMPLE_BYTES: u32 = 256 << 20;
+
+/// A piece of an Annex-B stream stored contiguously in the file (a DICOM fragment).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) struct Fragment {
+    /// Offset of the piece in the stream.
+    pub stream_start: u64,
+    /// Offset of the piece in the file.
+    pub file_offset: u64,
+    pub len: u64,
+}
+
+/// How the bytes of a sample are stored.
+#[derive(Clone, Debug)]
+pub(crate) enum Packets {
+    /// NAL units with big-endian length prefixes of this many bytes, at file offsets (MP4 `avcC`).
+    LengthPrefixed(usize),
+    /// Annex-B access units at stream offsets; the stream is these pieces of the file, in order.
+    AnnexB(Vec<Fragment>),
+}
+
+/// One sample of the video track, in decode order.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Sample {
+    /// Where the sample starts: a file offset (MP4) or a stream offset (Annex B).
+    pub offset: u64,
+    pub size: u32,
+    pub is_sync: bool,
+    /// Presentation index of this sample.
+    pub pres: usize,
+}
+
+/// The per-track index: samples in decode order and the decode index of each presentation index.
+#[derive(Clone, Debug)]
+pub(crate) struct Index {
+    pub samples: Vec<Sample>,
+    pub decode_of_pres: Vec<usize>,
+    /// Decode indices of sync samples, ascending.
+    pub syncs: Vec<usize>,
+    /// SPS and PPS in Annex B form, fed at every decoder restart.
+    pub headers: Vec<u8>,
+    /// How the samples' bytes are laid out in the file.
+    pub packets: Packets,
+    /// Clockwise quarter turns of the track's display matrix (tkhd): frames are
+    /// turned as a player shows them.
+    pub quarter_turns: u32,
+    /// The presentation frames the edit list shows: `shown` from `first_shown`.
+    /// Frame i of the source is presentation frame `first_shown + i`.
+    pub first_shown: usize,
+    pub shown: usize,
+}
+
+/// Decoder state between reads.
+struct Cursor {
+    decoder: Decoder,
+    /// Next sample to feed, in decode order.
+    next_sample: usize,
+    /// Presentation index of the next picture the decoder will emit.
+    next_pres: usize,
+    /// Pictures already emitted but not yet asked for.
+    pending: std::collections::VecDeque<(usize, RgbFrame)>,
+    /// The decoder has been flushed at the end of the stream.
+    drained: bool,
+}
+
+impl Index {
+    /// The GOP (position in `syncs`) that holds decode index `d`.
+    fn gop_of(&self, d: usize) -> usize {
+        match self.syncs.binary_search(&d) {
+            Ok(k) => k,
+            Err(k) => k.saturating_sub(1),
+        }
+    }
+}
+
+/// H.264 frames with frame-exact random access, decoded by openh264.
+pub struct H264Source {
+    info: SourceInfo,
+    index: std::sync::Arc<Index>,
+    reader: BufReader<File>,
+    cursor: Option<Cursor>,
+    buf: Vec<u8>,
+}
+
+impl H264Source {
+    /// A source over `index` of the file at `info.path`. Decodes the first
+    /// frame to learn the picture size and to fail early on a broken stream.
+    ///
+    /// # Errors
+    /// [`SourceError`] naming the file when it cannot be read or decoded.
+    pub(crate) fn new(mut info: SourceInfo, index: Index) -> Result<Self, SourceError> {
+        let file = File::open(&info.path)
+            .map_err(|e| SourceError::Io { path: info.path.clone(), source: e })?;
+        info.frames = index.shown;
+        let mut source = Self {
+            info,
+            index: std::sync::Arc::new(index),
+            reader: BufReader::with_capacity(1 << 20, file),
+            cursor: None,
+            buf: Vec::new(),
+        };
+        let first = source.frame(0)?;
+        source.info.width = first.width;
+        source.info.height = first.height;
+        Ok(source)
+    }
+
+    /// A decoding error at presentation frame `frame` of the media, named as
+    /// the source's own frame (after the edit list).
+    fn decode_error(&self, frame: usize, reason: impl std::fmt::Display) -> SourceError {
+        let frame = frame.saturating_sub(self.index.first_shown);
+        SourceError::Decode { path: self.info.path.clone(), frame, reason: reason.to_string() }
+    }
+
+    /// Restarts the decoder at the sync sample that precedes frame `pres`.
+    fn seek_to(&mut self, pres: usize) -> Result<(), SourceError> {
+        let d = self.index.decode_of_pres[pres];
+        let g = self.index.syncs[self.index.gop_of(d)];
+        let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
+        let mut decoder = Decoder::with_api_config(OpenH264API::from_source(), config)
+            .map_err(|e| self.decode_error(pres, e))?;
+        decoder.decode(&self.index.headers).map_err(|e| self.decode_error(pres, e))?;
+        self.cursor = Some(Cursor {
+            decoder,
+            next_sample: g,
+            next_pres: self.index.samples[g].pres,
+            pending: Default::default(),
+            drained: false,
+        });
+        Ok(())
+    }
+
+    /// Feeds samples until the decoder has emitted frame `target`.
+    fn advance_to(&mut self, target: usize) -> Result<RgbFrame, SourceError> {
+        let mut cur =
+            self.cursor.take().ok_or_else(|| self.decode_error(target, "decoder not started"))?;
+        let result = self.advance_cursor(&mut cur, target);
+        if result.is_ok() {
+            self.cursor = Some(cur);
+        }
+        result
+    }
+
+    fn advance_cursor(&mut self, cur: &mut Cursor, target: usize) -> Result<RgbFrame, SourceError> {
+        let n = self.index.samples.len();
+        loop {
+            while cur.pending.front().is_some_and(|(p, _)| *p < target) {
+                cur.pending.pop_front();
+            }
+            if cur.pending.front().is_some_and(|(p, _)| *p == target)
+                && let Some((_, f)) = cur.pending.pop_front()
+            {
+                return Ok(f);
+            }
+            if cur.drained {
+                return Err(
+                    self.decode_error(target, "the stream ended before this frame was decoded")
+                );
+            }
+            let emitted: Vec<RgbFrame> =
+                if cur.next_sample >= n {
+                    // End of stream: drain what the decoder still holds.
+                    cur.drained = true;
+                    let frames =
+                        cur.decoder.flush_remaining().map_err(|e| self.decode_error(target, e))?;
+                    frames.iter().map(to_rgb).collect()
+                } else {
+                    let i = cur.next_sample;
+                    cur.next_sample += 1;
+                    let packet = read_packet(&mut self.reader, &mut self.buf, &self.index, i)
+                        .map_err(|e| match e {
+                            PacketError::Read(e) => {
+                                SourceError::Io { path: self.info.path.clone(), source: e }
+                            }
+                            // A length field past the sample's end is a damaged packet, not a damaged file.
+                            PacketError::Damaged(reason) => self.decode_error(target, reason),
+                        })?;
+                    let options = DecodeOptions::new().flush_after_decode(Flush::NoFlush);
+                    match cur.decoder.decode_with_options(&packet, options) {
+                        // Pictures before the target need no colour conversion.
+                        Ok(Some(_)) if cur.next_pres < target => {
+                            vec![RgbFrame { width: 0, height: 0, data: Vec::new() }]
+                        }
+                        Ok(Some(yuv)) => vec![to_rgb(&yuv)],
+                        Ok(None) => Vec::new(),
+                        Err(e) => return Err(self.decode_error(target, e)),
+                    }
+                };
+            for f in emitted {
+                cur.pending.push_back((cur.next_pres, f));
+                cur.next_pres += 1;
+            }
+        }
+    }
+}
+
+enum PacketError {
+    Read(std::io::Error),
+    Damaged(String),
+}
+
+/// Reads sample `i` as an Annex-B access unit.
+fn read_packet(
+    reader: &mut BufReader<File>,
+    buf: &mut Vec<u8>,
+    index: &Index,
+    i: usize,
+) -> Result<Vec<u8>, PacketError> {
+    let s = index.samples[i];
+    if s.size > MAX_SAMPLE_BYTES {
+        return Err(PacketError::Damaged(format!(
+            "sample {i} claims {} bytes of NAL units, more than any picture holds",
+            s.size
+        )));
+    }
+    let read_err = |e: std::io::Error| {
+        PacketError::Read(std::io::Error::new(e.kind(), format!("sample {i}: {e}")))
+    };
+    match &index.packets {
+        Packets::LengthPrefixed(ls) => {
+            buf.resize(s.size as usize, 0);
+            reader
+                .seek(SeekFrom::Start(s.offset))
+                .and_then(|_| reader.read_exact(buf))
+                .map_err(read_err)?;
+            length_prefixed_to_annex_b(buf, *ls).ok_or_else(|| {
+                PacketError::Damaged(format!("sample {i} has a NAL unit running past its end"))
+            })
+        }
+        Packets::AnnexB(fragments) => {
+            let mut out = vec![0u8; s.size as usize];
+            let (start, end) = (s.offset, s.offset + u64::from(s.size));
+            let first = fragments.partition_point(|f| f.stream_start + f.len <= start);
+            let mut filled = 0usize;
+            for f in fragments.iter().skip(first).take_while(|f| f.stream_start < end) {
+                let from = start.max(f.stream_start);
+                let to = end.min(f.stream_start + f.len);
+                let n = (to - from) as usize;
+                reader
+                    .seek(SeekFrom::Start(f.file_offset + (from - f.stream_start)))
+                    .and_then(|_| reader.read_exact(&mut out[filled..filled + n]))
+                    .map_err(read_err)?;
+                filled += n;
+            }
+            if filled != out.len() {
+                return Err(PacketError::Damaged(format!(
+                    "sample {i} runs past the end of the stream"
+                )));
+            }
+            Ok(out)
+        }
+    }
+}
+
+/// Rewrites length-prefixed NAL units as Annex B; `None` when a length runs past the end.
+fn length_prefixed_to_annex_b(buf: &[u8], ls: usize) -> Option<Vec<u8>> {
+    let mut out = Vec::with_capacity(buf.len() + 16);
+    let mut p = 0usize;
+    while p + ls <= buf.len() {
+        let len = buf[p..p + ls].iter().fold(0usize, |a, &b| (a << 8) | usize::from(b));
+        p += ls;
+        let end = p.checked_add(len).filter(|&e| e <= buf.len())?;
+        out.extend_from_slice(&[0, 0, 0, 1]);
+        out.extend_from_slice(&buf[p..end]);
+        p = end;
+    }
+    Some(out)
+}
+
+fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> RgbFrame {
+    let (w, h) = yuv.dimensions();
+    let mut data = vec![0u8; w * h * 3];
+    yuv.write_rgb8(&mut data);
+    RgbFrame { width: w, height: h, data }
+}
+
+impl FrameSource for H264Source {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn frame(&mut self, shown: usize) -> Result<RgbFrame, SourceError> {
+        self.check_index(shown)?;
+        // Presentation frame `index` of the media is frame `shown` of the edit.
+        let index = shown + self.index.first_shown;
+        let d = self.index.decode_of_pres[index];
+        let reuse = self.cursor.as_ref().is_some_and(|c| {
+            let pending = c.pending.iter().any(|(p, _)| *p == index);
+            let ahead = index >= c.next_pres;
+            // Within the GOP being decoded, or the very next frame: keep decoding.
+            let fed_gop = self.index.gop_of(c.next_sample.saturating_sub(1));
+            pending || (ahead && (index == c.next_pres || self.index.gop_of(d) <= fed_gop))
+        });
+        if !reuse {
+            self.seek_to(index)?;
+        }
+        let mut frame = self.advance_to(index)?;
+        if frame.data.is_empty() {
+            return Err(self.decode_error(index, "no picture"));
+        }
+        if self.index.quarter_turns != 0 {
+            frame = frame.rotated_cw(self.index.quarter_turns);
+        }
+        if self.info.width != 0
+            && (frame.width != self.info.width || frame.height != self.info.height)
+        {
+            return Err(self.decode_error(
+                index,
+                format!("picture size changed to {}x{}", frame.width, frame.height),
+            ));
+        }
+        Ok(frame)
+    }
+
+    fn chunk_starts(&self) -> Vec<usize> {
+        let first = self.index.first_shown;
+        let mut starts: Vec<usize> = self
+            .index
+            .syncs
+            .iter()
+            .map(|&d| self.index.samples[d].pres)
+            .filter(|&p| p > first && p < first + self.index.shown)
+            .map(|p| p - first)
+            .collect();
+        starts.insert(0, 0);
+        starts
+    }
+
+    fn reopen(&self) -> Result<Box<dyn FrameSource>, SourceError> {
+        let file = File::open(&self.info.path)
+            .map_err(|e| SourceError::Io { path: self.info.path.clone(), source: e })?;
+        Ok(Box::new(Self {
+            info: self.info.clone(),
+            index: self.index.clone(),
+            reader: BufReader::with_capacity(1 << 20, file),
+            cursor: None,
+            buf: Vec::new(),
+        }))
+    }
+}

@@ -128,6 +128,11 @@ fn h264_nal_units() {
 }
 
 #[test]
+fn dicom_files() {
+    fuzz("dicom");
+}
+
+#[test]
 fn png_folders() {
     fuzz("png");
 }

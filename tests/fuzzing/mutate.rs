@@ -49,6 +49,8 @@ pub enum Fields {
     Png,
     /// JPEG marker segments: lengths, SOF size and component count.
     Jpeg,
+    /// DICOM (explicit VR little endian): element and item lengths, US values.
+    Dicom,
     /// Text (JSON, XML): number literals.
     Text,
     /// Anything else: aligned 1/2/4/8-byte windows.
@@ -137,6 +139,7 @@ fn int_field(buf: &mut Vec<u8>, fields: Fields, rng: &mut Rng) {
         }
         Fields::Png => png_fields(buf),
         Fields::Jpeg => jpeg_fields(buf),
+        Fields::Dicom => dicom_fields(buf),
         _ => Vec::new(),
     };
     // A generic aligned window now and then, and always when nothing was found.
@@ -354,6 +357,50 @@ fn jpeg_fields(buf: &[u8]) -> Vec<Field> {
             break;
         }
         p += 2 + len;
+    }
+    out
+}
+
+/// The length fields of a DICOM file's elements and items (explicit VR little
+/// endian, walked linearly from the preamble; fragments are skipped) and the
+/// values of its US elements (rows, columns, bits).
+fn dicom_fields(buf: &[u8]) -> Vec<Field> {
+    const LONG: [&[u8; 2]; 13] =
+        [b"OB", b"OW", b"OF", b"SQ", b"UT", b"UN", b"UC", b"UR", b"OD", b"OL", b"OV", b"SV", b"UV"];
+    let le32 =
+        |at: usize| buf.get(at..at + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+    let mut out = Vec::new();
+    let mut p = 132;
+    let mut in_pixels = false;
+    while p + 8 <= buf.len() && out.len() < 4096 {
+        let group = u16::from_le_bytes([buf[p], buf[p + 1]]);
+        if group == 0xFFFE {
+            out.push((p + 4, 4));
+            let len = le32(p + 4).unwrap_or(0);
+            let is_item = buf[p + 2] == 0x00 && buf[p + 3] == 0xE0;
+            p += 8;
+            if is_item && in_pixels && len != u32::MAX {
+                p += len as usize;
+            }
+            continue;
+        }
+        let vr = &buf[p + 4..p + 6];
+        let (len_at, width, header) =
+            if LONG.iter().any(|v| v.as_slice() == vr) { (p + 8, 4, 12) } else { (p + 6, 2, 8) };
+        out.push((len_at, width));
+        let len = if width == 4 {
+            le32(len_at).unwrap_or(0)
+        } else {
+            buf.get(len_at..len_at + 2).map_or(0, |b| u32::from(u16::from_le_bytes([b[0], b[1]])))
+        };
+        if vr == b"US" {
+            out.push((p + header, 2));
+        }
+        in_pixels = buf[p..p + 4] == [0xE0, 0x7F, 0x10, 0x00];
+        p += header;
+        if len != u32::MAX && vr != b"SQ" {
+            p += len as usize;
+        }
     }
     out
 }

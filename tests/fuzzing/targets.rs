@@ -1,6 +1,6 @@
-//! The parsers of outside input, one [`Target`] each. Adding a parser (the
-//! DICOM reader, when it exists) is one entry in [`TARGETS`], one `run_*`
-//! function and a folder of seeds under `fuzz/seeds/NAME/`.
+//! The parsers of outside input, one [`Target`] each. Adding a parser is one
+//! entry in [`TARGETS`], one `run_*` function and a folder of seeds under
+//! `fuzz/seeds/NAME/`.
 
 use std::path::Path;
 
@@ -42,6 +42,15 @@ pub const TARGETS: &[Target] = &[
         file: "input.mp4",
         names: "input.mp4",
         run: run_mp4,
+    },
+    Target {
+        name: "dicom",
+        inputs: 10_000,
+        chunk: 2_500,
+        fields: Fields::Dicom,
+        file: "input.dcm",
+        names: "input.dcm",
+        run: run_dicom,
     },
     Target {
         name: "png",
@@ -133,11 +142,22 @@ pub fn target(name: &str) -> &'static Target {
 
 /// Opens the MP4, reads up to 24 frames in order, then seeks back and forth.
 fn run_mp4(dir: &Path) -> Vec<String> {
-    let path = dir.join("input.mp4");
-    let mut source = match stenoscope::io::mp4::open(&path) {
-        Ok(s) => s,
-        Err(e) => return vec![e.to_string()],
-    };
+    match stenoscope::io::mp4::open(&dir.join("input.mp4")) {
+        Ok(mut s) => read_frames(&mut s),
+        Err(e) => vec![e.to_string()],
+    }
+}
+
+/// Opens the DICOM file as the app and CLI do, then reads it as [`run_mp4`] does.
+fn run_dicom(dir: &Path) -> Vec<String> {
+    match stenoscope::io::open(&dir.join("input.dcm")) {
+        Ok(mut s) => read_frames(s.as_mut()),
+        Err(e) => vec![e.to_string()],
+    }
+}
+
+/// Reads up to 24 frames in order, then seeks back and forth; the errors met.
+fn read_frames(source: &mut dyn FrameSource) -> Vec<String> {
     let info = source.info().clone();
     assert!(info.width > 0 && info.height > 0 && info.frames > 0, "{info:?}");
     let starts = source.chunk_starts();

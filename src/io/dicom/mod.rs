@@ -28,6 +28,7 @@ pub struct StudyInfo {
 }
 
 pub mod frames;
+mod lengths;
 pub(crate) mod pixel;
 pub mod series;
 pub mod video;
@@ -162,6 +163,10 @@ pub fn read_header(path: &Path) -> Result<Header, SourceError> {
             "not a DICOM file: no 'DICM' marker after the 128-byte preamble (PS3.10 §7.1)",
         ));
     }
+    let len = std::fs::metadata(path)
+        .map_err(|e| SourceError::Io { path: path.to_path_buf(), source: e })?
+        .len();
+    lengths::check(path, len).map_err(|e| bad(path, e))?;
     let obj = OpenFileOptions::new()
         .read_until(tags::PIXEL_DATA)
         .open_file(path)

@@ -500,7 +500,11 @@ fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
 
 fn report(args: &ReportArgs) -> anyhow::Result<()> {
     let (a, mut json) = analysis(&args.analysis)?;
-    let meta = stenoscope::report::ReportMeta { label: &args.label, operator: &args.operator };
+    let meta = stenoscope::report::ReportMeta {
+        label: &args.label,
+        operator: &args.operator,
+        include_patient: args.analysis.pass.include_patient,
+    };
     let (bytes, date) = stenoscope::report::build(&a, &meta)?;
     std::fs::write(&args.out, bytes)
         .with_context(|| format!("cannot write {}", args.out.display()))?;

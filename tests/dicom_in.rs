@@ -265,3 +265,58 @@ fn bad_dicom_files_give_clear_errors() {
         assert!(err.contains(want) && !err.contains("panicked"), "{err}");
     }
 }
+
+fn pdf_text(pdf: &Path) -> String {
+    let o =
+        Command::new("pdftotext").arg(pdf).arg("-").output().expect("pdftotext (poppler-utils)");
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+#[test]
+fn the_app_shows_a_hideable_patient_header_and_keeps_patient_data_out_of_files() {
+    use stenoscope::app::app_state::{AppState, PatientHeader};
+    let dir = tempfile::tempdir().unwrap();
+    let phantom = pinhole();
+    let dcm = dir.path().join("procedure.dcm");
+    wrap(&["h264", s(&phantom.join("video.mp4")), s(&dcm)]);
+    std::fs::copy(phantom.join("calib.json"), dir.path().join("calib.json")).unwrap();
+    let mut app = AppState::default();
+    app.open_file(Some(&dcm));
+    for _ in 0..20_000 {
+        if !app.poll() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(app.open.as_ref().unwrap().review.analysis.is_some(), "{:?}", app.error);
+    let Some(PatientHeader::Shown(line)) = app.patient_header() else { panic!("no header") };
+    assert!(line.contains("Doe Jane") && line.contains("TEST-123") && line.contains("2026-12-01"));
+    assert!(line.contains("Laryngotracheoscopy"), "{line}");
+    app.show_patient = false;
+    assert_eq!(app.patient_header(), Some(PatientHeader::Hidden));
+    // An annotation is saved: the sidecar names no patient.
+    app.open.as_mut().unwrap().review.seek(5);
+    let edit = app.open.as_mut().unwrap().review.interval_start_here();
+    app.edited(edit);
+    let sidecar = dir.path().join("procedure.dcm.stenoscope.json");
+    for _ in 0..2000 {
+        if sidecar.is_file() {
+            break;
+        }
+        app.poll();
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let text = std::fs::read_to_string(&sidecar).unwrap();
+    assert!(!text.contains("Doe") && !text.contains("TEST-123"), "{text}");
+    // The report carries patient ID and study date only when asked.
+    let plain = dir.path().join("plain.pdf");
+    app.export_report_to(&plain).unwrap();
+    let t = pdf_text(&plain);
+    assert!(t.contains("PSA") && !t.contains("TEST-123") && !t.contains("Doe"), "{t}");
+    app.report_patient = true;
+    let with = dir.path().join("with.pdf");
+    app.export_report_to(&with).unwrap();
+    let t = pdf_text(&with);
+    assert!(t.contains("Patient ID: TEST-123") && t.contains("Study date: 2026-12-01"), "{t}");
+    assert!(!t.contains("Doe"), "the name is never printed");
+}

@@ -19,6 +19,15 @@ use crate::workflow::TrackingStart;
 use crate::workflow::analyze::DEFAULT_START;
 use crate::workflow::keyframe::KeyframeParams;
 
+/// The patient header over the frame, for a DICOM study.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PatientHeader {
+    /// Name, ID, study date and description, as one line.
+    Shown(String),
+    /// The clinician hid it.
+    Hidden,
+}
+
 /// The open procedure: its review, frames and jobs.
 pub struct OpenProcedure {
     pub review: Review,
@@ -52,6 +61,10 @@ pub struct AppState {
     /// Report fields, as the clinician types them.
     pub label: String,
     pub operator: String,
+    /// Show a DICOM study's patient header (the clinician can hide it).
+    pub show_patient: bool,
+    /// Print the patient ID and study date on the report.
+    pub report_patient: bool,
     #[serde(skip)]
     pub open: Option<OpenProcedure>,
     /// A procedure being opened.
@@ -85,6 +98,8 @@ impl Default for AppState {
             calibrations: BTreeMap::new(),
             label: "unlabelled".into(),
             operator: "unlabelled".into(),
+            show_patient: true,
+            report_patient: false,
             open: None,
             opening: None,
             error: None,
@@ -301,9 +316,12 @@ impl AppState {
     /// Starts writing the PDF report of the current analysis to `path`.
     pub fn export_report(&mut self, path: PathBuf) {
         let (label, operator) = (self.label.clone(), self.operator.clone());
+        let include_patient = self.report_patient;
         let Some(o) = self.open.as_mut() else { return };
         match o.review.analysis.clone() {
-            Some(a) => o.export = Some(jobs::export_report(a, label, operator, path)),
+            Some(a) => {
+                o.export = Some(jobs::export_report(a, label, operator, include_patient, path));
+            }
             None => o.review.error = Some("no analysis yet".into()),
         }
     }
@@ -320,9 +338,31 @@ impl AppState {
             .ok_or(JobError::Export("no analysis yet".into()))?;
         jobs::write_report(
             a,
-            &crate::report::ReportMeta { label: &self.label, operator: &self.operator },
+            &crate::report::ReportMeta {
+                label: &self.label,
+                operator: &self.operator,
+                include_patient: self.report_patient,
+            },
             path,
         )
+    }
+
+    /// The patient header of a DICOM study: `None` for other inputs; the
+    /// values only while the header is shown.
+    pub fn patient_header(&self) -> Option<PatientHeader> {
+        let study = self.open.as_ref()?.review.study.as_ref()?;
+        Some(if self.show_patient {
+            let or_dash = |v: &str| if v.is_empty() { "—".to_string() } else { v.to_string() };
+            PatientHeader::Shown(format!(
+                "Patient: {}    ID: {}    Study date: {}    {}",
+                or_dash(&study.patient_name.replace('^', " ")),
+                or_dash(&study.patient_id),
+                or_dash(&crate::io::dicom::format_date(&study.study_date)),
+                study.study_description
+            ))
+        } else {
+            PatientHeader::Hidden
+        })
     }
 
     /// Starts writing the annotations as a dataset `gt.json` to `path`.

@@ -187,16 +187,19 @@ pub fn write_report(
     write_atomically(path, &bytes)
 }
 
-/// Starts writing the PDF report of `analysis` to `path`.
+/// Starts writing the PDF report of `analysis` to `path`; `include_patient`
+/// prints a DICOM input's patient ID and study date.
 pub fn export_report(
     analysis: Arc<ProcedureAnalysis>,
     label: String,
     operator: String,
+    include_patient: bool,
     path: PathBuf,
 ) -> Job<PathBuf> {
     Job::run(move |report, _| {
         report("writing the report", 0, 1);
-        write_report(&analysis, &ReportMeta { label: &label, operator: &operator }, &path)?;
+        let meta = ReportMeta { label: &label, operator: &operator, include_patient };
+        write_report(&analysis, &meta, &path)?;
         Ok(path)
     })
 }
@@ -242,7 +245,8 @@ pub fn open(path: Option<PathBuf>) -> Job<Opened> {
         };
         let source = crate::io::open(&path)?;
         let info = source.info().clone();
-        let review = Review::open(&path, info.frames, info.fps)?;
+        let mut review = Review::open(&path, info.frames, info.fps)?;
+        review.study = info.study;
         Ok(Opened { path, source, review })
     })
 }

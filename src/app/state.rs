@@ -58,6 +58,8 @@ pub struct Review {
     /// When set, edits are not written here but kept for [`Review::take_unsaved`]
     /// (the window hands them to a writer thread); otherwise each edit is saved at once.
     pub deferred_save: bool,
+    /// The DICOM study of the video (patient header), not kept in the sidecar.
+    pub study: Option<std::sync::Arc<crate::io::dicom::StudyInfo>>,
     unsaved: bool,
 }
 

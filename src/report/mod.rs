@@ -3,7 +3,8 @@
 //! sections, the area profile, the results and the research-use notices.
 //!
 //! Privacy: nothing here names the video file; the label and operator appear
-//! only as the user typed them.
+//! only as the user typed them, and a DICOM input's patient ID and study date
+//! only when the user asks ([`ReportMeta::include_patient`]).
 
 pub mod overlay;
 pub mod pdf;
@@ -27,6 +28,18 @@ pub enum ReportError {
 pub struct ReportMeta<'a> {
     pub label: &'a str,
     pub operator: &'a str,
+    /// Print a DICOM input's patient ID and study date.
+    pub include_patient: bool,
+}
+
+/// The patient line of a report: a DICOM study's patient ID and study date.
+pub fn patient_line(study: &crate::io::dicom::StudyInfo) -> String {
+    let or_none = |v: &str| if v.is_empty() { "none given".to_string() } else { v.to_string() };
+    format!(
+        "Patient ID: {}    Study date: {}",
+        or_none(&study.patient_id),
+        or_none(&crate::io::dicom::format_date(&study.study_date))
+    )
 }
 
 /// A one-line description of the calibration (no file name: it may name the patient).
@@ -95,6 +108,7 @@ pub fn build(
     let content = pdf::ReportContent {
         label: meta.label.to_string(),
         operator: meta.operator.to_string(),
+        patient: a.source.study.as_deref().filter(|_| meta.include_patient).map(patient_line),
         date: date.clone(),
         version: env!("CARGO_PKG_VERSION").to_string(),
         calibration: calibration.map_or_else(|| "none".to_string(), calibration_summary),

@@ -24,6 +24,8 @@ as in the method's paper; clinical grading uses the trachea below it, so PSA may
 pub struct ReportContent {
     pub label: String,
     pub operator: String,
+    /// Patient ID and study date, only when the user asks for them.
+    pub patient: Option<String>,
     pub date: String,
     pub version: String,
     pub calibration: String,
@@ -123,7 +125,12 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
         ink,
         &format!("Procedure: {}    Operator: {}    Date: {}", c.label, c.operator, c.date),
     );
-    text(&mut s, MARGIN, 82.0, 8.0, grey, &format!("Software: stenoscope {}", c.version));
+    let software = format!("Software: stenoscope {}", c.version);
+    let line = match &c.patient {
+        Some(p) => format!("{p}    {software}"),
+        None => software,
+    };
+    text(&mut s, MARGIN, 82.0, 8.0, grey, &line);
     let mut y = 93.0;
     for line in wrap(&format!("Calibration: {}", c.calibration), 118) {
         text(&mut s, MARGIN, y, 8.0, grey, &line);

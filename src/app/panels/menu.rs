@@ -1,8 +1,10 @@
-//! The menu bar: File → Open, recent files, the research-use notice and the open file's name.
+//! The menu bar: File → Open, recent files, the research-use notice and the
+//! open file's name; under it, a DICOM study's patient header, which the
+//! clinician can hide.
 
 use eframe::egui;
 
-use super::super::app_state::AppState;
+use super::super::app_state::{AppState, PatientHeader};
 use crate::report::pdf;
 
 pub fn menu_ui(ui: &mut egui::Ui, app: &mut AppState) {
@@ -13,7 +15,7 @@ pub fn menu_ui(ui: &mut egui::Ui, app: &mut AppState) {
                 open = rfd::FileDialog::new().pick_file();
                 ui.close();
             }
-            if ui.button("Open folder of frames…").clicked() {
+            if ui.button("Open folder of frames or DICOM files…").clicked() {
                 open = rfd::FileDialog::new().pick_folder();
                 ui.close();
             }
@@ -33,6 +35,22 @@ pub fn menu_ui(ui: &mut egui::Ui, app: &mut AppState) {
             ui.label(name.to_string_lossy());
         }
     });
+    match app.patient_header() {
+        Some(PatientHeader::Shown(line)) => {
+            ui.horizontal(|ui| {
+                ui.strong(line);
+                if ui.small_button("Hide patient details").clicked() {
+                    app.show_patient = false;
+                }
+            });
+        }
+        Some(PatientHeader::Hidden) => {
+            if ui.small_button("Show patient details").clicked() {
+                app.show_patient = true;
+            }
+        }
+        None => {}
+    }
     if let Some(e) = &app.error {
         ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Could not open: {e}"));
     }

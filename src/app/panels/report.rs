@@ -16,6 +16,9 @@ pub fn report_ui(ui: &mut egui::Ui, state: &mut AppState) {
         let l = ui.label("Operator");
         ui.text_edit_singleline(&mut state.operator).labelled_by(l.id);
     });
+    if state.open.as_ref().is_some_and(|o| o.review.study.is_some()) {
+        ui.checkbox(&mut state.report_patient, "Patient ID and study date on the report");
+    }
     if ui.button("Export report (PDF)…").clicked()
         && let Some(p) = rfd::FileDialog::new().set_file_name("report.pdf").save_file()
     {

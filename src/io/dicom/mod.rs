@@ -135,6 +135,16 @@ pub fn is_dicom(path: &Path) -> Result<bool, SourceError> {
     Ok(false)
 }
 
+/// A DICOM date (YYYYMMDD) as YYYY-MM-DD; anything else as it is.
+pub fn format_date(da: &str) -> String {
+    let d = da.trim();
+    if d.len() == 8 && d.bytes().all(|b| b.is_ascii_digit()) {
+        format!("{}-{}-{}", &d[..4], &d[4..6], &d[6..])
+    } else {
+        d.to_string()
+    }
+}
+
 pub(crate) fn bad(path: &Path, reason: impl Into<String>) -> SourceError {
     SourceError::Dicom { path: path.to_path_buf(), reason: reason.into() }
 }

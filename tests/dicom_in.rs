@@ -121,7 +121,23 @@ fn h264_wrap_gives_the_mp4s_frames_and_keyframe() {
             assert!(got.get("patient").is_none());
         }
     }
-    let with = keyframe_json(&dir.path().join("procedure-1.dcm"), &["--include-patient"]);
+    // A batch over DICOM inputs: one line each, UIDs and no patient values unless asked.
+    std::fs::copy(pinhole().join("calib.json"), dir.path().join("calib.json")).unwrap();
+    let out = dir.path().join("results.jsonl");
+    let p1 = dir.path().join("procedure-1.dcm");
+    let p4 = dir.path().join("procedure-4.dcm");
+    let o = cli(&["batch", s(&p1), s(&p4), "--out", s(&out), "--band", "0"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert_eq!(text.lines().count(), 2);
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert_eq!(v["keyframe"], reference["keyframe"], "{line}");
+        assert!(v["psa"].is_number(), "{line}");
+        assert_eq!(v["study_instance_uid"], "1.2.826.0.1.3680043.8.498.1");
+    }
+    assert!(!text.contains("Doe") && !text.contains("TEST-123"));
+    let with = keyframe_json(&p1, &["--include-patient"]);
     assert_eq!(with["patient"]["name"], "Doe^Jane");
     assert_eq!(with["patient"]["id"], "TEST-123");
     assert_eq!(with["patient"]["study_date"], "20261201");
@@ -201,6 +217,7 @@ fn jpeg_and_native_wraps_give_the_frames_decoded_another_way() {
     let got = all_frames(ours.as_mut());
     assert_eq!(got.len(), 20);
     assert!(got.concat() == bytes);
+    assert_seek_equals_sequential(&dcm, &got);
 }
 
 #[test]

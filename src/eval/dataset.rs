@@ -38,7 +38,8 @@ pub enum DatasetError {
     Invalid { path: PathBuf, reason: String },
 }
 
-const VIDEO_EXTENSIONS: [&str; 8] = ["mp4", "m4v", "mov", "avi", "mkv", "mpg", "mpeg", "webm"];
+const VIDEO_EXTENSIONS: [&str; 10] =
+    ["mp4", "m4v", "mov", "avi", "mkv", "mpg", "mpeg", "webm", "dcm", "dicom"];
 
 fn has_ext(p: &Path, exts: &[&str]) -> bool {
     p.extension()

@@ -111,6 +111,15 @@ struct ReportArgs {
     /// Also write the numbers as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Also file the report as a DICOM Encapsulated PDF (in the source's study when it is DICOM).
+    #[arg(long, value_name = "OUT.dcm")]
+    dicom: Option<PathBuf>,
+    /// Also write the measurement as a DICOM Comprehensive SR (TID 1500 measurement report).
+    #[arg(long, value_name = "OUT.dcm")]
+    dicom_sr: Option<PathBuf>,
+    /// The Patient ID of the new study the DICOM objects go into when the input is not DICOM.
+    #[arg(long, value_name = "ID")]
+    patient_id: Option<String>,
 }
 
 #[derive(Args)]
@@ -470,10 +479,27 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
     let (a, mut json) = analysis(&args.analysis)?;
     let meta = stenoscope::report::ReportMeta { label: &args.label, operator: &args.operator };
     let (bytes, date) = stenoscope::report::build(&a, &meta)?;
+    // The DICOM objects first: they are checked (patient, measurement) before any file is written.
+    let outputs = stenoscope::report::dicom::Outputs {
+        pdf: args.dicom.as_deref(),
+        sr: args.dicom_sr.as_deref(),
+        patient_id: args.patient_id.as_deref(),
+    };
+    if outputs.pdf.is_some() || outputs.sr.is_some() {
+        stenoscope::report::dicom::file(&a, &bytes, &outputs)?;
+    } else if outputs.patient_id.is_some() {
+        anyhow::bail!("--patient-id names the patient of DICOM output: give --dicom or --dicom-sr");
+    }
     std::fs::write(&args.out, bytes)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     json["report"] =
         json!({"pdf": args.out, "label": args.label, "operator": args.operator, "date": date});
+    if let Some(p) = &args.dicom {
+        json["report"]["dicom"] = json!(p);
+    }
+    if let Some(p) = &args.dicom_sr {
+        json["report"]["dicom_sr"] = json!(p);
+    }
     write_json(&json, args.analysis.json.as_deref())?;
     if let Some(csv_path) = &args.csv {
         let mut w = csv::Writer::from_path(csv_path)

@@ -215,3 +215,39 @@ fn a_field_of_view_given_by_hand_is_used_kept_and_checked() {
     let e = Review::open(&video, 120, 25.0).unwrap_err().to_string();
     assert!(e.contains("fov") && e.contains("stenoscope.json"), "{e}");
 }
+
+#[test]
+fn the_report_export_files_dicom_when_the_name_ends_in_dcm() {
+    use dicom_dictionary_std::{tags, uids};
+    let (dir, video) = demo_copy();
+    let analysed = jobs::analyse(video, Default::default(), Default::default()).wait().unwrap();
+    // The app's export job, as the report panel starts it.
+    let dcm = dir.path().join("report.DCM");
+    let written = jobs::export_report(
+        analysed.analysis.clone(),
+        "Bay 3".into(),
+        "Dr Müller".into(),
+        dcm.clone(),
+    )
+    .wait()
+    .unwrap();
+    assert_eq!(written, dcm);
+    let bytes = std::fs::read(&dcm).unwrap();
+    assert_eq!(&bytes[128..132], b"DICM", "a DICOM file, not a bare PDF");
+    let obj = dicom_object::open_file(&dcm).unwrap();
+    assert_eq!(
+        obj.meta().media_storage_sop_class_uid().trim_end_matches('\0'),
+        uids::ENCAPSULATED_PDF_STORAGE
+    );
+    let doc = obj.element(tags::ENCAPSULATED_DOCUMENT).unwrap().to_bytes().unwrap();
+    assert!(doc.starts_with(b"%PDF-"));
+    // Any other name is still a PDF file.
+    let pdf = dir.path().join("report.pdf");
+    jobs::write_report(
+        &analysed.analysis,
+        &stenoscope::report::ReportMeta { label: "Bay 3", operator: "Dr Müller" },
+        &pdf,
+    )
+    .unwrap();
+    assert!(std::fs::read(&pdf).unwrap().starts_with(b"%PDF-"));
+}

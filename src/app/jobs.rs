@@ -28,6 +28,8 @@ pub enum JobError {
     Analysis(#[from] AnalysisError),
     #[error(transparent)]
     Report(#[from] ReportError),
+    #[error(transparent)]
+    Dicom(#[from] report::dicom::DicomError),
     #[error("{}: cannot write: {source}", .path.display())]
     Write { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
@@ -174,7 +176,9 @@ pub fn analyse(video: PathBuf, annotations: Annotations, options: JobOptions) ->
     })
 }
 
-/// Writes the PDF report of `analysis` to `path`, atomically.
+/// Writes the PDF report of `analysis` to `path`, atomically: as a DICOM
+/// Encapsulated PDF when `path` ends in `.dcm` (in the source's study when it
+/// is DICOM, else a new one), else as a PDF file.
 ///
 /// # Errors
 /// [`JobError`] naming what failed.
@@ -184,7 +188,17 @@ pub fn write_report(
     path: &Path,
 ) -> Result<(), JobError> {
     let (bytes, _date) = report::build(analysis, meta)?;
+    if is_dicom(path) {
+        let out = report::dicom::Outputs { pdf: Some(path), ..Default::default() };
+        report::dicom::file(analysis, &bytes, &out)?;
+        return Ok(());
+    }
     write_atomically(path, &bytes)
+}
+
+/// True when `path` names a DICOM file (`.dcm`, any case).
+pub fn is_dicom(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e.eq_ignore_ascii_case("dcm"))
 }
 
 /// Starts writing the PDF report of `analysis` to `path`.

@@ -5,6 +5,7 @@
 //! Privacy: nothing here names the video file; the label and operator appear
 //! only as the user typed them.
 
+pub mod dicom;
 pub mod overlay;
 pub mod pdf;
 pub mod scene;

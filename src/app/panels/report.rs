@@ -16,8 +16,13 @@ pub fn report_ui(ui: &mut egui::Ui, state: &mut AppState) {
         let l = ui.label("Operator");
         ui.text_edit_singleline(&mut state.operator).labelled_by(l.id);
     });
-    if ui.button("Export report (PDF)…").clicked()
-        && let Some(p) = rfd::FileDialog::new().set_file_name("report.pdf").save_file()
+    // A name ending in .dcm files the report as a DICOM Encapsulated PDF.
+    if ui.button("Export report (PDF)…").on_hover_text("Name it .dcm to file it as DICOM").clicked()
+        && let Some(p) = rfd::FileDialog::new()
+            .set_file_name("report.pdf")
+            .add_filter("PDF", &["pdf"])
+            .add_filter("DICOM Encapsulated PDF", &["dcm"])
+            .save_file()
     {
         state.export_report(p);
     }

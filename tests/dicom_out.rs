@@ -144,6 +144,12 @@ fn a_dicom_sources_report_joins_its_study_and_passes_dciodvfy() {
     assert_ne!(pdf_uid, sr_uid);
     validate(&pdf_path, false);
     validate(&sr_path, true);
+    // Kept for a look (dcmdump, dsrdump) after the run.
+    for p in [&pdf_path, &sr_path] {
+        let keep = std::env::temp_dir()
+            .join(format!("stenoscope_dicom_{}", p.file_name().unwrap().to_string_lossy()));
+        std::fs::copy(p, keep).ok();
+    }
     assert_eq!(pdf_inside(&pdf_path), report_pdf, "the PDF comes back byte for byte");
     for path in [&pdf_path, &sr_path] {
         let obj = open(path);
@@ -166,11 +172,7 @@ fn a_dicom_sources_report_joins_its_study_and_passes_dciodvfy() {
         let xml = Command::new("dsr2xml").arg(&sr_path).output().unwrap();
         let xml = String::from_utf8_lossy(&xml.stdout);
         assert!(xml.contains(&study.sop_instance_uid), "{xml}");
-        assert!(
-            xml.contains(&format!("<frames>{}</frames>", keyframe + 1))
-                || xml.contains(&format!(">{}<", keyframe + 1)),
-            "{xml}"
-        );
+        assert!(xml.contains(&format!("<frames>{}</frames>", keyframe + 1)), "{xml}");
         let psa = a.measurement().unwrap().psa;
         assert!(xml.contains(&format!("{psa:.2}")), "PSA {psa:.2} in the SR:\n{xml}");
     }

@@ -6,9 +6,10 @@
 //! patient and study modules are copied from its [`StudyInfo`] (PS3.3 C.7.1.1,
 //! C.7.2.1), each object in a new series of its own. For any other input they
 //! go into a new study (a new Study Instance UID, the study date and time
-//! now) whose patient module holds the type-2 attributes empty, or the
-//! patient ID given (`--patient-id`). One [`Filing`] serves every object of a
-//! run, so the PDF and the SR of a video share their new study.
+//! now, the Study ID `YYYYMMDDHHMMSS`) whose patient module holds the type-2
+//! attributes empty, or the patient ID given (`--patient-id`). One [`Filing`]
+//! serves every object of a run, so the PDF and the SR of a video share their
+//! new study.
 //!
 //! UIDs are the `2.25.` form of a version-4 UUID (PS3.5 B.2): 122 bits hashed
 //! from the time, the process, a counter and std's per-thread random keys.
@@ -38,7 +39,7 @@ pub mod pdf;
 pub mod sr;
 
 use std::collections::hash_map::RandomState;
-use std::hash::{BuildHasher, Hash, Hasher};
+use std::hash::BuildHasher;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
@@ -141,6 +142,8 @@ impl Filing {
                     study_instance_uid: new_uid(),
                     study_date: clock.date.clone(),
                     study_time: clock.time.clone(),
+                    // The date and time: an ID a DICOMDIR can index (SH, 14 characters).
+                    study_id: format!("{}{}", clock.date, clock.time),
                     ..StudyInfo::default()
                 },
                 false,
@@ -180,22 +183,28 @@ pub struct Clock {
 }
 
 impl Clock {
-    /// Now, in local time (UTC when the local time cannot be had).
+    /// Now, in local time (UTC where the local time cannot be had).
     pub fn now() -> Self {
         let secs = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
-        let t = libc::time_t::try_from(secs).unwrap_or(0);
+        Self::local(secs).unwrap_or_else(|| Self::utc(secs))
+    }
+
+    /// `secs` since the Unix epoch in local time, with the local offset.
+    #[cfg(any(target_os = "linux", target_os = "macos"))]
+    fn local(secs: u64) -> Option<Self> {
+        let t = libc::time_t::try_from(secs).ok()?;
         // SAFETY: `tm` is plain data (its zone pointer may be null) and
         // localtime_r writes only into it; both pointers are valid for the call.
         let mut tm: libc::tm = unsafe { std::mem::zeroed() };
-        let local = unsafe { !libc::localtime_r(&t, &mut tm).is_null() };
-        if !local {
-            return Self::utc(secs);
+        if unsafe { libc::localtime_r(&t, &mut tm) }.is_null() {
+            return None;
         }
         let off_min = tm.tm_gmtoff / 60;
-        Self {
+        Some(Self {
             date: format!("{:04}{:02}{:02}", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday),
+            // A leap second (60) is written as 59: TM allows it, not every reader does.
             time: format!("{:02}{:02}{:02}", tm.tm_hour, tm.tm_min, tm.tm_sec.min(59)),
             offset: format!(
                 "{}{:02}{:02}",
@@ -203,7 +212,12 @@ impl Clock {
                 off_min.abs() / 60,
                 off_min.abs() % 60
             ),
-        }
+        })
+    }
+
+    #[cfg(not(any(target_os = "linux", target_os = "macos")))]
+    fn local(_secs: u64) -> Option<Self> {
+        None
     }
 
     /// `secs` since the Unix epoch in UTC.
@@ -237,11 +251,7 @@ pub fn new_uid() -> String {
         .map_or(0, |d| d.as_nanos());
     let pid = std::process::id();
     // Each RandomState has fresh keys, seeded from the OS once per thread.
-    let half = |salt: u8| {
-        let mut h = RandomState::new().build_hasher();
-        (nanos, pid, n, salt).hash(&mut h);
-        u128::from(h.finish())
-    };
+    let half = |salt: u8| u128::from(RandomState::new().hash_one((nanos, pid, n, salt)));
     let mut v = (half(0) << 64) | half(1);
     // The version (4, random) and the variant (RFC 4122) bits.
     v = (v & !(0xf << 76)) | (0x4 << 76);

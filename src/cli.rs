@@ -476,6 +476,9 @@ fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
 }
 
 fn report(args: &ReportArgs) -> anyhow::Result<()> {
+    if args.patient_id.is_some() && args.dicom.is_none() && args.dicom_sr.is_none() {
+        anyhow::bail!("--patient-id names the patient of DICOM output: give --dicom or --dicom-sr");
+    }
     let (a, mut json) = analysis(&args.analysis)?;
     let meta = stenoscope::report::ReportMeta { label: &args.label, operator: &args.operator };
     let (bytes, date) = stenoscope::report::build(&a, &meta)?;
@@ -487,8 +490,6 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
     };
     if outputs.pdf.is_some() || outputs.sr.is_some() {
         stenoscope::report::dicom::file(&a, &bytes, &outputs)?;
-    } else if outputs.patient_id.is_some() {
-        anyhow::bail!("--patient-id names the patient of DICOM output: give --dicom or --dicom-sr");
     }
     std::fs::write(&args.out, bytes)
         .with_context(|| format!("cannot write {}", args.out.display()))?;

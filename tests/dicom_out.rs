@@ -250,3 +250,18 @@ fn a_videos_report_files_a_new_study_with_and_without_a_patient_id() {
         assert_ne!(string(&p, tags::SERIES_INSTANCE_UID), string(&s, tags::SERIES_INSTANCE_UID));
     }
 }
+
+#[test]
+fn a_patient_id_without_dicom_output_is_refused_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+        .arg("report")
+        .arg(dir.path().join("never-read.mp4"))
+        .args(["--patient-id", "X", "--out"])
+        .arg(dir.path().join("r.pdf"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(stderr.contains("--patient-id") && stderr.contains("--dicom"), "{stderr}");
+}

@@ -489,7 +489,10 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
         patient_id: args.patient_id.as_deref(),
     };
     if outputs.pdf.is_some() || outputs.sr.is_some() {
-        stenoscope::report::dicom::file(&a, &bytes, &outputs)?;
+        let filed = stenoscope::report::dicom::file(&a, &bytes, &outputs)?;
+        for p in [outputs.pdf, outputs.sr].into_iter().flatten() {
+            eprintln!("DICOM written to {} (study {})", p.display(), filed.study_instance_uid);
+        }
     }
     std::fs::write(&args.out, bytes)
         .with_context(|| format!("cannot write {}", args.out.display()))?;

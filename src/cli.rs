@@ -125,6 +125,15 @@ struct ReportArgs {
     /// Also write the numbers as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Also file the report as a DICOM Encapsulated PDF (in the source's study when it is DICOM).
+    #[arg(long, value_name = "OUT.dcm")]
+    dicom: Option<PathBuf>,
+    /// Also write the measurement as a DICOM Comprehensive SR (TID 1500 measurement report).
+    #[arg(long, value_name = "OUT.dcm")]
+    dicom_sr: Option<PathBuf>,
+    /// The Patient ID of the new study the DICOM objects go into when the input is not DICOM.
+    #[arg(long, value_name = "ID")]
+    patient_id: Option<String>,
 }
 
 #[derive(Args)]
@@ -499,6 +508,9 @@ fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
 }
 
 fn report(args: &ReportArgs) -> anyhow::Result<()> {
+    if args.patient_id.is_some() && args.dicom.is_none() && args.dicom_sr.is_none() {
+        anyhow::bail!("--patient-id names the patient of DICOM output: give --dicom or --dicom-sr");
+    }
     let (a, mut json) = analysis(&args.analysis)?;
     let meta = stenoscope::report::ReportMeta {
         label: &args.label,
@@ -506,10 +518,28 @@ fn report(args: &ReportArgs) -> anyhow::Result<()> {
         include_patient: args.analysis.pass.include_patient,
     };
     let (bytes, date) = stenoscope::report::build(&a, &meta)?;
+    // The DICOM objects first: they are checked (patient, measurement) before any file is written.
+    let outputs = stenoscope::report::dicom::Outputs {
+        pdf: args.dicom.as_deref(),
+        sr: args.dicom_sr.as_deref(),
+        patient_id: args.patient_id.as_deref(),
+    };
+    if outputs.pdf.is_some() || outputs.sr.is_some() {
+        let filed = stenoscope::report::dicom::file(&a, &bytes, &outputs)?;
+        for p in [outputs.pdf, outputs.sr].into_iter().flatten() {
+            eprintln!("DICOM written to {} (study {})", p.display(), filed.study_instance_uid);
+        }
+    }
     std::fs::write(&args.out, bytes)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     json["report"] =
         json!({"pdf": args.out, "label": args.label, "operator": args.operator, "date": date});
+    if let Some(p) = &args.dicom {
+        json["report"]["dicom"] = json!(p);
+    }
+    if let Some(p) = &args.dicom_sr {
+        json["report"]["dicom_sr"] = json!(p);
+    }
     write_json(&json, args.analysis.json.as_deref())?;
     if let Some(csv_path) = &args.csv {
         let mut w = csv::Writer::from_path(csv_path)

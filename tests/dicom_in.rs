@@ -12,23 +12,11 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use common::dicom::wrap;
 use stenoscope::io::{self, FrameSource};
 
 fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
-}
-
-/// Runs the pydicom helper.
-fn wrap(args: &[&str]) {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/dicom/wrap.py");
-    let o = Command::new("python3").arg(script).args(args).output().unwrap_or_else(|e| {
-        panic!("python3 must be installed with pydicom for this test (see .ci/run): {e}")
-    });
-    assert!(
-        o.status.success(),
-        "wrap.py {args:?} failed (python3 with pydicom and ffmpeg are needed, see .ci/run): {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 fn ffmpeg(args: &[&str]) {

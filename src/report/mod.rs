@@ -6,6 +6,7 @@
 //! only as the user typed them, and a DICOM input's patient ID and study date
 //! only when the user asks ([`ReportMeta::include_patient`]).
 
+pub mod dicom;
 pub mod overlay;
 pub mod pdf;
 pub mod scene;

@@ -270,7 +270,7 @@ mod tests {
             assert_eq!(sizes, vec![4 * l + 1, l, 2 * l, 2 * l, 2 * l - 1], "cut at {cut}");
             assert_eq!(idx.syncs, vec![0, 3]);
             assert_eq!(
-                idx.samples.iter().map(|x| x.offset + u64::from(x.size)).last(),
+                idx.samples.iter().map(|x| x.offset + u64::from(x.size)).next_back(),
                 Some(s.len() as u64)
             );
             assert_eq!(&idx.headers[..5], &[0, 0, 0, 1, 0x67]);

@@ -107,6 +107,15 @@ def save(ds, out):
     ds.save_as(out, enforce_file_format=True)
 
 
+def save_video(ds, w, h, frames, stream, a, out):
+    """A video IOD: the stream in a.fragments fragments."""
+    image(ds, w, h, frames, "YBR_PARTIAL_420", a.frame_time)
+    ds.LossyImageCompression = "01"
+    ds.PixelData = encapsulated(split(stream, a.fragments))
+    ds["PixelData"].VR = "OB"
+    save(ds, out)
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("mode")
@@ -121,21 +130,12 @@ def main():
         w, h, n = probe(clip)
         # "syntax": a transfer syntax Stenoscope does not read (JPEG 2000).
         ds = base(VIDEO_ENDOSCOPIC, H264_HIGH_41 if a.mode == "h264" else "1.2.840.10008.1.2.4.90")
-        image(ds, w, h, n, "YBR_PARTIAL_420", a.frame_time)
-        ds.LossyImageCompression = "01"
-        ds.PixelData = encapsulated(split(annex_b(clip), a.fragments))
-        ds["PixelData"].VR = "OB"
-        save(ds, out)
+        save_video(ds, w, h, n, annex_b(clip), a, out)
     elif a.mode == "mpeg2":
         stream, out = a.paths
         w, h = map(int, a.size.split("x"))
         ds = base(VIDEO_ENDOSCOPIC, MPEG2_MPML)
-        image(ds, w, h, a.frames, "YBR_PARTIAL_420", a.frame_time)
-        ds.LossyImageCompression = "01"
-        data = pathlib.Path(stream).read_bytes()
-        ds.PixelData = encapsulated(split(data, a.fragments))
-        ds["PixelData"].VR = "OB"
-        save(ds, out)
+        save_video(ds, w, h, a.frames, pathlib.Path(stream).read_bytes(), a, out)
     elif a.mode == "jpeg":
         folder, out = a.paths
         files = sorted(pathlib.Path(folder).glob("*.jpg"))

@@ -222,18 +222,8 @@ impl Clock {
 
     /// `secs` since the Unix epoch in UTC.
     pub fn utc(secs: u64) -> Self {
-        let days = (secs / 86_400) as i64;
         let s = secs % 86_400;
-        // Civil from days (Howard Hinnant's algorithm).
-        let z = days + 719_468;
-        let era = z.div_euclid(146_097);
-        let doe = z - era * 146_097;
-        let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-        let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-        let mp = (5 * doy + 2) / 153;
-        let d = doy - (153 * mp + 2) / 5 + 1;
-        let m = if mp < 10 { mp + 3 } else { mp - 9 };
-        let y = yoe + era * 400 + i64::from(m <= 2);
+        let (y, m, d) = super::pdf::civil_from_days((secs / 86_400) as i64);
         Self {
             date: format!("{y:04}{m:02}{d:02}"),
             time: format!("{:02}{:02}{:02}", s / 3600, s / 60 % 60, s % 60),

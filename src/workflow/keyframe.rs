@@ -195,6 +195,14 @@ type Segmented = (Vec<BoxXywh>, Option<(i64, i64)>);
 /// A worker's answer for frame `.0`: its detections, or `None` when it could not be decoded.
 type WorkerMsg = Result<(usize, Option<Segmented>), KeyframeError>;
 
+/// What a decoder hands the segmenters.
+enum Decoded {
+    Frame(usize, RgbFrame),
+    /// Lost to a damaged packet.
+    Lost(usize),
+    Failed(KeyframeError),
+}
+
 /// Feeds frame `f`'s segmentation (or `None`: undecodable) to the tracker and
 /// returns its record and whether it is the keyframe.
 fn track_frame(
@@ -344,12 +352,21 @@ fn segment_frames(
     let mut handed = 0;
     let mut outcome: Result<(), KeyframeError> = Ok(());
 
+    // Two stages, so that decoding and step 1 overlap even in a file with one
+    // long GOP: decoders (one per chunk at a time, up to one per core) hand
+    // frames to segmenters (one per core) through a short queue, and the
+    // segmenters hand their results to the receiving loop, which puts them in order.
+    let (frames_tx, frames_rx) = mpsc::sync_channel::<Decoded>(2 * threads);
+    let frames_rx = std::sync::Mutex::new(frames_rx);
+    // Frame buffers go back to the decoders: no allocation per frame.
+    let pool = std::sync::Mutex::new(Vec::<RgbFrame>::new());
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::sync_channel::<WorkerMsg>(256);
+        let decoders = threads.min(chunks.len());
         let mut handles = Vec::new();
-        for _ in 0..threads {
-            let tx = tx.clone();
-            // Each worker decodes through its own handle on the input.
+        for _ in 0..decoders {
+            let frames_tx = frames_tx.clone();
+            // Each decoder reads through its own handle on the input.
             let handle = match source.reopen() {
                 Ok(h) => h,
                 Err(e) => {
@@ -357,15 +374,9 @@ fn segment_frames(
                     break;
                 }
             };
-            let (chunks, next_chunk, stop, seg) = (&chunks, &next_chunk, &stop, &params.segment);
-            let segmenter = opts.segmenter;
-            let path = info.path.clone();
+            let (chunks, next_chunk, stop, pool) = (&chunks, &next_chunk, &stop, &pool);
             handles.push(scope.spawn(move || {
                 let mut src = handle;
-                let mut gray =
-                    crate::pipeline::frame::GrayPlane { width: 0, height: 0, data: Vec::new() };
-                let mut frame =
-                    crate::pipeline::frame::RgbFrame { width: 0, height: 0, data: Vec::new() };
                 loop {
                     let c = next_chunk.fetch_add(1, Ordering::SeqCst);
                     let Some(&(a, b)) = chunks.get(c) else { break };
@@ -374,33 +385,69 @@ fn segment_frames(
                         if stop.load(Ordering::Relaxed) {
                             return;
                         }
+                        let mut frame = pool
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .pop()
+                            .unwrap_or(RgbFrame { width: 0, height: 0, data: Vec::new() });
                         let msg = match src.frame_into(f, &mut frame) {
-                            Ok(()) => {
-                                segment::gray_into(&frame, &mut gray);
-                                detect(&frame, &gray, fov, seg, segmenter)
-                                    .map(|(d, k)| (f, Some((d, k))))
-                                    .map_err(|source| KeyframeError::Segment {
-                                        path: path.clone(),
-                                        source,
-                                    })
-                            }
+                            Ok(()) => Decoded::Frame(f, frame),
                             // A damaged packet: the frames up to the next sync sample
                             // depend on it and are lost; the next chunk decodes afresh.
                             Err(SourceError::Decode { .. }) => {
                                 for g in f..b {
-                                    if tx.send(Ok((g, None))).is_err() {
+                                    if frames_tx.send(Decoded::Lost(g)).is_err() {
                                         return;
                                     }
                                 }
                                 break;
                             }
-                            Err(e) => Err(e.into()),
+                            Err(e) => Decoded::Failed(e.into()),
                         };
-                        let failed = msg.is_err();
-                        if tx.send(msg).is_err() || failed {
+                        let failed = matches!(msg, Decoded::Failed(_));
+                        if frames_tx.send(msg).is_err() || failed {
                             return;
                         }
                         f += 1;
+                    }
+                }
+            }));
+        }
+        // The segmenters end when every decoder has dropped its sender.
+        drop(frames_tx);
+        for _ in 0..threads {
+            let tx = tx.clone();
+            let (frames_rx, stop, pool, seg) = (&frames_rx, &stop, &pool, &params.segment);
+            let segmenter = opts.segmenter;
+            let path = info.path.clone();
+            handles.push(scope.spawn(move || {
+                let mut gray =
+                    crate::pipeline::frame::GrayPlane { width: 0, height: 0, data: Vec::new() };
+                loop {
+                    let next = frames_rx.lock().unwrap_or_else(|e| e.into_inner()).recv();
+                    let Ok(decoded) = next else { return };
+                    // After a stop, frames are only drained so decoders can finish.
+                    if stop.load(Ordering::Relaxed) {
+                        continue;
+                    }
+                    let msg = match decoded {
+                        Decoded::Frame(f, frame) => {
+                            segment::gray_into(&frame, &mut gray);
+                            let msg = detect(&frame, &gray, fov, seg, segmenter)
+                                .map(|(d, k)| (f, Some((d, k))))
+                                .map_err(|source| KeyframeError::Segment {
+                                    path: path.clone(),
+                                    source,
+                                });
+                            pool.lock().unwrap_or_else(|e| e.into_inner()).push(frame);
+                            msg
+                        }
+                        Decoded::Lost(g) => Ok((g, None)),
+                        Decoded::Failed(e) => Err(e),
+                    };
+                    let failed = msg.is_err();
+                    if tx.send(msg).is_err() || failed {
+                        stop.store(true, Ordering::SeqCst);
                     }
                 }
             }));

@@ -8,7 +8,8 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::Path;
 
-use super::h264::bits::unsupported_format;
+use super::h264::bits::{unsupported_format, vui_colour};
+use super::h264::yuv::Colour;
 use super::h264::{H264Source, Index, Packets, Sample};
 use super::mp4_boxes::{self, Track};
 use super::source::{SourceError, SourceInfo};
@@ -216,7 +217,9 @@ fn build_index(
     let (a, b) = (track.matrix[0], track.matrix[1]);
     let degrees = f64::from(b).atan2(f64::from(a)).to_degrees().rem_euclid(360.0);
     let quarter_turns = ((degrees / 90.0).round() as u32) % 4;
+    let b_frames = order.iter().enumerate().any(|(p, &d)| p != d);
     Ok(Index {
+        b_frames,
         samples,
         decode_of_pres: order,
         syncs,
@@ -225,6 +228,10 @@ fn build_index(
         quarter_turns,
         first_shown,
         shown,
+        colour: Colour::resolve(
+            avcc.sps.first().map(|sps| vui_colour(sps)).unwrap_or_default(),
+            track.colr.unwrap_or_default(),
+        ),
     })
 }
 /// Opens an MP4 and indexes its first H.264 video track. Decodes the first

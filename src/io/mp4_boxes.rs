@@ -11,6 +11,7 @@
 //! anything is allocated, so memory is bounded by the file's size and every
 //! loop by its bytes.
 
+use crate::io::h264::yuv::Signalled;
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 
@@ -41,6 +42,8 @@ pub struct Track {
     /// The first sample entry's type (`avc1`, `hvc1`, `mp4v`, …).
     pub codec: Option<[u8; 4]>,
     pub avcc: Option<Avcc>,
+    /// The sample entry's `colr` box (nclx or nclc), when it has one.
+    pub colr: Option<Signalled>,
     /// (sample_count, sample_delta).
     pub stts: Vec<(u32, u32)>,
     /// (sample_count, sample_offset).
@@ -422,10 +425,29 @@ fn parse_stsd(data: &[u8], t: &mut Track) -> Result<(), String> {
     let Some(rest) = body.get(78..) else {
         return Err("the 'avc1' sample entry is cut short".into());
     };
-    if let Some((_, avcc)) = children(rest)?.into_iter().find(|(t, _)| t == b"avcC") {
+    let boxes = children(rest)?;
+    if let Some((_, avcc)) = boxes.iter().find(|(t, _)| t == b"avcC") {
         t.avcc = Some(parse_avcc(avcc)?);
     }
+    t.colr = boxes.iter().find(|(t, _)| t == b"colr").and_then(|(_, body)| parse_colr(body));
     Ok(())
+}
+
+/// An ISO 14496-12 `colr` box: `nclx` (matrix and range) or QuickTime's `nclc`
+/// (matrix only); `None` for an ICC profile or a box cut short, which ffmpeg
+/// ignores too.
+fn parse_colr(data: &[u8]) -> Option<Signalled> {
+    let kind = data.get(..4)?;
+    // colour_primaries, transfer_characteristics, matrix_coefficients: u16 each.
+    let matrix = Some(u16::from_be_bytes([*data.get(8)?, *data.get(9)?]));
+    match kind {
+        b"nclx" => {
+            let full_range = Some(data.get(10)? & 0x80 != 0);
+            Some(Signalled { matrix, full_range })
+        }
+        b"nclc" => Some(Signalled { matrix, full_range: None }),
+        _ => None,
+    }
 }
 
 fn parse_avcc(data: &[u8]) -> Result<Avcc, String> {

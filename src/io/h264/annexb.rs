@@ -13,7 +13,8 @@
 
 use std::io::{Read, Seek, SeekFrom};
 
-use super::bits::unsupported_format;
+use super::bits::{unsupported_format, vui_colour};
+use super::yuv::{Colour, Signalled};
 use super::{Fragment, Index, MAX_SAMPLE_BYTES, Packets, Sample};
 
 /// What is wrong with a stream.
@@ -49,6 +50,15 @@ struct Scanner {
     capture: Option<(u8, Vec<u8>)>,
     sps: Option<Vec<u8>>,
     pps: Option<Vec<u8>>,
+    /// A picture's first slice is a B slice.
+    b_slices: bool,
+}
+
+/// Whether the first byte of a slice header whose first_mb_in_slice is 0 (its
+/// top bit) goes on with slice_type B (1 or 6, ue(v): `010` or `00111`).
+fn is_b_slice(first_byte: u8) -> bool {
+    let rest = first_byte << 1;
+    rest >> 5 == 0b010 || rest >> 3 == 0b00111
 }
 
 impl Scanner {
@@ -88,7 +98,9 @@ impl Scanner {
                         Some(h) => {
                             self.nal = None;
                             // first_mb_in_slice is ue(v): 0 is the single bit 1.
-                            self.picture(start, h & 0x1f == 5, b & 0x80 != 0);
+                            let first = b & 0x80 != 0;
+                            self.b_slices |= first && is_b_slice(b);
+                            self.picture(start, h & 0x1f == 5, first);
                         }
                     }
                 }
@@ -206,6 +218,7 @@ pub(crate) fn index<R: Read + Seek>(
         headers.extend_from_slice(nal);
     }
     Ok(Index {
+        b_frames: scanner.b_slices,
         samples,
         decode_of_pres: (0..n).collect(),
         syncs,
@@ -214,12 +227,28 @@ pub(crate) fn index<R: Read + Seek>(
         quarter_turns: 0,
         first_shown: 0,
         shown: n,
+        // A raw stream has no container to fall back on.
+        colour: Colour::resolve(
+            scanner.sps.as_deref().map(vui_colour).unwrap_or_default(),
+            Signalled::default(),
+        ),
     })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn b_slices_are_told_from_the_first_header_byte() {
+        // first_mb_in_slice 0 ("1"), then slice_type ue(v): P 0 "1", B 1 "010",
+        // I 2 "011", B 6 "00111", I 7 "0001000".
+        assert!(!is_b_slice(0b1100_0000));
+        assert!(is_b_slice(0b1010_0000));
+        assert!(!is_b_slice(0b1011_0000));
+        assert!(is_b_slice(0b1001_1100));
+        assert!(!is_b_slice(0b1000_1000));
+    }
 
     fn nal(t: u8, first_slice: bool) -> Vec<u8> {
         let mut v = vec![0, 0, 0, 1, 0x60 | t];
@@ -270,7 +299,7 @@ mod tests {
             assert_eq!(sizes, vec![4 * l + 1, l, 2 * l, 2 * l, 2 * l - 1], "cut at {cut}");
             assert_eq!(idx.syncs, vec![0, 3]);
             assert_eq!(
-                idx.samples.iter().map(|x| x.offset + u64::from(x.size)).last(),
+                idx.samples.iter().map(|x| x.offset + u64::from(x.size)).next_back(),
                 Some(s.len() as u64)
             );
             assert_eq!(&idx.headers[..5], &[0, 0, 0, 1, 0x67]);

@@ -1,4 +1,5 @@
-//! Bit reading of H.264 RBSPs: Exp-Golomb codes and the SPS fields that say whether openh264 can decode a stream.
+//! Bit reading of H.264 RBSPs: Exp-Golomb codes, the SPS fields that say whether
+//! openh264 can decode a stream, and the colour description of its VUI.
 
 /// Reads the bits of an RBSP (emulation-prevention bytes removed).
 pub(crate) struct Bits {
@@ -43,6 +44,118 @@ impl Bits {
         }
         Some((1u32 << zeros) - 1 + self.bits(zeros)?)
     }
+
+    /// Exp-Golomb se(v); only its length matters here, so it saturates.
+    pub(crate) fn se(&mut self) -> Option<i64> {
+        let k = i64::from(self.ue()?);
+        Some(if k % 2 == 1 { (k + 1) / 2 } else { -(k / 2) })
+    }
+
+    /// Skips `n` bits.
+    fn skip(&mut self, n: usize) -> Option<()> {
+        self.pos += n;
+        (self.pos <= self.data.len() * 8).then_some(())
+    }
+}
+
+/// What an SPS's VUI says about colour (H.264 §E.1.1): each field is `None`
+/// when the stream does not signal it (no VUI, no video_signal_type, no
+/// colour_description).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub(crate) struct VuiColour {
+    /// matrix_coefficients (Table E-5): 1 BT.709, 5/6 BT.601, 9 BT.2020, …
+    pub matrix: Option<u8>,
+    /// video_full_range_flag.
+    pub full_range: Option<bool>,
+}
+
+/// The colour description of an SPS NAL unit (header byte included). An SPS
+/// cut short before its VUI reads as "not signalled".
+///
+/// H.264 §7.3.2.1.1 up to vui_parameters_present_flag, then §E.1.1 up to
+/// matrix_coefficients: aspect_ratio_info, overscan_info, video_signal_type.
+pub(crate) fn vui_colour(sps: &[u8]) -> VuiColour {
+    parse_vui_colour(sps).unwrap_or_default()
+}
+
+fn parse_vui_colour(sps: &[u8]) -> Option<VuiColour> {
+    let mut b = Bits::new(sps.get(1..)?);
+    let profile = b.bits(8)?;
+    b.bits(16)?;
+    b.ue()?;
+    if matches!(profile, 100 | 110 | 122 | 244 | 44 | 83 | 86 | 118 | 128 | 138 | 139 | 134 | 135) {
+        let chroma = b.ue()?;
+        if chroma == 3 {
+            b.bit()?;
+        }
+        b.ue()?;
+        b.ue()?;
+        b.bit()?; // qpprime_y_zero_transform_bypass_flag
+        if b.bit()? == 1 {
+            // seq_scaling_list_present_flag[i], then scaling_list() (§7.3.2.1.1.1).
+            for i in 0..if chroma == 3 { 12 } else { 8 } {
+                if b.bit()? == 1 {
+                    let size = if i < 6 { 16 } else { 64 };
+                    let (mut last, mut next) = (8i64, 8i64);
+                    for _ in 0..size {
+                        if next != 0 {
+                            next = (last + b.se()? + 256).rem_euclid(256);
+                        }
+                        if next != 0 {
+                            last = next;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    b.ue()?; // log2_max_frame_num_minus4
+    match b.ue()? {
+        0 => {
+            b.ue()?;
+        }
+        1 => {
+            b.bit()?;
+            b.se()?;
+            b.se()?;
+            for _ in 0..b.ue()? {
+                b.se()?;
+            }
+        }
+        _ => {}
+    }
+    b.ue()?; // max_num_ref_frames
+    b.bit()?; // gaps_in_frame_num_value_allowed_flag
+    b.ue()?;
+    b.ue()?;
+    if b.bit()? == 0 {
+        b.bit()?; // mb_adaptive_frame_field_flag
+    }
+    b.bit()?; // direct_8x8_inference_flag
+    if b.bit()? == 1 {
+        for _ in 0..4 {
+            b.ue()?;
+        }
+    }
+    let mut colour = VuiColour::default();
+    if b.bit()? == 0 {
+        return Some(colour);
+    }
+    if b.bit()? == 1 && b.bits(8)? == 255 {
+        b.skip(32)?; // sar_width, sar_height
+    }
+    if b.bit()? == 1 {
+        b.bit()?; // overscan_appropriate_flag
+    }
+    if b.bit()? == 1 {
+        b.bits(3)?; // video_format
+        colour.full_range = Some(b.bit()? == 1);
+        if b.bit()? == 1 {
+            b.bits(16)?; // colour_primaries, transfer_characteristics
+            colour.matrix = Some(b.bits(8)? as u8);
+        }
+    }
+    Some(colour)
 }
 
 /// The format of an SPS that openh264 cannot decode ("High 4:2:2 10-bit"), or
@@ -74,4 +187,36 @@ pub(crate) fn unsupported_format(sps: &[u8]) -> Option<String> {
         _ => "4:4:4",
     };
     Some(format!("{sampling} {luma_bits}-bit"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hex(s: &str) -> Vec<u8> {
+        (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+    }
+
+    #[test]
+    fn reads_the_colour_description_as_ffprobe_does() {
+        let vui = |matrix, full_range| VuiColour { matrix, full_range };
+        for (sps, want) in [
+            // x264, High profile, no video_signal_type (tests/data/bframes_high.mp4).
+            ("6764000bacd942846c0440000003004000000c83c50a6580", vui(None, None)),
+            // The same through h264_metadata: BT.709 full range; full range alone;
+            // BT.2020 after an extended sample aspect ratio (aspect_ratio_idc 255).
+            ("6764000bacd942846c05b808080a000003000200000300641e28532c", vui(Some(1), Some(true))),
+            ("6764000bacd942846c05b2000003000200000300641e28532c", vui(None, Some(true))),
+            (
+                "6764000bacd942846ffc03fc0401a848084a000003000200000300641e28532c",
+                vui(Some(9), Some(false)),
+            ),
+            // x264 with scaling matrices (cqm=jvt), BT.709 full range.
+            ("6764000aacd9447b016e040402800000030080000019078912cb", vui(Some(1), Some(true))),
+            // Cut short before the VUI: nothing signalled.
+            ("6764000bacd9", vui(None, None)),
+        ] {
+            assert_eq!(vui_colour(&hex(sps)), want, "{sps}");
+        }
+    }
 }

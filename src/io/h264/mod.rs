@@ -9,6 +9,7 @@
 
 pub mod annexb;
 pub(crate) mod bits;
+pub mod yuv;
 
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -17,6 +18,7 @@ use openh264::OpenH264API;
 use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
 
+use self::yuv::{Colour, Yuv420, yuv420_to_rgb24};
 use super::source::{FrameSource, SourceError, SourceInfo};
 use crate::pipeline::frame::RgbFrame;
 
@@ -71,6 +73,12 @@ pub(crate) struct Index {
     /// Frame i of the source is presentation frame `first_shown + i`.
     pub first_shown: usize,
     pub shown: usize,
+    /// The YUV → RGB conversion ffmpeg would apply (the SPS's VUI, then the container's `colr`).
+    pub colour: Colour,
+    /// The stream has B-pictures: MP4 frames out of decode order, or an Annex-B
+    /// picture whose first slice is a B slice. openh264 then decodes some
+    /// macroblocks a level or so off ffmpeg's ([`H264Source::has_b_frames`]).
+    pub b_frames: bool,
 }
 
 /// Decoder state between reads.
@@ -186,7 +194,12 @@ impl H264Source {
                     cur.drained = true;
                     let frames =
                         cur.decoder.flush_remaining().map_err(|e| self.decode_error(target, e))?;
-                    frames.iter().map(to_rgb).collect()
+                    let colour = self.index.colour;
+                    frames
+                        .iter()
+                        .map(|f| to_rgb(f, colour))
+                        .collect::<Result<_, _>>()
+                        .map_err(|e| self.decode_error(target, e))?
                 } else {
                     let i = cur.next_sample;
                     cur.next_sample += 1;
@@ -204,7 +217,10 @@ impl H264Source {
                         Ok(Some(_)) if cur.next_pres < target => {
                             vec![RgbFrame { width: 0, height: 0, data: Vec::new() }]
                         }
-                        Ok(Some(yuv)) => vec![to_rgb(&yuv)],
+                        Ok(Some(yuv)) => vec![
+                            to_rgb(&yuv, self.index.colour)
+                                .map_err(|e| self.decode_error(target, e))?,
+                        ],
                         Ok(None) => Vec::new(),
                         Err(e) => return Err(self.decode_error(target, e)),
                     }
@@ -290,11 +306,35 @@ fn length_prefixed_to_annex_b(buf: &[u8], ls: usize) -> Option<Vec<u8>> {
     Some(out)
 }
 
-fn to_rgb(yuv: &openh264::decoder::DecodedYUV<'_>) -> RgbFrame {
-    let (w, h) = yuv.dimensions();
-    let mut data = vec![0u8; w * h * 3];
-    yuv.write_rgb8(&mut data);
-    RgbFrame { width: w, height: h, data }
+/// A decoded picture in RGB, converted as the ffmpeg CLI converts it ([`yuv`]).
+fn to_rgb(
+    pic: &openh264::decoder::DecodedYUV<'_>,
+    colour: Colour,
+) -> Result<RgbFrame, yuv::YuvError> {
+    let (width, height) = pic.dimensions();
+    let (y_stride, uv_stride, _) = pic.strides();
+    let planes = Yuv420 { y: pic.y(), u: pic.u(), v: pic.v(), y_stride, uv_stride, width, height };
+    let mut data = vec![0u8; width * height * 3];
+    yuv420_to_rgb24(&planes, colour, &mut data)?;
+    Ok(RgbFrame { width, height, data })
+}
+
+impl H264Source {
+    /// Whether the stream has B-pictures. openh264's YUV equals ffmpeg's on
+    /// streams without them; with them, its deblocking of some direct-predicted
+    /// macroblocks in B-pictures differs by a few levels (measured on x264
+    /// streams: none with `direct=none` or no deblocking), so the colour
+    /// conversion alone cannot make its frames ffmpeg's.
+    #[must_use]
+    pub fn has_b_frames(&self) -> bool {
+        self.index.b_frames
+    }
+
+    /// The YUV → RGB conversion applied to this stream's pictures.
+    #[must_use]
+    pub fn colour(&self) -> Colour {
+        self.index.colour
+    }
 }
 
 impl FrameSource for H264Source {

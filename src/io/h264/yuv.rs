@@ -1,0 +1,400 @@
+//! YUV 4:2:0 → RGB24 with the arithmetic of the ffmpeg CLI's own conversion, so
+//! that openh264's pictures (bit-exact YUV, like ffmpeg's h264 decoder) come out
+//! as the very bytes of `ffmpeg -i FILE -f rawvideo -pix_fmt rgb24 -`, which
+//! are OpenCV's frames and the paper's reference decoding.
+//!
+//! # The arithmetic (measured, not assumed)
+//! Fitted to and then checked against Debian 12's ffmpeg 5.1 on x86-64, whose
+//! auto-inserted scaler takes swscale's unscaled SIMD path for yuv420p → rgb24
+//! at the same size. Every coefficient is a signed 16-bit number `k` applied as a
+//! high multiply, `mulhi(a, k) = ⌊a·k / 2¹⁶⌋`, to values pre-shifted by 3 bits:
+//!
+//! ```text
+//! Y' = mulhi(8·(Y − y_off), k_y)
+//! R  = clamp(Y' + mulhi(8·(V − 128), k_vr))
+//! G  = clamp(Y' + mulhi(8·(U − 128), k_ug) + mulhi(8·(V − 128), k_vg))
+//! B  = clamp(Y' + mulhi(8·(U − 128), k_ub))
+//! ```
+//!
+//! with `clamp` to 0…255, `Y − y_off` signed (Y below 16 is not raised to 16
+//! first), floor rounding (never to nearest) in each product, and the chroma
+//! sample of a pixel the nearest one up and to the left: pixel (x, y) takes
+//! U, V at (⌊x/2⌋, ⌊y/2⌋), with no interpolation. The coefficients are
+//! `k = ⌊(c·2¹³ + 2¹⁵) / 2¹⁶⌋` of swscale's 16.16 values `c`: for limited
+//! range `c_y = ⌊2¹⁶·255/219⌋`, `y_off = 16` and the chroma gains of the
+//! matrix, `2(1 − K_R)·255/224·2¹⁶` and so on; for full range `c_y = 2¹⁶`,
+//! `y_off = 0` and the chroma gains scaled by 224/255 (truncated toward zero).
+//! [`coefficients`] holds the ten resulting sets.
+//!
+//! All ten sets reproduce ffmpeg's output for all 2²⁴ (Y, U, V) triples
+//! (a 4096×4096 lossless clip per set), and random planes of widths 1 to 1920,
+//! odd widths included (the last column takes chroma column ⌊(w−1)/2⌋).
+//!
+//! # Which matrix and range (ffmpeg 5.1's choice, measured)
+//! The stream's VUI wins over the MP4 `colr` box, field by field: the range of
+//! video_full_range_flag when video_signal_type is present, else the `colr`
+//! (nclx) range, else limited; the matrix of matrix_coefficients when
+//! colour_description is present (even "unspecified"), else the `colr`
+//! matrix, else unspecified. Matrix 1 is BT.709, 4 FCC, 7 SMPTE 240M, 9 and 10
+//! BT.2020; every other value (0 GBR, 2 unspecified, 5, 6, 8 YCgCo, 11–14)
+//! converts as BT.601.
+//!
+//! # Where it does not match
+//! - Odd heights: ffmpeg then leaves the special converter for its general
+//!   scaler (interpolated chroma, other rounding; up to ±5 on smooth
+//!   pictures). H.264 4:2:0 cannot have an odd height (cropping is in units
+//!   of two rows), so only [`yuv420_to_rgb24`]'s own callers can ask for one;
+//!   it converts them with the formula above.
+//! - An ffmpeg without x86 SIMD (`-cpuflags 0`, other architectures) uses
+//!   swscale's table-driven C code, which rounds differently (±2 on most
+//!   pixels).
+//! - A stream whose colour description changes midway, or that carries it only
+//!   in band (`avc3` with no SPS in `avcC`): the first SPS's is used.
+
+use super::bits::VuiColour;
+
+/// Size mismatches between the planes, the picture size and the output.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum YuvError {
+    /// A plane holds fewer bytes than its stride and the picture size need.
+    #[error("the {plane} plane holds {got} bytes, a {width}×{height} picture needs {needed}")]
+    PlaneTooShort { plane: &'static str, width: usize, height: usize, needed: usize, got: usize },
+    /// A stride is narrower than the plane's row.
+    #[error("the {plane} plane's stride {stride} is narrower than its row of {row} samples")]
+    Stride { plane: &'static str, stride: usize, row: usize },
+    /// The output is not `width·height·3` bytes.
+    #[error("the RGB output holds {got} bytes, a {width}×{height} picture needs {needed}")]
+    Output { width: usize, height: usize, needed: usize, got: usize },
+}
+
+/// The YCbCr → RGB matrices ffmpeg 5.1 tells apart.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Matrix {
+    /// ITU-R BT.601 (K_R 0.299, K_B 0.114): also every unlisted or unspecified value.
+    #[default]
+    Bt601,
+    /// ITU-R BT.709 (K_R 0.2126, K_B 0.0722).
+    Bt709,
+    /// US FCC 73.682 (K_R 0.30, K_B 0.11).
+    Fcc,
+    /// SMPTE 240M (K_R 0.212, K_B 0.087).
+    Smpte240m,
+    /// ITU-R BT.2020, constant or non-constant luminance alike (K_R 0.2627, K_B 0.0593).
+    Bt2020,
+}
+
+impl Matrix {
+    /// The matrix ffmpeg 5.1 converts with for H.264 / ISO 23091-2
+    /// matrix_coefficients `mc`.
+    #[must_use]
+    pub fn from_coefficients(mc: u8) -> Self {
+        match mc {
+            1 => Self::Bt709,
+            4 => Self::Fcc,
+            7 => Self::Smpte240m,
+            9 | 10 => Self::Bt2020,
+            _ => Self::Bt601,
+        }
+    }
+}
+
+/// How a picture's YUV maps to RGB: the matrix and whether Y spans 0–255
+/// (full, "pc", `yuvj420p`) or 16–235 (limited, "tv").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Colour {
+    pub matrix: Matrix,
+    pub full_range: bool,
+}
+
+/// A colour description as an MP4 `colr` box signals it (nclx; nclc has no range).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Signalled {
+    /// matrix_coefficients, when signalled.
+    pub matrix: Option<u16>,
+    /// full_range_flag, when signalled.
+    pub full_range: Option<bool>,
+}
+
+impl Colour {
+    /// The conversion ffmpeg 5.1 applies to a stream whose SPS says `vui` and
+    /// whose container says `container`: the stream's fields first.
+    pub(crate) fn resolve(vui: VuiColour, container: Signalled) -> Self {
+        let mc = vui.matrix.map(u16::from).or(container.matrix).unwrap_or(2);
+        let matrix = u8::try_from(mc).map_or(Matrix::Bt601, Matrix::from_coefficients);
+        let full_range = vui.full_range.or(container.full_range).unwrap_or(false);
+        Self { matrix, full_range }
+    }
+}
+
+/// The planes of one 8-bit 4:2:0 picture: chroma planes of ⌈w/2⌉×⌈h/2⌉ samples.
+#[derive(Clone, Copy, Debug)]
+pub struct Yuv420<'a> {
+    pub y: &'a [u8],
+    pub u: &'a [u8],
+    pub v: &'a [u8],
+    /// Bytes from one row to the next in the Y plane.
+    pub y_stride: usize,
+    /// Bytes from one row to the next in the U and V planes.
+    pub uv_stride: usize,
+    pub width: usize,
+    pub height: usize,
+}
+
+/// The 16-bit high-multiply coefficients of one (matrix, range).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Coefficients {
+    pub y: i16,
+    pub y_offset: i16,
+    pub v_r: i16,
+    pub u_g: i16,
+    pub v_g: i16,
+    pub u_b: i16,
+}
+
+/// The coefficients of `colour`, as measured on ffmpeg 5.1 (module docs).
+#[must_use]
+pub fn coefficients(colour: Colour) -> Coefficients {
+    // [v_r, u_g, v_g, u_b] for limited and full range.
+    let (limited, full) = match colour.matrix {
+        Matrix::Bt601 => ([13075, -3209, -6660, 16525], [11485, -2819, -5850, 14516]),
+        Matrix::Bt709 => ([14686, -1747, -4366, 17305], [12901, -1534, -3835, 15201]),
+        Matrix::Fcc => ([13056, -3095, -6639, 16600], [11469, -2719, -5831, 14582]),
+        Matrix::Smpte240m => ([14697, -2113, -4445, 17029], [12911, -1856, -3904, 14959]),
+        Matrix::Bt2020 => ([13752, -1535, -5328, 17545], [12080, -1348, -4680, 15412]),
+    };
+    let ([v_r, u_g, v_g, u_b], y, y_offset) =
+        if colour.full_range { (full, 8192, 0) } else { (limited, 9539, 16) };
+    Coefficients { y, y_offset, v_r, u_g, v_g, u_b }
+}
+
+/// `⌊a·k / 2¹⁶⌋`: the high half of a 16×16-bit product.
+#[inline(always)]
+fn mulhi(a: i32, k: i32) -> i32 {
+    (a * k) >> 16
+}
+
+#[inline(always)]
+fn clamp_u8(v: i32) -> u8 {
+    v.clamp(0, 255) as u8
+}
+
+/// Converts one 8-bit 4:2:0 picture to packed RGB24 exactly as the ffmpeg 5.1
+/// CLI does (module docs).
+///
+/// # Arguments
+/// * `src` – the three planes, their strides and the picture size.
+/// * `colour` – the matrix and range, e.g. from [`Colour::resolve`].
+/// * `dst` – `width·height·3` bytes, rows top to bottom, R, G, B per pixel.
+///
+/// # Errors
+/// [`YuvError`] when a plane or `dst` is too small for the picture size, checked
+/// before any pixel is written.
+pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Result<(), YuvError> {
+    let (w, h) = (src.width, src.height);
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let needed = w * h * 3;
+    if dst.len() != needed {
+        return Err(YuvError::Output { width: w, height: h, needed, got: dst.len() });
+    }
+    if w == 0 || h == 0 {
+        return Ok(());
+    }
+    for (plane, data, stride, row, rows) in [
+        ("Y", src.y, src.y_stride, w, h),
+        ("U", src.u, src.uv_stride, cw, ch),
+        ("V", src.v, src.uv_stride, cw, ch),
+    ] {
+        if stride < row {
+            return Err(YuvError::Stride { plane, stride, row });
+        }
+        let needed = stride * (rows - 1) + row;
+        if data.len() < needed {
+            return Err(YuvError::PlaneTooShort {
+                plane,
+                width: w,
+                height: h,
+                needed,
+                got: data.len(),
+            });
+        }
+    }
+    let k = coefficients(colour);
+    // Per chroma row: each chroma sample's R, G and B terms, shared by 2×2 pixels.
+    let (mut r_of, mut g_of, mut b_of) = (vec![0i16; cw], vec![0i16; cw], vec![0i16; cw]);
+    for (row, out) in dst.chunks_exact_mut(w * 3).enumerate() {
+        if row % 2 == 0 {
+            let c = row / 2 * src.uv_stride;
+            chroma_terms(&src.u[c..c + cw], &src.v[c..c + cw], k, &mut r_of, &mut g_of, &mut b_of);
+        }
+        let y = &src.y[row * src.y_stride..row * src.y_stride + w];
+        convert_row(y, &r_of, &g_of, &b_of, k, out);
+    }
+    Ok(())
+}
+
+/// The chroma terms of one chroma row (a loop the compiler vectorises).
+fn chroma_terms(u: &[u8], v: &[u8], k: Coefficients, r: &mut [i16], g: &mut [i16], b: &mut [i16]) {
+    let (vr, ug, vg, ub) = (i32::from(k.v_r), i32::from(k.u_g), i32::from(k.v_g), i32::from(k.u_b));
+    for ((((&u, &v), r), g), b) in
+        u.iter().zip(v).zip(r.iter_mut()).zip(g.iter_mut()).zip(b.iter_mut())
+    {
+        let (u, v) = ((i32::from(u) - 128) * 8, (i32::from(v) - 128) * 8);
+        // |terms| ≤ 2¹⁰·2¹⁵ / 2¹⁶: they fit 16 bits.
+        *r = mulhi(v, vr) as i16;
+        *g = (mulhi(u, ug) + mulhi(v, vg)) as i16;
+        *b = mulhi(u, ub) as i16;
+    }
+}
+
+/// One output row from its luma row and its chroma row's terms.
+fn convert_row(
+    y: &[u8],
+    r_of: &[i16],
+    g_of: &[i16],
+    b_of: &[i16],
+    k: Coefficients,
+    out: &mut [u8],
+) {
+    let (ky, off) = (i32::from(k.y), i32::from(k.y_offset));
+    let luma = |y: u8| mulhi((i32::from(y) - off) * 8, ky);
+    let pixel = |o: &mut [u8], y: i32, r: i16, g: i16, b: i16| {
+        o[0] = clamp_u8(y + i32::from(r));
+        o[1] = clamp_u8(y + i32::from(g));
+        o[2] = clamp_u8(y + i32::from(b));
+    };
+    let terms = r_of.iter().zip(g_of).zip(b_of);
+    let mut pairs = out.chunks_exact_mut(6);
+    for ((o, y), ((&r, &g), &b)) in pairs.by_ref().zip(y.chunks_exact(2)).zip(terms.clone()) {
+        let (y0, y1) = (luma(y[0]), luma(y[1]));
+        pixel(&mut o[..3], y0, r, g, b);
+        pixel(&mut o[3..], y1, r, g, b);
+    }
+    // An odd width: the last pixel takes the last chroma column.
+    let last = pairs.into_remainder();
+    if let (Some(&yl), Some(&r), Some(&g), Some(&b)) =
+        (y.last(), r_of.last(), g_of.last(), b_of.last())
+        && last.len() == 3
+    {
+        pixel(last, luma(yl), r, g, b);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The formula of the module docs, pixel by pixel, in 64-bit arithmetic.
+    fn reference(p: &Yuv420<'_>, colour: Colour) -> Vec<u8> {
+        let k = coefficients(colour);
+        let hi = |a: i64, c: i16| (a * i64::from(c)).div_euclid(65536);
+        let mut out = Vec::new();
+        for y in 0..p.height {
+            for x in 0..p.width {
+                let l = hi((i64::from(p.y[y * p.y_stride + x]) - i64::from(k.y_offset)) * 8, k.y);
+                let c = y / 2 * p.uv_stride + x / 2;
+                let (u, v) = ((i64::from(p.u[c]) - 128) * 8, (i64::from(p.v[c]) - 128) * 8);
+                for t in [hi(v, k.v_r), hi(u, k.u_g) + hi(v, k.v_g), hi(u, k.u_b)] {
+                    out.push((l + t).clamp(0, 255) as u8);
+                }
+            }
+        }
+        out
+    }
+
+    fn planes(w: usize, h: usize, pad: usize, seed: u64) -> (Vec<u8>, Vec<u8>, Vec<u8>) {
+        let mut s = seed;
+        let mut next = move || {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (s >> 56) as u8
+        };
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        let y = (0..(w + pad) * h).map(|_| next()).collect();
+        let u = (0..(cw + pad) * ch).map(|_| next()).collect();
+        let v = (0..(cw + pad) * ch).map(|_| next()).collect();
+        (y, u, v)
+    }
+
+    #[test]
+    fn matches_the_formula_at_every_size_and_colour() {
+        let colours =
+            [Matrix::Bt601, Matrix::Bt709, Matrix::Fcc, Matrix::Smpte240m, Matrix::Bt2020]
+                .into_iter()
+                .flat_map(|matrix| [false, true].map(|full_range| Colour { matrix, full_range }));
+        for (i, colour) in colours.enumerate() {
+            for (w, h) in [(1, 1), (2, 2), (3, 2), (16, 8), (17, 5), (33, 32), (160, 128)] {
+                let pad = i % 3 * 7;
+                let (y, u, v) = planes(w, h, pad, i as u64 * 100 + w as u64);
+                let p = Yuv420 {
+                    y: &y,
+                    u: &u,
+                    v: &v,
+                    y_stride: w + pad,
+                    uv_stride: w.div_ceil(2) + pad,
+                    width: w,
+                    height: h,
+                };
+                let mut out = vec![0; w * h * 3];
+                yuv420_to_rgb24(&p, colour, &mut out).unwrap();
+                assert!(out == reference(&p, colour), "{w}×{h} {colour:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn grey_is_grey_and_limited_range_spans_0_to_255() {
+        let (y, u, v) = ([16u8, 235], [128u8], [128u8]);
+        let p = Yuv420 { y: &y, u: &u, v: &v, y_stride: 2, uv_stride: 1, width: 2, height: 1 };
+        let mut out = [0u8; 6];
+        yuv420_to_rgb24(&p, Colour::default(), &mut out).unwrap();
+        assert_eq!(out, [0, 0, 0, 255, 255, 255]);
+    }
+
+    #[test]
+    fn sizes_are_checked_before_writing() {
+        let (y, u, v) = ([0u8; 16], [0u8; 4], [0u8; 3]);
+        let p = Yuv420 { y: &y, u: &u, v: &v, y_stride: 4, uv_stride: 2, width: 4, height: 4 };
+        let mut out = vec![7u8; 48];
+        let e = yuv420_to_rgb24(&p, Colour::default(), &mut out).unwrap_err();
+        assert!(matches!(e, YuvError::PlaneTooShort { plane: "V", .. }), "{e}");
+        assert!(out.iter().all(|&b| b == 7));
+        let e = yuv420_to_rgb24(&p, Colour::default(), &mut out[..47]).unwrap_err();
+        assert!(matches!(e, YuvError::Output { needed: 48, .. }), "{e}");
+        let narrow = Yuv420 { y_stride: 3, ..p };
+        assert!(matches!(
+            yuv420_to_rgb24(&narrow, Colour::default(), &mut out),
+            Err(YuvError::Stride { .. })
+        ));
+    }
+
+    #[test]
+    fn the_stream_outranks_the_container_field_by_field() {
+        let vui = |matrix, full_range| VuiColour { matrix, full_range };
+        let colr = |matrix, full_range| Signalled { matrix, full_range };
+        let c = |matrix, full_range| Colour { matrix, full_range };
+        assert_eq!(Colour::resolve(vui(None, None), colr(None, None)), c(Matrix::Bt601, false));
+        assert_eq!(
+            Colour::resolve(vui(Some(1), Some(false)), colr(Some(5), Some(true))),
+            c(Matrix::Bt709, false)
+        );
+        assert_eq!(
+            Colour::resolve(vui(None, Some(true)), colr(Some(1), None)),
+            c(Matrix::Bt709, true)
+        );
+        // "Unspecified" in the stream still hides the container's matrix.
+        assert_eq!(
+            Colour::resolve(vui(Some(2), None), colr(Some(1), Some(true))),
+            c(Matrix::Bt601, true)
+        );
+        for (mc, m) in [
+            (0, Matrix::Bt601),
+            (4, Matrix::Fcc),
+            (7, Matrix::Smpte240m),
+            (8, Matrix::Bt601),
+            (10, Matrix::Bt2020),
+            (14, Matrix::Bt601),
+        ] {
+            assert_eq!(Matrix::from_coefficients(mc), m, "{mc}");
+        }
+    }
+}

@@ -44,12 +44,10 @@ pub fn menu_ui(ui: &mut egui::Ui, app: &mut AppState) {
                 }
             });
         }
-        Some(PatientHeader::Hidden) => {
-            if ui.small_button("Show patient details").clicked() {
-                app.show_patient = true;
-            }
+        Some(PatientHeader::Hidden) if ui.small_button("Show patient details").clicked() => {
+            app.show_patient = true;
         }
-        None => {}
+        Some(PatientHeader::Hidden) | None => {}
     }
     if let Some(e) = &app.error {
         ui.colored_label(egui::Color32::from_rgb(230, 80, 80), format!("Could not open: {e}"));

@@ -41,10 +41,9 @@ pub(crate) fn check(path: &Path, len: u64) -> Result<(), String> {
         if group == 0x7fe0 && element == 0x0010 {
             return Ok(());
         }
-        let (header, value_len) = if group == 0xfffe {
+        // Items and delimiters, and implicit-VR elements: a 32-bit length.
+        let (header, value_len) = if group == 0xfffe || (implicit && !in_meta) {
             (8u64, u32::from_le_bytes([head[4], head[5], head[6], head[7]]))
-        } else if implicit && !in_meta {
-            (8, u32::from_le_bytes([head[4], head[5], head[6], head[7]]))
         } else if SHORT.iter().any(|v| v[..] == head[4..6]) {
             (8, u32::from(u16::from_le_bytes([head[6], head[7]])))
         } else {

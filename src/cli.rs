@@ -274,7 +274,7 @@ struct PassArgs {
     /// Decoding threads (0: one per core).
     #[arg(long, default_value_t = 0)]
     threads: usize,
-    /// Video decoder for the pass over the frames: auto (ffmpeg when installed, else openh264), openh264 or ffmpeg.
+    /// Video decoder for the pass over the frames: auto (the ffmpeg CLI's frames, fastest: openh264 with ffmpeg's colour conversion for H.264 without B-frames, else ffmpeg when installed), openh264 or ffmpeg.
     #[arg(long, value_enum, default_value = "auto")]
     decoder: DecoderArg,
     /// Camera calibration (calib.json or vicalib XML); its FOV circle replaces auto-detection.

@@ -293,3 +293,15 @@ fn random_planes_convert_to_ffmpegs_bytes_for_every_matrix_and_range() {
         }
     }
 }
+
+#[test]
+fn auto_takes_openh264_where_its_frames_are_ffmpegs() {
+    require_ffmpeg();
+    use stenoscope::io::Decoder;
+    let backend = |path: &Path, d| io::open_with(path, d).unwrap().info().backend;
+    let bframes = root("tests/data/bframes_high.mp4");
+    assert_eq!(backend(&phantom_video(), Decoder::Auto), "openh264");
+    assert_eq!(backend(&bframes, Decoder::Auto), "ffmpeg");
+    assert_eq!(backend(&bframes, Decoder::Openh264), "openh264");
+    assert_eq!(backend(&phantom_video(), Decoder::Ffmpeg), "ffmpeg");
+}

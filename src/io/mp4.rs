@@ -9,7 +9,7 @@ use std::io::{BufReader, Read};
 use std::path::Path;
 
 use super::h264::bits::{unsupported_format, vui_colour};
-use super::h264::yuv::Colour;
+use super::h264::yuv::{Colour, Signalled};
 use super::h264::{H264Source, Index, Packets, Sample};
 use super::mp4_boxes::{self, Track};
 use super::source::{SourceError, SourceInfo};
@@ -230,7 +230,10 @@ fn build_index(
         shown,
         colour: Colour::resolve(
             avcc.sps.first().map(|sps| vui_colour(sps)).unwrap_or_default(),
-            track.colr.unwrap_or_default(),
+            track
+                .colr
+                .map(|c| Signalled { matrix: Some(c.matrix), full_range: c.full_range })
+                .unwrap_or_default(),
         ),
     })
 }

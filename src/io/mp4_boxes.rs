@@ -11,7 +11,6 @@
 //! anything is allocated, so memory is bounded by the file's size and every
 //! loop by its bytes.
 
-use crate::io::h264::yuv::Signalled;
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 
@@ -25,6 +24,14 @@ pub struct Movie {
     /// A `moof` or `mvex` box was seen: the samples are in movie fragments.
     pub fragmented: bool,
     pub tracks: Vec<Track>,
+}
+
+/// A sample entry's colour description (`colr`): ISO/IEC 23091-2 matrix_coefficients
+/// and, for `nclx`, the full-range flag.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Colr {
+    pub matrix: u16,
+    pub full_range: Option<bool>,
 }
 
 /// One track's header, edit list, media header and sample tables.
@@ -43,7 +50,7 @@ pub struct Track {
     pub codec: Option<[u8; 4]>,
     pub avcc: Option<Avcc>,
     /// The sample entry's `colr` box (nclx or nclc), when it has one.
-    pub colr: Option<Signalled>,
+    pub colr: Option<Colr>,
     /// (sample_count, sample_delta).
     pub stts: Vec<(u32, u32)>,
     /// (sample_count, sample_offset).
@@ -436,16 +443,13 @@ fn parse_stsd(data: &[u8], t: &mut Track) -> Result<(), String> {
 /// An ISO 14496-12 `colr` box: `nclx` (matrix and range) or QuickTime's `nclc`
 /// (matrix only); `None` for an ICC profile or a box cut short, which ffmpeg
 /// ignores too.
-fn parse_colr(data: &[u8]) -> Option<Signalled> {
+fn parse_colr(data: &[u8]) -> Option<Colr> {
     let kind = data.get(..4)?;
     // colour_primaries, transfer_characteristics, matrix_coefficients: u16 each.
-    let matrix = Some(u16::from_be_bytes([*data.get(8)?, *data.get(9)?]));
+    let matrix = u16::from_be_bytes([*data.get(8)?, *data.get(9)?]);
     match kind {
-        b"nclx" => {
-            let full_range = Some(data.get(10)? & 0x80 != 0);
-            Some(Signalled { matrix, full_range })
-        }
-        b"nclc" => Some(Signalled { matrix, full_range: None }),
+        b"nclx" => Some(Colr { matrix, full_range: Some(data.get(10)? & 0x80 != 0) }),
+        b"nclc" => Some(Colr { matrix, full_range: None }),
         _ => None,
     }
 }

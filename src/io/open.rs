@@ -1,6 +1,7 @@
 //! The opener: picks the frame source for a path (a folder of frames, an H.264
 //! MP4 through openh264, a DICOM file, DICOMDIR or folder, or the ffmpeg
-//! command line) and the decoder for a pass.
+//! command line) and the decoder for a pass: by default the one that gives the
+//! ffmpeg CLI's frames fastest.
 //! It sits above the sources, so no source imports it.
 
 use std::path::Path;
@@ -8,6 +9,7 @@ use std::path::Path;
 use super::dicom;
 use super::ffmpeg::{self, FfmpegSource};
 use super::folder::FolderSource;
+use super::h264::H264Source;
 use super::mp4;
 use super::source::{FrameSource, SourceError};
 
@@ -15,12 +17,17 @@ use super::source::{FrameSource, SourceError};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Decoder {
-    /// For a pass over the whole video: the ffmpeg CLI when it is installed
-    /// (the decoder and colour conversion OpenCV uses, so step 1 matches an
-    /// OpenCV implementation pixel for pixel), openh264 otherwise.
+    /// For a pass over the whole video, the frames of the ffmpeg CLI (the
+    /// decoder and colour conversion OpenCV uses, so step 1 matches an OpenCV
+    /// implementation pixel for pixel), by the fastest way that gives them:
+    /// openh264 with ffmpeg's YUV→RGB arithmetic ([`super::h264::yuv`]) for
+    /// H.264 (MP4 or DICOM) without B-frames, the ffmpeg CLI when it is
+    /// installed for H.264 with B-frames (where openh264's pictures differ from
+    /// ffmpeg's by a few levels in a few macroblocks) and for other codecs;
+    /// openh264 for any H.264 when ffmpeg is missing.
     #[default]
     Auto,
-    /// openh264 for H.264 MP4 (fast exact seeks), ffmpeg for other formats.
+    /// openh264 for H.264 MP4 and DICOM (fast exact seeks), ffmpeg for other formats.
     Openh264,
     /// The ffmpeg CLI for every video file.
     Ffmpeg,
@@ -35,42 +42,91 @@ pub fn open_with(path: &Path, choice: Decoder) -> Result<Box<dyn FrameSource>, S
     let resolved = dicom_video(path)?;
     let path = resolved.as_deref().unwrap_or(path);
     let is_file = std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.len() > 0);
-    let use_ffmpeg = match choice {
-        Decoder::Openh264 => false,
-        Decoder::Ffmpeg => true,
-        Decoder::Auto => ffmpeg::available(),
-    };
-    if is_file && use_ffmpeg && dicom::is_dicom(path)? {
+    if !is_file {
+        return open(path);
+    }
+    match choice {
+        Decoder::Openh264 => open(path),
+        Decoder::Ffmpeg => through_ffmpeg(path, None),
+        Decoder::Auto => match open_h264(path)? {
+            // Without B-frames openh264's YUV is ffmpeg's, and so are the frames.
+            Some(own) if !own.has_b_frames() || !ffmpeg::available() => Ok(Box::new(own)),
+            own if ffmpeg::available() => through_ffmpeg(path, own.as_ref()),
+            _ => open(path),
+        },
+    }
+}
+
+/// The file's H.264 video (MP4 or DICOM) opened by openh264; `None` when it
+/// holds another codec or H.264 that openh264 cannot decode.
+///
+/// # Errors
+/// A damaged or unreadable file, as [`open`] says it.
+fn open_h264(path: &Path) -> Result<Option<H264Source>, SourceError> {
+    if dicom::is_dicom(path)? {
+        let header = dicom::read_header(path)?;
+        if dicom::coding(&header.transfer_syntax) != Some(dicom::Coding::H264) {
+            return Ok(None);
+        }
+        return match dicom::video::open_h264(path, &header) {
+            Ok(s) => Ok(Some(s)),
+            Err(SourceError::UnsupportedH264 { .. }) => Ok(None),
+            Err(e) => Err(e),
+        };
+    }
+    if !mp4::looks_like_mp4(path)? {
+        return Ok(None);
+    }
+    match mp4::open(path) {
+        Ok(s) => Ok(Some(s)),
+        Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+/// The pass through the ffmpeg CLI; `own` is the file already opened by
+/// openh264, when it was (its index gives the frame count and the chunks).
+///
+/// # Errors
+/// As [`open`]; [`SourceError::FfmpegMissing`] when ffmpeg is missing.
+fn through_ffmpeg(
+    path: &Path,
+    own: Option<&H264Source>,
+) -> Result<Box<dyn FrameSource>, SourceError> {
+    if dicom::is_dicom(path)? {
         // The DICOM's H.264 through ffmpeg, as an MP4's would be, with the
         // frame count of our own index.
         let header = dicom::read_header(path)?;
         if dicom::coding(&header.transfer_syntax) == Some(dicom::Coding::H264) {
-            let frames = dicom::video::open_h264(path, &header)?.info().frames;
+            let frames = match own {
+                Some(s) => s.info().frames,
+                None => dicom::video::open_h264(path, &header)?.info().frames,
+            };
             return dicom::video::open_ffmpeg_with(path, &header, Some(frames));
         }
         return dicom::open(path);
     }
-    if is_file && use_ffmpeg {
-        // Reject renamed non-MP4 files with the same message either way.
-        if mp4::looks_like_mp4(path)? {
-            // Our own MP4 checks come first (truncation, damage); the index gives
-            // the keyframes, so chunks decode in parallel, and a frame count that
-            // honours the edit list, as ffmpeg's output does (the probe counts
-            // packets, including frames the edit list hides).
-            let own = match mp4::open(path) {
+    // Reject renamed non-MP4 files with the same message either way.
+    if mp4::looks_like_mp4(path)? {
+        // Our own MP4 checks come first (truncation, damage); the index gives
+        // the keyframes, so chunks decode in parallel, and a frame count that
+        // honours the edit list, as ffmpeg's output does (the probe counts
+        // packets, including frames the edit list hides).
+        let index = match own {
+            Some(m) => Some((m.info().frames, m.chunk_starts())),
+            None => match mp4::open(path) {
                 Ok(m) => Some((m.info().frames, m.chunk_starts())),
                 Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => None,
                 Err(e) => return Err(e),
-            };
-            let ff = FfmpegSource::open(path)?;
-            return Ok(Box::new(match own {
-                Some((frames, chunks)) => ff.with_frames(frames).with_chunks(chunks),
-                None => ff,
-            }));
-        }
-        return Ok(Box::new(FfmpegSource::open(path)?));
+            },
+        };
+        let ff = FfmpegSource::open(path)?;
+        return Ok(Box::new(match index {
+            Some((frames, chunks)) => ff.with_frames(frames).with_chunks(chunks),
+            None => ff,
+        }));
     }
-    open(path)
+    Ok(Box::new(FfmpegSource::open(path)?))
 }
 
 /// Opens a procedure: a folder of frames, an H.264 MP4 through openh264, or

@@ -1,5 +1,6 @@
-//! MP4 (H.264) decoding speed through openh264, sequential, one thread.
-//! The clip is written once with our encoder under the target directory.
+//! MP4 (H.264) decoding speed through openh264, sequential, one thread, and the
+//! YUV→RGB conversion alone: ours (ffmpeg's arithmetic) against openh264's
+//! `write_rgb8`. The clip is written once with our encoder under the target directory.
 
 use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
 use std::path::PathBuf;
@@ -54,5 +55,47 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// The colour conversion of one picture decoded by openh264 (a frame encoded
+/// here, so that the planes carry openh264's own strides).
+fn convert(c: &mut Criterion) {
+    use openh264::decoder::Decoder;
+    use openh264::formats::YUVSource;
+    use stenoscope::io::h264::yuv::{Colour, Yuv420, yuv420_to_rgb24};
+    let mut g = c.benchmark_group("yuv_to_rgb");
+    for (w, h) in [(640usize, 512usize), (1280, 1024)] {
+        let mut enc = openh264::encoder::Encoder::new().unwrap_or_else(|e| panic!("{e}"));
+        let mut rgb = vec![0u8; w * h * 3];
+        for (i, p) in rgb.iter_mut().enumerate() {
+            *p = ((i * 7) % 251) as u8;
+        }
+        let yuv = openh264::formats::YUVBuffer::from_rgb8_source(
+            openh264::formats::RgbSliceU8::new(&rgb, (w, h)),
+        );
+        let bits = enc.encode(&yuv).unwrap_or_else(|e| panic!("{e}")).to_vec();
+        let mut dec = Decoder::new().unwrap_or_else(|e| panic!("{e}"));
+        let pic = dec
+            .decode(&bits)
+            .unwrap_or_else(|e| panic!("{e}"))
+            .unwrap_or_else(|| panic!("no picture"));
+        let (y_stride, uv_stride, _) = pic.strides();
+        let planes =
+            Yuv420 { y: pic.y(), u: pic.u(), v: pic.v(), y_stride, uv_stride, width: w, height: h };
+        let mut out = vec![0u8; w * h * 3];
+        g.throughput(Throughput::Elements((w * h) as u64));
+        g.bench_with_input(BenchmarkId::new("ffmpeg_exact", format!("{w}x{h}")), &(), |b, _| {
+            b.iter(|| {
+                yuv420_to_rgb24(&planes, Colour::default(), &mut out)
+                    .unwrap_or_else(|e| panic!("{e}"))
+            })
+        });
+        g.bench_with_input(
+            BenchmarkId::new("openh264_write_rgb8", format!("{w}x{h}")),
+            &(),
+            |b, _| b.iter(|| pic.write_rgb8(&mut out)),
+        );
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench, convert);
 criterion_main!(benches);

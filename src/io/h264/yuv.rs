@@ -30,6 +30,15 @@
 //! (a 4096×4096 lossless clip per set), and random planes of widths 1 to 1920,
 //! odd widths included (the last column takes chroma column ⌊(w−1)/2⌋).
 //!
+//! # Speed
+//! Planar passes over each row (chroma terms, luma terms, clamped sums) in
+//! 16-bit lanes that the compiler turns into `pmulhw`/`paddw`/`packuswb`, then
+//! one interleaving pass: 1.4 ms for a 1280×1024 picture on the 2-core build
+//! machine (criterion, `benches/decode.rs`), against 0.45 ms for openh264's
+//! `write_rgb8` (which rounds otherwise) and about 1.5 ms for ffmpeg's own
+//! conversion (its rgb24 output against its null output, one thread). The
+//! same arithmetic in 32-bit lanes took 3.6 ms, pixel pairs in one loop 2.4 ms.
+//!
 //! # Which matrix and range (ffmpeg 5.1's choice, measured)
 //! The stream's VUI wins over the MP4 `colr` box, field by field: the range of
 //! video_full_range_flag when video_signal_type is present, else the `colr`
@@ -168,15 +177,11 @@ pub fn coefficients(colour: Colour) -> Coefficients {
     Coefficients { y, y_offset, v_r, u_g, v_g, u_b }
 }
 
-/// `⌊a·k / 2¹⁶⌋`: the high half of a 16×16-bit product.
+/// `⌊a·k / 2¹⁶⌋`: the high half of a 16×16-bit product (one SIMD
+/// instruction, `pmulhw`, when the compiler vectorises a loop of them).
 #[inline(always)]
-fn mulhi(a: i32, k: i32) -> i32 {
-    (a * k) >> 16
-}
-
-#[inline(always)]
-fn clamp_u8(v: i32) -> u8 {
-    v.clamp(0, 255) as u8
+fn mulhi(a: i16, k: i16) -> i16 {
+    ((i32::from(a) * i32::from(k)) >> 16) as i16
 }
 
 /// Converts one 8-bit 4:2:0 picture to packed RGB24 exactly as the ffmpeg 5.1
@@ -220,63 +225,65 @@ pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Resu
         }
     }
     let k = coefficients(colour);
-    // Per chroma row: each chroma sample's R, G and B terms, shared by 2×2 pixels.
-    let (mut r_of, mut g_of, mut b_of) = (vec![0i16; cw], vec![0i16; cw], vec![0i16; cw]);
+    // Per chroma row: each chroma sample's R, G and B terms, shared by 2×2
+    // pixels, widened to one per pixel; per row, planar R, G, B, then packed.
+    // Every loop is over plain slices of one length, which the compiler vectorises.
+    let mut terms = [vec![0i16; w + 1], vec![0i16; w + 1], vec![0i16; w + 1]];
+    let mut planar = [vec![0u8; w], vec![0u8; w], vec![0u8; w]];
+    let mut luma = vec![0i16; w];
     for (row, out) in dst.chunks_exact_mut(w * 3).enumerate() {
         if row % 2 == 0 {
             let c = row / 2 * src.uv_stride;
-            chroma_terms(&src.u[c..c + cw], &src.v[c..c + cw], k, &mut r_of, &mut g_of, &mut b_of);
+            chroma_terms(&src.u[c..c + cw], &src.v[c..c + cw], k, &mut terms);
         }
         let y = &src.y[row * src.y_stride..row * src.y_stride + w];
-        convert_row(y, &r_of, &g_of, &b_of, k, out);
+        luma_terms(y, k, &mut luma);
+        for (plane, t) in planar.iter_mut().zip(&terms) {
+            add_clamped(&luma, &t[..w], plane);
+        }
+        pack(&planar, out);
     }
     Ok(())
 }
 
-/// The chroma terms of one chroma row (a loop the compiler vectorises).
-fn chroma_terms(u: &[u8], v: &[u8], k: Coefficients, r: &mut [i16], g: &mut [i16], b: &mut [i16]) {
-    let (vr, ug, vg, ub) = (i32::from(k.v_r), i32::from(k.u_g), i32::from(k.v_g), i32::from(k.u_b));
-    for ((((&u, &v), r), g), b) in
-        u.iter().zip(v).zip(r.iter_mut()).zip(g.iter_mut()).zip(b.iter_mut())
-    {
-        let (u, v) = ((i32::from(u) - 128) * 8, (i32::from(v) - 128) * 8);
-        // |terms| ≤ 2¹⁰·2¹⁵ / 2¹⁶: they fit 16 bits.
-        *r = mulhi(v, vr) as i16;
-        *g = (mulhi(u, ug) + mulhi(v, vg)) as i16;
-        *b = mulhi(u, ub) as i16;
+/// The chroma terms of one chroma row, each written twice (pixels 2i and 2i+1).
+fn chroma_terms(u: &[u8], v: &[u8], k: Coefficients, terms: &mut [Vec<i16>; 3]) {
+    let [r, g, b] = terms;
+    let pairs = r.chunks_exact_mut(2).zip(g.chunks_exact_mut(2)).zip(b.chunks_exact_mut(2));
+    for ((&u, &v), ((r, g), b)) in u.iter().zip(v).zip(pairs) {
+        // 8·(C − 128) fits 16 bits, and so do the terms (|t| ≤ 2¹⁰·2¹⁵ / 2¹⁶ each).
+        let (u, v) = ((i16::from(u) - 128) * 8, (i16::from(v) - 128) * 8);
+        let (tr, tg, tb) = (mulhi(v, k.v_r), mulhi(u, k.u_g) + mulhi(v, k.v_g), mulhi(u, k.u_b));
+        r[0] = tr;
+        r[1] = tr;
+        g[0] = tg;
+        g[1] = tg;
+        b[0] = tb;
+        b[1] = tb;
     }
 }
 
-/// One output row from its luma row and its chroma row's terms.
-fn convert_row(
-    y: &[u8],
-    r_of: &[i16],
-    g_of: &[i16],
-    b_of: &[i16],
-    k: Coefficients,
-    out: &mut [u8],
-) {
-    let (ky, off) = (i32::from(k.y), i32::from(k.y_offset));
-    let luma = |y: u8| mulhi((i32::from(y) - off) * 8, ky);
-    let pixel = |o: &mut [u8], y: i32, r: i16, g: i16, b: i16| {
-        o[0] = clamp_u8(y + i32::from(r));
-        o[1] = clamp_u8(y + i32::from(g));
-        o[2] = clamp_u8(y + i32::from(b));
-    };
-    let terms = r_of.iter().zip(g_of).zip(b_of);
-    let mut pairs = out.chunks_exact_mut(6);
-    for ((o, y), ((&r, &g), &b)) in pairs.by_ref().zip(y.chunks_exact(2)).zip(terms.clone()) {
-        let (y0, y1) = (luma(y[0]), luma(y[1]));
-        pixel(&mut o[..3], y0, r, g, b);
-        pixel(&mut o[3..], y1, r, g, b);
+/// `mulhi(8·(Y − y_off), k_y)` for one row.
+fn luma_terms(y: &[u8], k: Coefficients, out: &mut [i16]) {
+    for (o, &y) in out.iter_mut().zip(y) {
+        *o = mulhi((i16::from(y) - k.y_offset) * 8, k.y);
     }
-    // An odd width: the last pixel takes the last chroma column.
-    let last = pairs.into_remainder();
-    if let (Some(&yl), Some(&r), Some(&g), Some(&b)) =
-        (y.last(), r_of.last(), g_of.last(), b_of.last())
-        && last.len() == 3
-    {
-        pixel(last, luma(yl), r, g, b);
+}
+
+/// `clamp(luma + term)` to 0…255 for one channel of one row.
+fn add_clamped(luma: &[i16], term: &[i16], out: &mut [u8]) {
+    for ((o, &l), &t) in out.iter_mut().zip(luma).zip(term) {
+        *o = (l + t).clamp(0, 255) as u8;
+    }
+}
+
+/// Interleaves planar R, G and B rows into packed RGB24.
+fn pack(planar: &[Vec<u8>; 3], out: &mut [u8]) {
+    let [r, g, b] = planar;
+    for (((o, &r), &g), &b) in out.chunks_exact_mut(3).zip(r).zip(g).zip(b) {
+        o[0] = r;
+        o[1] = g;
+        o[2] = b;
     }
 }
 

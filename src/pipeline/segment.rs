@@ -130,6 +130,24 @@ pub fn lumen_gray(
     params: &SegmentParams,
 ) -> Result<Segmentation, SegmentError> {
     fov.check_size(gray.width, gray.height)?;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, as checked just above.
+        return Ok(unsafe { lumen_checked_avx2(gray, fov, params) });
+    }
+    Ok(lumen_checked(gray, fov, params))
+}
+
+/// [`lumen_checked`] compiled for AVX2 (wider reductions over the rows).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn lumen_checked_avx2(gray: &GrayPlane, fov: &FovMask, params: &SegmentParams) -> Segmentation {
+    lumen_checked(gray, fov, params)
+}
+
+/// [`lumen_gray`] once the sizes are checked.
+#[inline(always)]
+fn lumen_checked(gray: &GrayPlane, fov: &FovMask, params: &SegmentParams) -> Segmentation {
     let w = gray.width;
     // Min, max and first minimum inside the FOV, row-major.
     let (mut lo, mut hi) = (u8::MAX, u8::MIN);
@@ -154,7 +172,7 @@ pub fn lumen_gray(
         }
     }
     let Some(darkest_px) = darkest else {
-        return Ok(Segmentation::default());
+        return Segmentation::default();
     };
     // The stretch is monotonic, so "stretched ≤ threshold" is one gray
     // threshold: v ≤ t, with t the largest gray level that stretches to at most
@@ -199,15 +217,15 @@ pub fn lumen_gray(
     }
     lumen_runs.sort_unstable_by_key(|r| (r.y, r.x0));
     darkest_runs.sort_unstable_by_key(|r| (r.y, r.x0));
-    Ok(Segmentation { darkest, detections, lumen_runs, darkest_runs, gray_range: (lo, hi) })
+    Segmentation { darkest, detections, lumen_runs, darkest_runs, gray_range: (lo, hi) }
 }
 
-#[inline]
+#[inline(always)]
 fn min_of(v: &[u8]) -> u8 {
     v.iter().fold(u8::MAX, |a, &b| a.min(b))
 }
 
-#[inline]
+#[inline(always)]
 fn max_of(v: &[u8]) -> u8 {
     v.iter().fold(u8::MIN, |a, &b| a.max(b))
 }
@@ -215,7 +233,7 @@ fn max_of(v: &[u8]) -> u8 {
 /// The first index of `row` where `pred` holds. Whole blocks of 32 are tested
 /// first with `block_has` (a vector reduction that says whether any pixel of
 /// the block satisfies `pred`), so long runs of background cost little.
-#[inline]
+#[inline(always)]
 fn first_where(
     row: &[u8],
     block_has: impl Fn(&[u8]) -> bool,

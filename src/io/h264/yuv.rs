@@ -225,6 +225,27 @@ pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Resu
         }
     }
     let k = coefficients(colour);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, as checked just above.
+        unsafe { convert_avx2(src, k, dst) };
+        return Ok(());
+    }
+    convert(src, k, dst);
+    Ok(())
+}
+
+/// [`convert`] compiled for AVX2: twice the lanes for every loop.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn convert_avx2(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
+    convert(src, k, dst);
+}
+
+/// The conversion of planes whose sizes [`yuv420_to_rgb24`] has checked.
+#[inline(always)]
+fn convert(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
+    let (w, cw) = (src.width, src.width.div_ceil(2));
     // Per chroma row: each chroma sample's R, G and B terms, shared by 2×2
     // pixels, widened to one per pixel; per row, planar R, G, B, then packed.
     // Every loop is over plain slices of one length, which the compiler vectorises.
@@ -243,10 +264,10 @@ pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Resu
         }
         pack(&planar, out);
     }
-    Ok(())
 }
 
 /// The chroma terms of one chroma row, each written twice (pixels 2i and 2i+1).
+#[inline(always)]
 fn chroma_terms(u: &[u8], v: &[u8], k: Coefficients, terms: &mut [Vec<i16>; 3]) {
     let [r, g, b] = terms;
     let pairs = r.chunks_exact_mut(2).zip(g.chunks_exact_mut(2)).zip(b.chunks_exact_mut(2));
@@ -264,6 +285,7 @@ fn chroma_terms(u: &[u8], v: &[u8], k: Coefficients, terms: &mut [Vec<i16>; 3]) 
 }
 
 /// `mulhi(8·(Y − y_off), k_y)` for one row.
+#[inline(always)]
 fn luma_terms(y: &[u8], k: Coefficients, out: &mut [i16]) {
     for (o, &y) in out.iter_mut().zip(y) {
         *o = mulhi((i16::from(y) - k.y_offset) * 8, k.y);
@@ -271,6 +293,7 @@ fn luma_terms(y: &[u8], k: Coefficients, out: &mut [i16]) {
 }
 
 /// `clamp(luma + term)` to 0…255 for one channel of one row.
+#[inline(always)]
 fn add_clamped(luma: &[i16], term: &[i16], out: &mut [u8]) {
     for ((o, &l), &t) in out.iter_mut().zip(luma).zip(term) {
         *o = (l + t).clamp(0, 255) as u8;
@@ -278,6 +301,7 @@ fn add_clamped(luma: &[i16], term: &[i16], out: &mut [u8]) {
 }
 
 /// Interleaves planar R, G and B rows into packed RGB24.
+#[inline(always)]
 fn pack(planar: &[Vec<u8>; 3], out: &mut [u8]) {
     let [r, g, b] = planar;
     for (((o, &r), &g), &b) in out.chunks_exact_mut(3).zip(r).zip(g).zip(b) {

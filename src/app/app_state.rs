@@ -159,10 +159,12 @@ impl AppState {
         }
         let job = Some(jobs::analyse(path.clone(), review.annotations.clone(), self.job_options()));
         let fov_text = review.annotations.fov.clone().unwrap_or_else(|| "auto".into());
+        let frames = FrameServer::start(source);
+        frames.pause_background(job.is_some());
         // Dropping the previous procedure cancels its jobs and finishes its writes.
         self.open = Some(OpenProcedure {
             review,
-            frames: FrameServer::start(source),
+            frames,
             job,
             export: None,
             calibration_check: None,
@@ -247,6 +249,8 @@ impl AppState {
             }
         }
         let Some(o) = self.open.as_mut() else { return self.busy() };
+        // The proxies' background pass waits for the measurement.
+        o.frames.pause_background(o.job.is_some());
         if let Some(e) = o.saver.error() {
             o.review.error = Some(e.to_string());
         }
@@ -294,7 +298,8 @@ impl AppState {
 
     /// Asks the frame server for the frame at the playhead, with the overlay
     /// of the latest analysis (its FOV and thresholds); returns a drawn frame
-    /// when one arrived.
+    /// when one arrived: the frame's proxy first when the full frame takes a
+    /// while, then the full frame ([`super::frames::Picture::resolution`]).
     pub fn frame(&mut self) -> Option<Shown> {
         let o = self.open.as_mut()?;
         let r = &o.review;
@@ -309,6 +314,7 @@ impl AppState {
             .as_ref()
             .and_then(|a| a.per_frame.iter().find(|f| f.frame == r.current))
             .and_then(|f| f.track);
+        o.frames.set_playing(self.playing);
         o.frames.request(FrameRequest { index: r.current, track, overlay });
         o.frames.poll()
     }

@@ -22,6 +22,8 @@ pub struct ReviewApp {
     frame: Option<egui::TextureHandle>,
     /// Why the frame at the playhead could not be shown (a damaged packet).
     frame_error: Option<String>,
+    /// The frame shown is the playhead's proxy: the full frame is on its way.
+    frame_preview: bool,
     /// The 3D view.
     pub model: panels::views::ModelView,
 }
@@ -35,6 +37,7 @@ impl ReviewApp {
             state,
             frame: None,
             frame_error: None,
+            frame_preview: false,
             model: panels::views::ModelView::new(cc),
         };
         app.state.open_file(path.as_deref());
@@ -132,6 +135,7 @@ impl eframe::App for ReviewApp {
                     let img = egui::ColorImage::from_rgb([f.width, f.height], &f.data);
                     self.frame = Some(ctx.load_texture("frame", img, egui::TextureOptions::LINEAR));
                     self.frame_error = None;
+                    self.frame_preview = f.is_proxy();
                 }
                 // The timeline marks undecodable frames; the others still show.
                 Err(e) => self.frame_error = Some(e.to_string()),
@@ -151,6 +155,7 @@ impl eframe::App for ReviewApp {
                 &mut self.state,
                 self.frame.as_ref(),
                 self.frame_error.as_deref(),
+                self.frame_preview,
                 &mut self.model,
             )
         });

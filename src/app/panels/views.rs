@@ -67,6 +67,7 @@ pub fn views_ui(
     state: &mut AppState,
     frame: Option<&egui::TextureHandle>,
     frame_error: Option<&str>,
+    preview: bool,
     model: &mut ModelView,
 ) {
     ui.horizontal_top(|ui| {
@@ -75,7 +76,15 @@ pub fn views_ui(
         } else if let Some(tex) = frame {
             let size = tex.size_vec2();
             let scale = (ui.available_width() * 0.5 / size.x).min(ui.available_height() / size.y).max(0.1);
-            ui.image((tex.id(), size * scale));
+            if preview {
+                // The proxy is drawn without the overlay until the full frame replaces it.
+                ui.vertical(|ui| {
+                    ui.image((tex.id(), size * scale));
+                    ui.weak("preview: decoding the full frame…");
+                });
+            } else {
+                ui.image((tex.id(), size * scale));
+            }
         }
         ui.vertical(|ui| {
             ui.horizontal(|ui| {

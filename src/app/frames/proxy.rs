@@ -1,0 +1,243 @@
+//! The proxy store: one small compressed picture per frame ([`super::codec`]),
+//! kept in memory under a byte cap.
+//!
+//! The cap is spent evenly: the frames still to come may use what is left of
+//! it, shared equally. Encoding starts at [`START_QUALITY`]; a frame larger than
+//! its share lowers the quality of the next ones in proportion (at least by
+//! one, down to [`MIN_QUALITY`]), and one under half its share raises it again
+//! by one. A frame is kept when it fits in the shares the frames so far left
+//! unused, so when even the lowest quality is too large the frames skipped are
+//! spread over the video; a skipped frame has no proxy, and a seek to it waits
+//! for the full frame. What the store counts is all it holds:
+//! the entropy-coded data, the shared JPEG headers and one slot a frame.
+//!
+//! Measured on the bench's 1920×1080 phantom (320×180 proxies): see
+//! `benches/frames.rs` for the bytes a frame at the start quality.
+
+use std::sync::Mutex;
+
+use super::codec::{self, CodecError, Geometry};
+use crate::pipeline::frame::RgbFrame;
+
+/// The default cap: an hour at 25 fps (90 000 frames) fits at ≤ 2.9 KB a frame.
+pub const DEFAULT_CAP_BYTES: usize = 256 << 20;
+/// JPEG quality of the first frames (and the most the controller goes back up to).
+pub const START_QUALITY: u8 = 50;
+/// The lowest JPEG quality the controller goes down to before it skips frames.
+pub const MIN_QUALITY: u8 = 10;
+
+/// One stored proxy: the entropy-coded data after the header `header`.
+struct Entry {
+    header: u16,
+    data: Box<[u8]>,
+}
+
+/// The store's counts, for the app's status line, tests and the bench.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ProxyStats {
+    /// Frames with a proxy.
+    pub stored: usize,
+    /// Frames skipped because the cap was reached.
+    pub skipped: usize,
+    /// Frames the background pass could not decode or encode.
+    pub failed: usize,
+    /// Everything the store holds, bytes.
+    pub bytes: usize,
+    pub cap_bytes: usize,
+    /// The quality the next proxy is encoded at, and the lowest used so far.
+    pub quality: u8,
+    pub min_quality_used: u8,
+}
+
+struct Inner {
+    frames: Vec<Option<Entry>>,
+    headers: Vec<Box<[u8]>>,
+    stats: ProxyStats,
+    /// Bytes the frames so far were allowed and did not use: a frame is kept
+    /// when it fits, so frames skipped at the lowest quality are spread evenly.
+    credit: usize,
+}
+
+/// Proxies of a video's frames, shared between the background pass that
+/// fills it and the frame server that reads it.
+pub struct ProxyStore {
+    geometry: Geometry,
+    inner: Mutex<Inner>,
+}
+
+impl ProxyStore {
+    /// An empty store for `frames` frames of `width`×`height`, holding at most
+    /// `cap_bytes`.
+    pub fn new(frames: usize, width: usize, height: usize, cap_bytes: usize) -> Self {
+        let slots = frames * std::mem::size_of::<Option<Entry>>();
+        let mut frames_vec = Vec::new();
+        frames_vec.resize_with(frames, || None);
+        Self {
+            geometry: Geometry::of(width, height),
+            inner: Mutex::new(Inner {
+                frames: frames_vec,
+                headers: Vec::new(),
+                credit: 0,
+                stats: ProxyStats {
+                    bytes: slots,
+                    cap_bytes,
+                    quality: START_QUALITY,
+                    min_quality_used: START_QUALITY,
+                    ..ProxyStats::default()
+                },
+            }),
+        }
+    }
+
+    pub fn geometry(&self) -> Geometry {
+        self.geometry
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, Inner> {
+        self.inner.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub fn stats(&self) -> ProxyStats {
+        self.lock().stats
+    }
+
+    /// True when frame `index` has a proxy.
+    pub fn has(&self, index: usize) -> bool {
+        self.lock().frames.get(index).is_some_and(Option::is_some)
+    }
+
+    /// Encodes and keeps frame `index`'s proxy, at the quality the byte
+    /// budget allows (see the module doc); returns whether it was kept.
+    ///
+    /// # Errors
+    /// [`CodecError`] when the frame cannot be encoded (it is counted as failed).
+    pub fn put(&self, index: usize, frame: &RgbFrame) -> Result<bool, CodecError> {
+        let quality = self.lock().stats.quality;
+        let jpeg = match codec::encode(frame, &self.geometry, quality) {
+            Ok(j) => j,
+            Err(e) => {
+                self.fail(index);
+                return Err(e);
+            }
+        };
+        let Some((header, data)) = codec::split_header(&jpeg) else {
+            self.fail(index);
+            return Err(CodecError::Encode {
+                width: frame.width,
+                height: frame.height,
+                reason: "the encoder wrote no scan".into(),
+            });
+        };
+        let mut inner = self.lock();
+        let Inner { frames, headers, stats, credit } = &mut *inner;
+        let remaining =
+            frames.len().saturating_sub(stats.stored + stats.skipped + stats.failed).max(1);
+        let Some(slot) = frames.get_mut(index) else { return Ok(false) };
+        let old = slot.as_ref().map_or(0, |e| e.data.len());
+        let known = headers.iter().position(|h| **h == *header);
+        let new_header = if known.is_none() { header.len() } else { 0 };
+        let room = stats.cap_bytes.saturating_sub(stats.bytes - old);
+        let share = room / remaining;
+        *credit = credit.saturating_add(share);
+        stats.min_quality_used = stats.min_quality_used.min(quality);
+        let size = data.len() + new_header;
+        stats.quality = if size > share {
+            let scaled = (usize::from(quality) * share / size.max(1)) as u8;
+            scaled.min(quality.saturating_sub(1)).max(MIN_QUALITY)
+        } else if size * 2 < share {
+            (quality + 1).min(START_QUALITY)
+        } else {
+            quality
+        };
+        if size > room || size > *credit {
+            stats.skipped += 1;
+            return Ok(false);
+        }
+        *credit -= size;
+        let header_index = match known {
+            Some(k) => k,
+            None => {
+                headers.push(header.into());
+                headers.len() - 1
+            }
+        };
+        stats.bytes = stats.bytes - old + size;
+        if old == 0 {
+            stats.stored += 1;
+        }
+        *slot = Some(Entry { header: header_index as u16, data: data.into() });
+        Ok(true)
+    }
+
+    /// Counts frame `index` as one the background pass could not read.
+    pub fn fail(&self, index: usize) {
+        let mut inner = self.lock();
+        if inner.frames.get(index).is_some_and(Option::is_none) {
+            inner.stats.failed += 1;
+        }
+    }
+
+    /// Frame `index`'s proxy at the frame's size, or `None` without one.
+    ///
+    /// # Errors
+    /// [`CodecError::Decode`] when the stored data does not decode.
+    pub fn get(&self, index: usize) -> Result<Option<RgbFrame>, CodecError> {
+        let jpeg = {
+            let inner = self.lock();
+            let Some(Some(e)) = inner.frames.get(index) else { return Ok(None) };
+            let Some(header) = inner.headers.get(usize::from(e.header)) else {
+                return Err(CodecError::Decode { index, reason: "its header is missing".into() });
+            };
+            [header.as_ref(), e.data.as_ref()].concat()
+        };
+        codec::decode(&jpeg, &self.geometry, index).map(Some)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn noisy(w: usize, h: usize, seed: u32) -> RgbFrame {
+        let mut s = seed.wrapping_mul(2_654_435_761).max(1);
+        let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
+        for v in &mut f.data {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            *v = (s >> 24) as u8;
+        }
+        f
+    }
+
+    #[test]
+    fn stores_and_reads_back_each_frame() {
+        let store = ProxyStore::new(3, 64, 48, DEFAULT_CAP_BYTES);
+        assert!(!store.has(1));
+        assert!(store.get(1).unwrap().is_none());
+        assert!(store.put(1, &noisy(64, 48, 1)).unwrap());
+        assert!(store.has(1));
+        let p = store.get(1).unwrap().unwrap();
+        assert_eq!((p.width, p.height), (64, 48));
+        assert!(!store.put(7, &noisy(64, 48, 1)).unwrap(), "out of range: not kept");
+        assert!(store.put(0, &RgbFrame::filled(10, 10, [0; 3])).is_err());
+        let s = store.stats();
+        assert_eq!((s.stored, s.failed, s.skipped), (1, 1, 0));
+    }
+
+    #[test]
+    fn the_cap_holds_by_lowering_quality_then_skipping() {
+        let frames = 40;
+        let cap = 12_000;
+        let store = ProxyStore::new(frames, 320, 256, cap);
+        for i in 0..frames {
+            store.put(i, &noisy(320, 256, i as u32 + 1)).unwrap();
+            assert!(store.stats().bytes <= cap, "frame {i}: {:?}", store.stats());
+        }
+        let s = store.stats();
+        assert!(s.min_quality_used < START_QUALITY, "{s:?}");
+        assert!(s.skipped > 0, "noise at 80x64 cannot fit 300 bytes a frame: {s:?}");
+        assert_eq!(s.stored + s.skipped, frames);
+        assert!(store.has(frames - 1) || store.has(frames - 2), "skips are spread out");
+    }
+}

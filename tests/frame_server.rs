@@ -32,7 +32,7 @@ fn answers(server: &mut FrameServer, index: usize) -> Vec<Shown> {
     server.request(request(index));
     let mut out = Vec::new();
     loop {
-        let shown = server.next_timeout(Duration::from_secs(60)).expect("an answer");
+        let shown = server.next_timeout(Duration::from_secs(60)).unwrap();
         if shown.0.index != index {
             continue;
         }

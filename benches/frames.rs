@@ -75,6 +75,47 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1000.0
 }
 
+/// What the background pass spends a frame on, and the proxy's size by quality,
+/// over the first `n` frames.
+fn costs(path: &Path, n: usize) {
+    use stenoscope::app::frames::codec::{self, Geometry};
+    let mut source = stenoscope::io::open(path).unwrap_or_else(|e| panic!("{e}"));
+    let g = Geometry::of(source.info().width, source.info().height);
+    let t = Instant::now();
+    let frames: Vec<_> =
+        (0..n).map(|i| source.frame(i).unwrap_or_else(|e| panic!("{e}"))).collect();
+    let decode = ms(t.elapsed()) / n as f64;
+    let t = Instant::now();
+    for f in &frames {
+        std::hint::black_box(codec::pack(f, &g).unwrap_or_else(|e| panic!("{e}")));
+    }
+    let pack = ms(t.elapsed()) / n as f64;
+    let mut sizes = Vec::new();
+    for q in [30u8, 35, 40, 45, 50, 60] {
+        let t = Instant::now();
+        let bytes: usize = frames
+            .iter()
+            .map(|f| {
+                let j = codec::encode(f, &g, q).unwrap_or_else(|e| panic!("{e}"));
+                codec::split_header(&j).map_or(j.len(), |(_, d)| d.len())
+            })
+            .sum();
+        sizes.push(format!("q{q} {} B ({:.1} ms)", bytes / n, ms(t.elapsed()) / n as f64));
+    }
+    let jpeg = codec::encode(&frames[0], &g, 40).unwrap_or_else(|e| panic!("{e}"));
+    let t = Instant::now();
+    for _ in 0..n {
+        std::hint::black_box(codec::decode(&jpeg, &g, 0).unwrap_or_else(|e| panic!("{e}")));
+    }
+    let back = ms(t.elapsed()) / n as f64;
+    let (pw, ph) = g.proxy_size();
+    println!(
+        "a frame, over the first {n}: sequential decode to RGB {decode:.1} ms; shrink to {pw}x{ph} \
+         and pack {pack:.2} ms; proxy decode and upscale {back:.1} ms"
+    );
+    println!("proxy data a frame (header apart) and encode time: {}", sizes.join(", "));
+}
+
 fn bench(path: &Path, seeks: usize, overlay: bool) {
     let source = stenoscope::io::open(path).unwrap_or_else(|e| panic!("{e}"));
     let info = source.info().clone();
@@ -123,10 +164,18 @@ fn bench(path: &Path, seeks: usize, overlay: bool) {
         toggles: OverlayToggles::default(),
         generation: 1,
     });
+    let verbose = std::env::var_os("FRAMES_BENCH_VERBOSE").is_some();
     let mut rng = 13u64;
     let (mut first, mut full, mut proxies) = (Vec::new(), Vec::new(), 0usize);
+    let mut index = usize::MAX;
     for _ in 0..seeks {
-        let index = (next(&mut rng) % info.frames as u64) as usize;
+        // A seek to the frame already shown asks for nothing: draw another.
+        index = loop {
+            let i = (next(&mut rng) % info.frames as u64) as usize;
+            if i != index {
+                break i;
+            }
+        };
         let t = Instant::now();
         server.request(FrameRequest { index, track: None, overlay: spec.clone() });
         let mut shown_at = None;
@@ -148,6 +197,13 @@ fn bench(path: &Path, seeks: usize, overlay: bool) {
             }
         }
         first.push(shown_at.map_or(f64::NAN, ms));
+        if verbose {
+            println!(
+                "seek {index}: shown {:.1} ms, full {:.1} ms",
+                first[first.len() - 1],
+                full[full.len() - 1]
+            );
+        }
     }
     first.sort_by(f64::total_cmp);
     full.sort_by(f64::total_cmp);
@@ -161,6 +217,36 @@ fn bench(path: &Path, seeks: usize, overlay: bool) {
         percentile(&full, 0.5),
         percentile(&full, 0.99),
     );
+    // Scrubbing: the next seek as soon as a picture shows, the full frame still decoding.
+    let mut scrub = Vec::new();
+    for _ in 0..seeks {
+        index = loop {
+            let i = (next(&mut rng) % info.frames as u64) as usize;
+            if i != index {
+                break i;
+            }
+        };
+        let t = Instant::now();
+        server.request(FrameRequest { index, track: None, overlay: spec.clone() });
+        loop {
+            let Some((req, r)) = server.next_timeout(Duration::from_secs(30)) else {
+                panic!("frame {index} never arrived");
+            };
+            if req.index == index {
+                r.unwrap_or_else(|e| panic!("{e}"));
+                scrub.push(ms(t.elapsed()));
+                break;
+            }
+        }
+    }
+    scrub.sort_by(f64::total_cmp);
+    println!(
+        "{seeks} seeks while scrubbing (each as soon as the last shows): to a shown frame median \
+         {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+        percentile(&scrub, 0.5),
+        percentile(&scrub, 0.99),
+        percentile(&scrub, 1.0),
+    );
     let cache = server.cache_stats();
     println!("full-frame cache after the seeks: {} frames, {} bytes", cache.frames, cache.bytes);
 }
@@ -173,5 +259,7 @@ fn main() {
     let seeks =
         std::env::var("FRAMES_BENCH_SEEKS").ok().and_then(|s| s.parse().ok()).unwrap_or(200);
     let overlay = std::env::var_os("FRAMES_BENCH_OVERLAY").is_some_and(|v| v == "1");
-    bench(&clip(), seeks, overlay);
+    let path = clip();
+    costs(&path, 50);
+    bench(&path, seeks, overlay);
 }

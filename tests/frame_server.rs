@@ -83,7 +83,11 @@ fn a_seek_shows_the_proxy_first_then_the_exact_full_frame() {
 fn the_proxy_store_keeps_to_its_byte_cap() {
     let (_dir, video) = common::demo_copy();
     let cap = 16 << 10;
-    let params = FrameServerParams { proxy_cap_bytes: Some(cap), ..FrameServerParams::default() };
+    let params = FrameServerParams {
+        proxy_cap_bytes: Some(cap),
+        proxy_share_frames: 0,
+        ..FrameServerParams::default()
+    };
     let mut server = FrameServer::start_with(stenoscope::io::open(&video).unwrap(), params);
     wait_for_proxies(&server);
     let s = server.proxy_stats().unwrap();
@@ -112,6 +116,7 @@ fn the_full_frame_cache_stays_bounded() {
             cache_bytes: bytes,
             cache_frames: frames,
             proxy_cap_bytes: None,
+            proxy_share_frames: 0,
             ahead_playing: 12,
             ahead_paused: 6,
         };

@@ -24,6 +24,10 @@ use crate::pipeline::frame::RgbFrame;
 pub const MAX_PROXY_WIDTH: usize = 320;
 /// The least shrink factor.
 pub const MIN_FACTOR: usize = 4;
+/// Chroma is stored at this gain around 128: the gray JPEG has one quantiser
+/// table, and halving chroma's amplitude quantises it twice as coarsely as
+/// luma, as a colour JPEG's chroma table does.
+pub const CHROMA_GAIN: f32 = 0.5;
 
 /// Why a proxy could not be made or read back.
 #[derive(Debug, thiserror::Error)]
@@ -98,11 +102,16 @@ pub fn pack(frame: &RgbFrame, g: &Geometry) -> Result<Vec<u8>, CodecError> {
         let (y0, y1) = (py * f, ((py + 1) * f).min(g.height));
         for y in y0..y1 {
             let row = &frame.data[y * g.width * 3..(y + 1) * g.width * 3];
-            for (x, px) in row.chunks_exact(3).enumerate() {
-                let s = &mut sums[(x / f) * 3..(x / f) * 3 + 3];
-                s[0] += u32::from(px[0]);
-                s[1] += u32::from(px[1]);
-                s[2] += u32::from(px[2]);
+            for (block, s) in row.chunks(f * 3).zip(sums.chunks_exact_mut(3)) {
+                let (mut r, mut gg, mut b) = (0u32, 0u32, 0u32);
+                for px in block.chunks_exact(3) {
+                    r += u32::from(px[0]);
+                    gg += u32::from(px[1]);
+                    b += u32::from(px[2]);
+                }
+                s[0] += r;
+                s[1] += gg;
+                s[2] += b;
             }
         }
         for px in 0..pw {
@@ -138,8 +147,10 @@ pub fn pack(frame: &RgbFrame, g: &Geometry) -> Result<Vec<u8>, CodecError> {
             let (r, gg, b) = (r / n, gg / n, b / n);
             let row = (chroma_top + cy) * width;
             let half = width / 2;
-            out[row + cx] = clamp8(128.0 - 0.168_736 * r - 0.331_264 * gg + 0.5 * b);
-            out[row + half + cx] = clamp8(128.0 + 0.5 * r - 0.418_688 * gg - 0.081_312 * b);
+            let cb = -0.168_736 * r - 0.331_264 * gg + 0.5 * b;
+            let cr = 0.5 * r - 0.418_688 * gg - 0.081_312 * b;
+            out[row + cx] = clamp8(128.0 + CHROMA_GAIN * cb);
+            out[row + half + cx] = clamp8(128.0 + CHROMA_GAIN * cr);
         }
     }
     pad_planes(&mut out, g);
@@ -238,8 +249,8 @@ pub fn decode(jpeg: &[u8], g: &Geometry, index: usize) -> Result<RgbFrame, Codec
         let crow = (chroma_top + y / 2) * width;
         for x in 0..pw {
             let yy = f32::from(plane[y * width + x]);
-            let cb = f32::from(plane[crow + x / 2]) - 128.0;
-            let cr = f32::from(plane[crow + half + x / 2]) - 128.0;
+            let cb = (f32::from(plane[crow + x / 2]) - 128.0) / CHROMA_GAIN;
+            let cr = (f32::from(plane[crow + half + x / 2]) - 128.0) / CHROMA_GAIN;
             let px = &mut rgb[(y * pw + x) * 3..(y * pw + x) * 3 + 3];
             px[0] = (yy + 1.402 * cr).round().clamp(0.0, 255.0) as u8;
             px[1] = (yy - 0.344_136 * cb - 0.714_136 * cr).round().clamp(0.0, 255.0) as u8;

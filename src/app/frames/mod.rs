@@ -109,6 +109,8 @@ pub struct FrameServerParams {
     pub cache_frames: usize,
     /// The proxy store's byte cap; `None` runs no background pass.
     pub proxy_cap_bytes: Option<usize>,
+    /// The least number of frames the cap is shared over (an hour at 25 fps).
+    pub proxy_share_frames: usize,
     /// Frames decoded ahead of the last one shown, while playing and not.
     pub ahead_playing: usize,
     pub ahead_paused: usize,
@@ -120,6 +122,7 @@ impl Default for FrameServerParams {
             cache_bytes: cache::DEFAULT_BUDGET_BYTES,
             cache_frames: cache::DEFAULT_MAX_FRAMES,
             proxy_cap_bytes: Some(proxy::DEFAULT_CAP_BYTES),
+            proxy_share_frames: proxy::HOUR_FRAMES,
             ahead_playing: 12,
             ahead_paused: 2,
         }
@@ -160,7 +163,13 @@ impl FrameServer {
         let info = source.info().clone();
         let (proxies, background) = match params.proxy_cap_bytes.map(|cap| (cap, source.reopen())) {
             Some((cap, Ok(second))) => {
-                let store = Arc::new(ProxyStore::new(info.frames, info.width, info.height, cap));
+                let store = Arc::new(ProxyStore::new(
+                    info.frames,
+                    info.width,
+                    info.height,
+                    cap,
+                    params.proxy_share_frames,
+                ));
                 (Some(store.clone()), Some(Background::start(second, store)))
             }
             _ => (None, None),
@@ -183,6 +192,7 @@ impl FrameServer {
             tx,
             counters: counters.clone(),
             last_decoded: None,
+            ms_per_frame: 10.0,
         };
         // Without its thread the server answers nothing; `busy` then stays true.
         let _ = std::thread::Builder::new()

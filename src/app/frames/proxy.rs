@@ -1,30 +1,41 @@
 //! The proxy store: one small compressed picture per frame ([`super::codec`]),
 //! kept in memory under a byte cap.
 //!
-//! The cap is spent evenly: the frames still to come may use what is left of
-//! it, shared equally. Encoding starts at [`START_QUALITY`]; a frame larger than
-//! its share lowers the quality of the next ones in proportion (at least by
-//! one, down to [`MIN_QUALITY`]), and one under half its share raises it again
-//! by one. A frame is kept when it fits in the shares the frames so far left
-//! unused, so when even the lowest quality is too large the frames skipped are
-//! spread over the video; a skipped frame has no proxy, and a seek to it waits
-//! for the full frame. What the store counts is all it holds:
-//! the entropy-coded data, the shared JPEG headers and one slot a frame.
+//! The cap is spent evenly over the video, or over an hour at 25 fps when the
+//! video is shorter ([`HOUR_FRAMES`]): each frame's share is the cap over that
+//! many frames, so a short file is encoded as an hour-long one would be and
+//! its size says what an hour costs. A quality controller aims each frame at
+//! its share: over it the next frame's quality drops (in proportion when far
+//! over), well under it the quality rises by one, between [`MIN_QUALITY`] and
+//! [`MAX_QUALITY`], from [`START_QUALITY`]. A frame is kept when it fits in the
+//! shares the frames so far left unused (with an allowance of
+//! [`CREDIT_FRAMES`] shares for the first ones) and under the cap; so when even
+//! the lowest quality is too large, the frames skipped are spread over the
+//! video. A skipped frame has no proxy, and a seek to it waits for the full
+//! frame. What the store counts is all it holds: the entropy-coded data, the
+//! JPEG headers (one a quality, ~300 bytes) and one slot a frame.
 //!
-//! Measured on the bench's 1920×1080 phantom (320×180 proxies): see
-//! `benches/frames.rs` for the bytes a frame at the start quality.
+//! Measured on the bench's 1920×1080 phantom (320×180 proxies, `cargo bench
+//! --bench frames`): 2.67 KB a frame at quality 30, 2.92 KB at 35, 3.12 KB at
+//! 40, against a share of 2.96 KB: the controller settles near 35.
 
 use std::sync::Mutex;
 
 use super::codec::{self, CodecError, Geometry};
 use crate::pipeline::frame::RgbFrame;
 
-/// The default cap: an hour at 25 fps (90 000 frames) fits at ≤ 2.9 KB a frame.
+/// The default cap: an hour at 25 fps fits at ≤ 2.96 KB a frame.
 pub const DEFAULT_CAP_BYTES: usize = 256 << 20;
-/// JPEG quality of the first frames (and the most the controller goes back up to).
-pub const START_QUALITY: u8 = 50;
+/// An hour at 25 fps: the least number of frames the cap is shared over.
+pub const HOUR_FRAMES: usize = 90_000;
+/// JPEG quality of the first frame.
+pub const START_QUALITY: u8 = 35;
 /// The lowest JPEG quality the controller goes down to before it skips frames.
 pub const MIN_QUALITY: u8 = 10;
+/// The highest JPEG quality the controller goes up to.
+pub const MAX_QUALITY: u8 = 75;
+/// Shares a frame may borrow ahead, so that one frame over its share is still kept.
+pub const CREDIT_FRAMES: usize = 16;
 
 /// One stored proxy: the entropy-coded data after the header `header`.
 struct Entry {
@@ -53,6 +64,8 @@ struct Inner {
     frames: Vec<Option<Entry>>,
     headers: Vec<Box<[u8]>>,
     stats: ProxyStats,
+    /// Each frame's share of the cap, bytes.
+    share: usize,
     /// Bytes the frames so far were allowed and did not use: a frame is kept
     /// when it fits, so frames skipped at the lowest quality are spread evenly.
     credit: usize,
@@ -67,9 +80,18 @@ pub struct ProxyStore {
 
 impl ProxyStore {
     /// An empty store for `frames` frames of `width`×`height`, holding at most
-    /// `cap_bytes`.
-    pub fn new(frames: usize, width: usize, height: usize, cap_bytes: usize) -> Self {
+    /// `cap_bytes`, shared over `max(frames, share_frames)` frames (see the
+    /// module doc; [`HOUR_FRAMES`] in the app).
+    pub fn new(
+        frames: usize,
+        width: usize,
+        height: usize,
+        cap_bytes: usize,
+        share_frames: usize,
+    ) -> Self {
         let slots = frames * std::mem::size_of::<Option<Entry>>();
+        // The allowance comes out of the cap too: all the credit ever given is the cap.
+        let share = cap_bytes.saturating_sub(slots) / (frames.max(share_frames) + CREDIT_FRAMES);
         let mut frames_vec = Vec::new();
         frames_vec.resize_with(frames, || None);
         Self {
@@ -77,7 +99,8 @@ impl ProxyStore {
             inner: Mutex::new(Inner {
                 frames: frames_vec,
                 headers: Vec::new(),
-                credit: 0,
+                share,
+                credit: share * CREDIT_FRAMES,
                 stats: ProxyStats {
                     bytes: slots,
                     cap_bytes,
@@ -129,26 +152,28 @@ impl ProxyStore {
             });
         };
         let mut inner = self.lock();
-        let Inner { frames, headers, stats, credit } = &mut *inner;
-        let remaining =
-            frames.len().saturating_sub(stats.stored + stats.skipped + stats.failed).max(1);
+        let Inner { frames, headers, stats, share, credit } = &mut *inner;
+        let share = *share;
         let Some(slot) = frames.get_mut(index) else { return Ok(false) };
         let old = slot.as_ref().map_or(0, |e| e.data.len());
         let known = headers.iter().position(|h| **h == *header);
         let new_header = if known.is_none() { header.len() } else { 0 };
         let room = stats.cap_bytes.saturating_sub(stats.bytes - old);
-        let share = room / remaining;
         *credit = credit.saturating_add(share);
         stats.min_quality_used = stats.min_quality_used.min(quality);
+        // The header is paid once a quality: the controller looks at the data.
         let size = data.len() + new_header;
-        stats.quality = if size > share {
-            let scaled = (usize::from(quality) * share / size.max(1)) as u8;
-            scaled.min(quality.saturating_sub(1)).max(MIN_QUALITY)
-        } else if size * 2 < share {
-            (quality + 1).min(START_QUALITY)
+        stats.quality = if data.len() > share + share / 4 {
+            let scaled = usize::from(quality) * share / data.len();
+            (scaled as u8).min(quality - 1)
+        } else if data.len() > share {
+            quality - 1
+        } else if data.len() * 8 < share * 7 {
+            quality + 1
         } else {
             quality
-        };
+        }
+        .clamp(MIN_QUALITY, MAX_QUALITY);
         if size > room || size > *credit {
             stats.skipped += 1;
             return Ok(false);
@@ -212,7 +237,7 @@ mod tests {
 
     #[test]
     fn stores_and_reads_back_each_frame() {
-        let store = ProxyStore::new(3, 64, 48, DEFAULT_CAP_BYTES);
+        let store = ProxyStore::new(3, 64, 48, DEFAULT_CAP_BYTES, 3);
         assert!(!store.has(1));
         assert!(store.get(1).unwrap().is_none());
         assert!(store.put(1, &noisy(64, 48, 1)).unwrap());
@@ -228,16 +253,17 @@ mod tests {
     #[test]
     fn the_cap_holds_by_lowering_quality_then_skipping() {
         let frames = 40;
-        let cap = 12_000;
-        let store = ProxyStore::new(frames, 320, 256, cap);
+        let cap = 4_000;
+        let store = ProxyStore::new(frames, 320, 256, cap, frames);
         for i in 0..frames {
             store.put(i, &noisy(320, 256, i as u32 + 1)).unwrap();
             assert!(store.stats().bytes <= cap, "frame {i}: {:?}", store.stats());
         }
         let s = store.stats();
         assert!(s.min_quality_used < START_QUALITY, "{s:?}");
-        assert!(s.skipped > 0, "noise at 80x64 cannot fit 300 bytes a frame: {s:?}");
+        assert!(s.skipped > 0, "80x64 of noise, shrunk, cannot fit 54 bytes a frame: {s:?}");
         assert_eq!(s.stored + s.skipped, frames);
-        assert!(store.has(frames - 1) || store.has(frames - 2), "skips are spread out");
+        let kept: Vec<bool> = (0..frames).map(|i| store.has(i)).collect();
+        assert!(kept[frames - 4..].iter().any(|&k| k), "skips are spread out: {kept:?} {s:?}");
     }
 }

@@ -6,7 +6,8 @@
 //!
 //! `cargo bench --bench frames` prints the figures; `FRAMES_BENCH_SEEKS=n`
 //! changes the number of seeks and `FRAMES_BENCH_OVERLAY=1` draws the lumen
-//! overlay on the full frames, as after an analysis.
+//! overlay on the full frames, as after an analysis. `FRAMES_BENCH_STRIDES=40,150`
+//! instead times 40 seeks to the full frame for each stride length (ms).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -251,6 +252,42 @@ fn bench(path: &Path, seeks: usize, overlay: bool) {
     println!("full-frame cache after the seeks: {} frames, {} bytes", cache.frames, cache.bytes);
 }
 
+/// Time to the full frame alone (no proxies) for each stride length, on the
+/// same seeks: what the stride's RGB conversions cost.
+fn strides(path: &Path, seeks: usize, strides_ms: &[f64]) {
+    use stenoscope::app::frames::FrameServerParams;
+    for &stride_ms in strides_ms {
+        let source = stenoscope::io::open(path).unwrap_or_else(|e| panic!("{e}"));
+        let frames = source.info().frames as u64;
+        let params = FrameServerParams {
+            proxy_cap_bytes: None,
+            ahead_paused: 0,
+            stride_ms,
+            ..FrameServerParams::default()
+        };
+        let mut server = FrameServer::start_with(source, params);
+        let mut rng = 7u64;
+        let mut full = Vec::new();
+        for _ in 0..seeks {
+            let index = (next(&mut rng) % frames) as usize;
+            let t = Instant::now();
+            server.request(FrameRequest { index, track: None, overlay: None });
+            while let Some((req, r)) = server.next_timeout(Duration::from_secs(30)) {
+                if req.index == index && r.is_ok_and(|p| !p.is_proxy()) {
+                    full.push(ms(t.elapsed()));
+                    break;
+                }
+            }
+        }
+        full.sort_by(f64::total_cmp);
+        println!(
+            "strides of {stride_ms} ms, {} seeks, no proxies: to the full frame median {:.1} ms",
+            full.len(),
+            percentile(&full, 0.5)
+        );
+    }
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; a filter argument other than "frames" skips this bench.
     if std::env::args().skip(1).any(|a| !a.starts_with('-') && !"frames".contains(a.as_str())) {
@@ -261,5 +298,10 @@ fn main() {
     let overlay = std::env::var_os("FRAMES_BENCH_OVERLAY").is_some_and(|v| v == "1");
     let path = clip();
     costs(&path, 50);
+    if let Ok(list) = std::env::var("FRAMES_BENCH_STRIDES") {
+        let list: Vec<f64> = list.split(',').filter_map(|v| v.trim().parse().ok()).collect();
+        strides(&path, 40, &list);
+        return;
+    }
     bench(&path, seeks, overlay);
 }

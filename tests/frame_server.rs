@@ -119,6 +119,7 @@ fn the_full_frame_cache_stays_bounded() {
             proxy_share_frames: 0,
             ahead_playing: 12,
             ahead_paused: 6,
+            ..FrameServerParams::default()
         };
         let mut server = FrameServer::start_with(stenoscope::io::open(&video).unwrap(), params);
         assert!(server.background().is_none() && server.proxy_stats().is_none());
@@ -149,9 +150,9 @@ fn the_background_pass_holds_while_paused_and_stops_when_dropped() {
     assert!(!server.background().unwrap().finished);
     server.pause_background(false);
     wait_for_proxies(&server);
-    // Dropped while running: the pass stops (the drop joins its thread).
+    // Dropped while running: the pass is told to stop, and the drop does not wait for it.
     let busy = FrameServer::start(stenoscope::io::open(&video).unwrap());
     let t0 = Instant::now();
     drop(busy);
-    assert!(t0.elapsed() < Duration::from_secs(10));
+    assert!(t0.elapsed() < Duration::from_secs(1));
 }

@@ -4,7 +4,7 @@
 //! 19), and every frame goes into the [`ProxyStore`].
 //!
 //! It yields to the measurement: while the app says an analysis runs it waits
-//! ([`Background::pause`]), and it stops when dropped. A frame that does not
+//! ([`Background::pause`]), and it stops when dropped (after the frame in hand). A frame that does not
 //! decode (a damaged packet) has no proxy; the pass goes on at the next sync
 //! sample, since the frames between would fail the same way.
 
@@ -110,11 +110,13 @@ impl Background {
 }
 
 impl Drop for Background {
+    /// Tells the pass to stop after the frame in hand, without waiting for it:
+    /// at idle priority on a busy machine that frame may take seconds, and the
+    /// window must not wait (the thread owns its source and store, and ends alone).
     fn drop(&mut self) {
         self.shared.cancel.store(true, Ordering::SeqCst);
         if let Some(t) = self.thread.take() {
             t.thread().unpark();
-            let _ = t.join();
         }
     }
 }

@@ -114,6 +114,10 @@ pub struct FrameServerParams {
     /// Frames decoded ahead of the last one shown, while playing and not.
     pub ahead_playing: usize,
     pub ahead_paused: usize,
+    /// The longest a seek decodes before it looks for a newer request, ms:
+    /// longer strides turn fewer pictures into RGB, shorter ones answer a
+    /// scrub sooner.
+    pub stride_ms: f64,
 }
 
 impl Default for FrameServerParams {
@@ -125,6 +129,7 @@ impl Default for FrameServerParams {
             proxy_share_frames: proxy::HOUR_FRAMES,
             ahead_playing: 12,
             ahead_paused: 2,
+            stride_ms: worker::STRIDE_MS,
         }
     }
 }
@@ -193,6 +198,7 @@ impl FrameServer {
             counters: counters.clone(),
             last_decoded: None,
             ms_per_frame: 10.0,
+            stride_ms: params.stride_ms,
         };
         // Without its thread the server answers nothing; `busy` then stays true.
         let _ = std::thread::Builder::new()

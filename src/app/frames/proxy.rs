@@ -17,7 +17,8 @@
 //!
 //! Measured on the bench's 1920×1080 phantom (320×180 proxies, `cargo bench
 //! --bench frames`): 2.67 KB a frame at quality 30, 2.92 KB at 35, 3.12 KB at
-//! 40, against a share of 2.96 KB: the controller settles near 35.
+//! 40 over its first 50 frames, against a share of 2.96 KB; over the whole
+//! file the controller settled at 26–31, 2.74 KB a frame: 235 MiB an hour.
 
 use std::sync::Mutex;
 

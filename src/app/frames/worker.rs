@@ -6,10 +6,14 @@
 //! frame last decoded, when that is on the way) in strides: the source turns
 //! only the last picture of a stride into RGB, and the worker looks at the
 //! request queue between strides, so a newer request is noticed within
-//! [`STRIDE_MS`]. The stride is that time over the measured decode time of one
-//! frame (1920×1080 on the 2-core test machine: ~14 ms a frame, strides of 3;
-//! 320×256: strides of [`MAX_STRIDE`]). The last [`BACK`] frames before the
-//! target are decoded one by one and cached, for stepping back. When nothing is
+//! [`STRIDE_MS`] (by default). The stride is that time over the measured
+//! decode time of one frame (1920×1080 on the 2-core test machine: ~15–20 ms a
+//! frame, strides of 2–3; 320×256: strides of [`MAX_STRIDE`]). The RGB
+//! conversions cost little: on the bench's 1080p GOP-250 file, 40 seeks took
+//! 1.55 s to the full frame (median) with 40 ms strides and 1.76 s with 150 ms
+//! ones (machine noise), while 40 ms keeps a scrub's proxy within ~50 ms. The
+//! last [`BACK`] frames before the target are decoded one by one and cached,
+//! for stepping back. When nothing is
 //! asked the worker decodes ahead of the last frame shown, one frame at a time
 //! (a request interrupts it), into the [`FrameCache`].
 
@@ -25,7 +29,8 @@ use crate::pipeline::segment;
 use crate::report::overlay;
 use crate::workflow::keyframe::KeyframeError;
 
-/// The longest a seek decodes without looking at the request queue, ms.
+/// The longest a seek decodes without looking at the request queue, ms (the
+/// default of [`super::FrameServerParams::stride_ms`]).
 pub const STRIDE_MS: f64 = 40.0;
 /// The most frames in one stride.
 pub const MAX_STRIDE: usize = 32;
@@ -67,6 +72,8 @@ pub struct Worker {
     pub last_decoded: Option<usize>,
     /// Decode time of one frame in a stride, ms (a running mean).
     pub ms_per_frame: f64,
+    /// The longest a stride may take, ms.
+    pub stride_ms: f64,
 }
 
 /// Draws `req`'s overlay on `frame` (the frame itself without an analysis).
@@ -221,7 +228,7 @@ impl Worker {
             let ms = t0.elapsed().as_secs_f64() * 1000.0 / n as f64;
             self.ms_per_frame = 0.7 * self.ms_per_frame + 0.3 * ms;
             self.last_decoded = Some(p);
-            let stride = (STRIDE_MS / self.ms_per_frame.max(0.1)) as usize;
+            let stride = (self.stride_ms / self.ms_per_frame.max(0.1)) as usize;
             p = (p + stride.clamp(1, MAX_STRIDE)).min(back);
         }
         for p in back..=index {

@@ -51,6 +51,8 @@ fn a_seek_shows_the_proxy_first_then_the_exact_full_frame() {
     let (w, h, n) = (reference.info().width, reference.info().height, reference.info().frames);
     let mut server = FrameServer::start(stenoscope::io::open(&video).unwrap());
     wait_for_proxies(&server);
+    // Playing: the frames after each one shown are decoded ahead.
+    server.set_playing(true);
     let stats = server.proxy_stats().unwrap();
     assert_eq!((stats.stored, stats.skipped, stats.failed), (n, 0, 0), "{stats:?}");
     // Far seeks, back and forth, mid-GOP and on sync samples; then a step back and forward.
@@ -60,10 +62,13 @@ fn a_seek_shows_the_proxy_first_then_the_exact_full_frame() {
         let full = a.last().unwrap().1.as_ref().unwrap();
         assert_eq!(full.resolution, Resolution::Full);
         assert!(full.frame == exact, "frame {index}: the full frame must be the decoded frame");
-        if index == 61 || index == 59 {
-            // Decoded ahead of 60, or on the way to it: cached, no proxy needed.
+        if index == 59 {
+            // Decoded on the way to 60: cached, no proxy needed.
             assert_eq!(a.len(), 1, "frame {index} comes from the cache");
             continue;
+        }
+        if index == 61 && a.len() == 1 {
+            continue; // decoded ahead of 60 before the seek to 7 stopped it
         }
         assert_eq!(a.len(), 2, "frame {index}: a proxy, then the full frame");
         let proxy = a[0].1.as_ref().unwrap();
@@ -75,6 +80,20 @@ fn a_seek_shows_the_proxy_first_then_the_exact_full_frame() {
                 / exact.data.len() as f64;
         assert!(err < 12.0, "frame {index}: the proxy looks like the frame (mean error {err})");
         assert!(proxy.frame != exact, "a proxy is not the full frame");
+    }
+    // Playing, the frames after the one shown are decoded ahead, and come from the cache.
+    // Nothing was cached in 75..=98 so far: 80 adds itself, 77..=79 on the way and 81..=92.
+    let before = server.cache_stats().frames;
+    assert_eq!(answers(&mut server, 80).len(), 2);
+    let t0 = Instant::now();
+    while server.cache_stats().frames < before + 4 + 12 {
+        assert!(t0.elapsed() < Duration::from_secs(30), "{:?}", server.cache_stats());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    for index in 81..=92 {
+        let a = answers(&mut server, index);
+        assert_eq!(a.len(), 1, "frame {index} was decoded ahead");
+        assert!(a[0].1.as_ref().unwrap().frame == reference.frame(index).unwrap());
     }
     assert!(!server.busy());
 }

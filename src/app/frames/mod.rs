@@ -3,8 +3,8 @@
 //! Three parts, each off the UI thread:
 //! - a worker thread ([`worker`]) owns the procedure's decoder and answers the
 //!   newest request; requests overtaken before it reached them are skipped,
-//!   and a seek notices a newer request within a few frames. It decodes ahead
-//!   of the playhead (more while playing) into a bounded [`cache`] of full frames;
+//!   and a seek notices a newer request within a few frames. While playing it
+//!   decodes ahead of the playhead into a bounded [`cache`] of full frames;
 //! - a background pass ([`background`]) decodes the whole file once on a second
 //!   handle, at idle priority and held while an analysis runs, into a
 //!   [`proxy`] store: every frame shrunk ≥ 4× (≤ 320 px wide) and compressed
@@ -128,7 +128,8 @@ impl Default for FrameServerParams {
             proxy_cap_bytes: Some(proxy::DEFAULT_CAP_BYTES),
             proxy_share_frames: proxy::HOUR_FRAMES,
             ahead_playing: 12,
-            ahead_paused: 2,
+            // Paused, a seek would wait for the frame being decoded ahead (~20 ms at 1080p).
+            ahead_paused: 0,
             stride_ms: worker::STRIDE_MS,
         }
     }

@@ -58,6 +58,17 @@ fn clip() -> PathBuf {
     path
 }
 
+/// A uniformly drawn frame other than `last` (a seek to the frame already
+/// shown asks for nothing).
+fn other_frame(rng: &mut u64, frames: usize, last: usize) -> usize {
+    loop {
+        let i = (next(rng) % frames as u64) as usize;
+        if i != last {
+            return i;
+        }
+    }
+}
+
 /// splitmix64: a seeded generator for the seek targets.
 fn next(state: &mut u64) -> u64 {
     *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
@@ -170,13 +181,7 @@ fn bench(path: &Path, seeks: usize, overlay: bool) {
     let (mut first, mut full, mut proxies) = (Vec::new(), Vec::new(), 0usize);
     let mut index = usize::MAX;
     for _ in 0..seeks {
-        // A seek to the frame already shown asks for nothing: draw another.
-        index = loop {
-            let i = (next(&mut rng) % info.frames as u64) as usize;
-            if i != index {
-                break i;
-            }
-        };
+        index = other_frame(&mut rng, info.frames, index);
         let t = Instant::now();
         server.request(FrameRequest { index, track: None, overlay: spec.clone() });
         let mut shown_at = None;
@@ -221,12 +226,7 @@ fn bench(path: &Path, seeks: usize, overlay: bool) {
     // Scrubbing: the next seek as soon as a picture shows, the full frame still decoding.
     let mut scrub = Vec::new();
     for _ in 0..seeks {
-        index = loop {
-            let i = (next(&mut rng) % info.frames as u64) as usize;
-            if i != index {
-                break i;
-            }
-        };
+        index = other_frame(&mut rng, info.frames, index);
         let t = Instant::now();
         server.request(FrameRequest { index, track: None, overlay: spec.clone() });
         loop {

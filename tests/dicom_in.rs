@@ -271,12 +271,6 @@ fn bad_dicom_files_give_clear_errors() {
     }
 }
 
-fn pdf_text(pdf: &Path) -> String {
-    let o =
-        Command::new("pdftotext").arg(pdf).arg("-").output().expect("pdftotext (poppler-utils)");
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
 #[test]
 fn the_app_shows_a_hideable_patient_header_and_keeps_patient_data_out_of_files() {
     use stenoscope::app::app_state::{AppState, PatientHeader};
@@ -316,12 +310,12 @@ fn the_app_shows_a_hideable_patient_header_and_keeps_patient_data_out_of_files()
     // The report carries patient ID and study date only when asked.
     let plain = dir.path().join("plain.pdf");
     app.export_report_to(&plain).unwrap();
-    let t = pdf_text(&plain);
+    let t = common::pdf_text(&plain);
     assert!(t.contains("PSA") && !t.contains("TEST-123") && !t.contains("Doe"), "{t}");
     app.report_patient = true;
     let with = dir.path().join("with.pdf");
     app.export_report_to(&with).unwrap();
-    let t = pdf_text(&with);
+    let t = common::pdf_text(&with);
     assert!(t.contains("Patient ID: TEST-123") && t.contains("Study date: 2026-12-01"), "{t}");
     assert!(!t.contains("Doe"), "the name is never printed");
 }

@@ -5,6 +5,8 @@
 // Test helpers outside #[test] functions may panic too.
 #![allow(clippy::unwrap_used)]
 
+mod common;
+
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -36,13 +38,7 @@ fn report_renders_with_the_numbers_and_without_the_file_name() {
     assert!(out.status.success(), "{stderr}");
     let bytes = std::fs::read(&pdf).unwrap();
     assert!(bytes.starts_with(b"%PDF-"));
-    let text = Command::new("pdftotext")
-        .arg(&pdf)
-        .arg("-")
-        .output()
-        .expect("pdftotext (poppler-utils) must be installed");
-    assert!(text.status.success(), "the PDF must parse");
-    let text = String::from_utf8_lossy(&text.stdout);
+    let text = common::pdf_text(&pdf);
     let j: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let psa = j["psa"].as_f64().unwrap();

@@ -165,18 +165,24 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
 }
 
 /// The video file that a DICOMDIR, or a folder of DICOM files (and no image
-/// frames), holds; `None` for any other path.
+/// frames), holds; `None` for any other path. The folder is listed once.
 ///
 /// # Errors
 /// [`SourceError::Dicom`] listing the series when there is no video or more than one.
 fn dicom_video(path: &Path) -> Result<Option<std::path::PathBuf>, SourceError> {
-    let holds_dicom = if path.is_dir() {
+    let may_hold_dicom = if path.is_dir() {
         path.join("DICOMDIR").is_file()
-            || (super::folder::list_frames(path).is_err()
-                && !path.join("frames").is_dir()
-                && !dicom::series::list(path)?.is_empty())
+            || (super::folder::list_frames(path).is_err() && !path.join("frames").is_dir())
     } else {
         dicom::series::is_dicomdir(path)
     };
-    if holds_dicom { dicom::series::single_video(path).map(Some) } else { Ok(None) }
+    if !may_hold_dicom {
+        return Ok(None);
+    }
+    let series = dicom::series::list(path)?;
+    // A folder with neither frames nor DICOM files is the folder source's to refuse.
+    if path.is_dir() && series.is_empty() && !path.join("DICOMDIR").is_file() {
+        return Ok(None);
+    }
+    dicom::series::single_video(path, &series).map(Some)
 }

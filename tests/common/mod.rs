@@ -260,3 +260,14 @@ pub fn keyframe_pass(
     let never = std::sync::atomic::AtomicBool::new(false);
     keyframe::run(src.as_mut(), &KeyframeParams::default(), &opts, &|_, _| {}, &never).unwrap()
 }
+
+/// The text of a PDF, by poppler's `pdftotext` (which must parse it).
+pub fn pdf_text(pdf: &Path) -> String {
+    let out = std::process::Command::new("pdftotext")
+        .arg(pdf)
+        .arg("-")
+        .output()
+        .unwrap_or_else(|e| panic!("pdftotext (poppler-utils) must be installed: {e}"));
+    assert!(out.status.success(), "{}: the PDF must parse", pdf.display());
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}

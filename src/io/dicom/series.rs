@@ -206,24 +206,24 @@ pub fn describe(series: &[Series]) -> String {
     out
 }
 
-/// The one video a DICOMDIR or DICOM folder holds, or an error that lists
-/// what it holds when there is none or more than one.
+/// The one video of `series` (the [`list`] of `path`, a DICOMDIR or DICOM
+/// folder), or an error that lists what it holds when there is none or more
+/// than one.
 ///
 /// # Errors
 /// [`SourceError::Dicom`] naming the path, with the listing.
-pub fn single_video(path: &Path) -> Result<PathBuf, SourceError> {
-    let series = list(path)?;
+pub fn single_video(path: &Path, series: &[Series]) -> Result<PathBuf, SourceError> {
     let videos: Vec<&Instance> = series.iter().flat_map(Series::videos).collect();
     match videos.as_slice() {
         [one] => Ok(one.path.clone()),
         [] if series.is_empty() => Err(bad(path, "holds no DICOM files")),
         [] => Err(bad(
             path,
-            format!("holds no multi-frame video Stenoscope can read:\n{}", describe(&series)),
+            format!("holds no multi-frame video Stenoscope can read:\n{}", describe(series)),
         )),
         many => Err(bad(
             path,
-            format!("holds {} videos; open one of these files:\n{}", many.len(), describe(&series)),
+            format!("holds {} videos; open one of these files:\n{}", many.len(), describe(series)),
         )),
     }
 }

@@ -231,6 +231,11 @@ fn a_dicomdir_and_a_folder_list_their_series() {
         assert_eq!(text.matches("Video Endoscopic, 96 frames").count(), 2, "{text}");
         assert!(!text.contains("Doe"), "the listing names no patient");
     }
+    // A DICOMDIR under another name is known by its SOP class.
+    let renamed = archive.join("index.dcm");
+    std::fs::copy(archive.join("DICOMDIR"), &renamed).unwrap();
+    let e = io::open(&renamed).err().unwrap().to_string();
+    assert!(e.contains("holds 2 videos"), "{e}");
     // One video in a folder: it opens.
     let one = dir.path().join("one");
     std::fs::create_dir(&one).unwrap();

@@ -174,7 +174,9 @@ fn dicom_video(path: &Path) -> Result<Option<std::path::PathBuf>, SourceError> {
         path.join("DICOMDIR").is_file()
             || (super::folder::list_frames(path).is_err() && !path.join("frames").is_dir())
     } else {
-        dicom::series::is_dicomdir(path)
+        // A DICOMDIR by its SOP class alone is resolved by `dicom::open`, which
+        // reads the header anyway.
+        dicom::series::named_dicomdir(path)
     };
     if !may_hold_dicom {
         return Ok(None);

@@ -124,9 +124,7 @@ pub fn is_dicom(path: &Path) -> Result<bool, SourceError> {
         return Ok(true);
     }
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-    if matches!(ext.as_deref(), Some("dcm" | "dicom"))
-        || path.file_name().is_some_and(|n| n.eq_ignore_ascii_case("DICOMDIR"))
-    {
+    if matches!(ext.as_deref(), Some("dcm" | "dicom")) || series::named_dicomdir(path) {
         return Err(bad(
             path,
             "not a DICOM file: no 'DICM' marker after the 128-byte preamble (PS3.10 §7.1)",
@@ -162,6 +160,11 @@ fn number(obj: &InMemDicomObject, tag: dicom_core::Tag) -> Option<f64> {
     e.to_float64().ok().or_else(|| e.to_str().ok()?.trim().parse().ok())
 }
 
+/// A UID of the file meta, without its padding.
+fn meta_uid(uid: &str) -> String {
+    uid.trim_end_matches(['\0', ' ']).to_string()
+}
+
 /// Reads the header of a DICOM file: everything before its pixel data.
 ///
 /// # Errors
@@ -181,7 +184,7 @@ pub fn read_header(path: &Path) -> Result<Header, SourceError> {
         .read_until(tags::PIXEL_DATA)
         .open_file(path)
         .map_err(|e| bad(path, format!("cannot parse the DICOM data set: {e}")))?;
-    let transfer_syntax = obj.meta().transfer_syntax().trim_end_matches(['\0', ' ']).to_string();
+    let transfer_syntax = meta_uid(obj.meta().transfer_syntax());
     let study = StudyInfo {
         patient_name: text(&obj, tags::PATIENT_NAME),
         patient_id: text(&obj, tags::PATIENT_ID),
@@ -197,8 +200,13 @@ pub fn read_header(path: &Path) -> Result<Header, SourceError> {
         series_instance_uid: text(&obj, tags::SERIES_INSTANCE_UID),
         series_description: text(&obj, tags::SERIES_DESCRIPTION),
         modality: text(&obj, tags::MODALITY),
-        sop_class_uid: text(&obj, tags::SOP_CLASS_UID),
-        sop_instance_uid: text(&obj, tags::SOP_INSTANCE_UID),
+        // A DICOMDIR names its SOP class in the file meta only.
+        sop_class_uid: Some(text(&obj, tags::SOP_CLASS_UID))
+            .filter(|u| !u.is_empty())
+            .unwrap_or_else(|| meta_uid(obj.meta().media_storage_sop_class_uid())),
+        sop_instance_uid: Some(text(&obj, tags::SOP_INSTANCE_UID))
+            .filter(|u| !u.is_empty())
+            .unwrap_or_else(|| meta_uid(obj.meta().media_storage_sop_instance_uid())),
     };
     let count = |tag| number(&obj, tag).filter(|v| v.is_finite() && *v >= 0.0).map(|v| v as usize);
     let fps = number(&obj, tags::FRAME_TIME)
@@ -229,6 +237,10 @@ pub fn read_header(path: &Path) -> Result<Header, SourceError> {
 /// Stenoscope cannot read, damaged fragments.
 pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
     let header = read_header(path)?;
+    if header.study.sop_class_uid == series::MEDIA_STORAGE_DIRECTORY {
+        let listed = series::list(path)?;
+        return open(&series::single_video(path, &listed)?);
+    }
     if header.rows == 0 || header.columns == 0 {
         return Err(bad(
             path,

@@ -65,10 +65,15 @@ pub fn sop_class_name(uid: &str) -> &'static str {
     }
 }
 
+/// True when the file is named DICOMDIR, as PS3.10 names a directory.
+pub fn named_dicomdir(path: &Path) -> bool {
+    path.file_name().is_some_and(|n| n.eq_ignore_ascii_case("DICOMDIR"))
+}
+
 /// True when `path` is a DICOMDIR: named so, or a DICOM file of the directory SOP class.
 pub fn is_dicomdir(path: &Path) -> bool {
     path.is_file()
-        && (path.file_name().is_some_and(|n| n.eq_ignore_ascii_case("DICOMDIR"))
+        && (named_dicomdir(path)
             || read_header(path).is_ok_and(|h| h.study.sop_class_uid == MEDIA_STORAGE_DIRECTORY))
 }
 

@@ -20,7 +20,6 @@ use std::sync::atomic::AtomicBool;
 use dicom_dictionary_std::tags;
 use stenoscope::io::dicom::StudyInfo;
 use stenoscope::report::dicom::{self, Filing, pdf, sr};
-use stenoscope::synth::airway::Stenosis;
 use stenoscope::workflow::{ProcedureAnalysis, Request};
 
 /// True when the validators are installed; under CI their absence fails.
@@ -95,10 +94,10 @@ fn pdf_inside(path: &Path) -> Vec<u8> {
 }
 
 /// A small stenosed phantom, cached.
+/// The "pinhole" test case, rendered once for every test binary that uses it.
 fn phantom() -> PathBuf {
-    let params =
-        common::small(Some(Stenosis { ax: 0.5, ay: 0.55, ox: 0.0, oy: 0.0, length_mm: 5.5 }));
-    common::phantom("dicom-out", &params).join("video.mp4")
+    let (name, params) = common::cases().into_iter().next().unwrap();
+    common::phantom(name, &params).join("video.mp4")
 }
 
 fn analyse(video: &Path, measure: bool) -> ProcedureAnalysis {

@@ -16,7 +16,7 @@ use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::stenosis::MeasureParams;
 use stenoscope::synth::{Phantom, render};
 use stenoscope::workflow::keyframe;
-use stenoscope::workflow::measure::{self, MeasureContext};
+use stenoscope::workflow::measure::{self, BandFrames, MeasureContext};
 
 struct Case {
     name: &'static str,
@@ -246,17 +246,34 @@ fn band_over_threads_matches_one_thread() {
     let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);
     let ctx = MeasureContext { camera: &cal.camera, fov: &fov, segment: &seg, measure: &mp };
     let no = AtomicBool::new(false);
+    let around = BandFrames { keyframe: 50, half: 6, measured: None };
     let threaded =
-        measure::band(src.as_mut(), 50, 6, &ctx, &mut Photometric::new(cal.light), &progress, &no)
+        measure::band(src.as_mut(), around, &ctx, &mut Photometric::new(cal.light), &progress, &no)
             .unwrap()
             .unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
     let mut photo = Photometric::new(cal.light);
     let mut one_thread = Using(move |f: &Frame, c: &Cam, v: &FovMask| photo.estimate(f, c, v));
-    let single = measure::band(src.as_mut(), 50, 6, &ctx, &mut one_thread, &|_, _| {}, &no)
+    let single = measure::band(src.as_mut(), around, &ctx, &mut one_thread, &|_, _| {}, &no)
         .unwrap()
         .unwrap();
     assert_eq!(threaded.psa, single.psa);
     assert_eq!(threaded.psd, single.psd);
     assert_eq!((threaded.frames, threaded.measured), ([44, 56], 13));
+    // The keyframe's measurement, when given, is taken instead of measured again.
+    let fa =
+        measure::measure_frame(src.as_mut(), 50, &ctx, &mut Photometric::new(cal.light)).unwrap();
+    let m = fa.measurement.unwrap();
+    let given = BandFrames { measured: Some((m.psa, m.psd)), ..around };
+    let reused =
+        measure::band(src.as_mut(), given, &ctx, &mut Photometric::new(cal.light), &|_, _| {}, &no)
+            .unwrap()
+            .unwrap();
+    assert_eq!((reused.psa, reused.psd, reused.measured), (single.psa, single.psd, 13));
+    let moved = BandFrames { measured: Some((-1.0, -1.0)), ..around };
+    let taken =
+        measure::band(src.as_mut(), moved, &ctx, &mut Photometric::new(cal.light), &|_, _| {}, &no)
+            .unwrap()
+            .unwrap();
+    assert_eq!(taken.psa[0], -1.0, "the given keyframe reading is part of the band");
 }

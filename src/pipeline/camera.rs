@@ -3,7 +3,12 @@
 //! Camera frame: x right, y down, z forward (OpenCV). A pixel (u, v) has its
 //! centre at integer coordinates.
 
+use std::sync::{Arc, Mutex};
+
 use serde::{Deserialize, Serialize};
+
+/// The unit ray of every pixel of a camera, row by row (see [`Camera::rays`]).
+pub type Rays = Arc<[Option<[f64; 3]>]>;
 
 /// Intrinsics and lens model.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -173,9 +178,31 @@ impl Camera {
         Some([d[0] / n, d[1] / n, d[2] / n])
     }
 
+    /// The unit ray of every pixel centre, row by row (None where a pixel has no
+    /// ray). Every frame of a video needs the same rays, so the last camera's
+    /// are kept and shared.
+    pub fn rays(&self) -> Rays {
+        static LAST: Mutex<Option<(Camera, Rays)>> = Mutex::new(None);
+        let mut last = LAST.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some((c, rays)) = last.as_ref()
+            && c == self
+        {
+            return Arc::clone(rays);
+        }
+        let rays: Rays = (0..self.height)
+            .flat_map(|y| (0..self.width).map(move |x| self.unproject([x as f64, y as f64])))
+            .collect();
+        *last = Some((*self, Arc::clone(&rays)));
+        rays
+    }
+
     /// The camera-frame point at z-depth `z` through pixel (u, v).
     pub fn backproject_z(&self, uv: [f64; 2], z: f64) -> Option<[f64; 3]> {
-        let d = self.unproject(uv)?;
+        Self::along(self.unproject(uv)?, z)
+    }
+
+    /// The point at z-depth `z` on the unit ray `d`.
+    pub fn along(d: [f64; 3], z: f64) -> Option<[f64; 3]> {
         if d[2] <= 1e-9 {
             return None;
         }

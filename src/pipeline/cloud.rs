@@ -24,10 +24,15 @@ impl Cloud {
     pub fn from_depth(depth: &DepthMap, camera: &Camera) -> Self {
         let (w, h) = (depth.width, depth.height);
         let mut points = vec![MISSING; w * h];
+        let rays = (camera.width == w && camera.height == h).then(|| camera.rays());
         for y in 0..h {
             for x in 0..w {
                 let Some(z) = depth.get(x, y) else { continue };
-                if let Some(p) = camera.backproject_z([x as f64, y as f64], f64::from(z)) {
+                let ray = match &rays {
+                    Some(r) => r[y * w + x],
+                    None => camera.unproject([x as f64, y as f64]),
+                };
+                if let Some(p) = ray.and_then(|d| Camera::along(d, f64::from(z))) {
                     points[y * w + x] = [p[0] as f32, p[1] as f32, p[2] as f32];
                 }
             }
@@ -47,17 +52,32 @@ impl Cloud {
         (p[2] - q[2]).abs() <= DISCONTINUITY * p[2].min(q[2])
     }
 
-    /// Mesh edges between 4-neighbours (right and down) that do not cross a discontinuity.
-    pub fn edges(&self) -> impl Iterator<Item = ([f32; 3], [f32; 3])> + '_ {
+    /// Calls `f` on every mesh edge between 4-neighbours that does not cross a
+    /// discontinuity, row by row: each pixel's edge to the right, then down.
+    pub fn for_each_edge(&self, mut f: impl FnMut([f32; 3], [f32; 3])) {
         let (w, h) = (self.width, self.height);
-        (0..h).flat_map(move |y| (0..w).map(move |x| (x, y))).flat_map(move |(x, y)| {
-            let p = self.point(x, y);
-            [(1usize, 0usize), (0, 1)].into_iter().filter_map(move |(dx, dy)| {
-                let p = p?;
-                let q = self.point(x + dx, y + dy)?;
-                Self::joined(p, q).then_some((p, q))
-            })
-        })
+        let valid = |p: [f32; 3]| p[2].is_finite();
+        for y in 0..h {
+            let row = &self.points[y * w..(y + 1) * w];
+            let below = self.points.get((y + 1) * w..(y + 2) * w);
+            for (x, &p) in row.iter().enumerate() {
+                if !valid(p) {
+                    continue;
+                }
+                if let Some(&q) = row.get(x + 1)
+                    && valid(q)
+                    && Self::joined(p, q)
+                {
+                    f(p, q);
+                }
+                if let Some(&q) = below.map(|b| &b[x])
+                    && valid(q)
+                    && Self::joined(p, q)
+                {
+                    f(p, q);
+                }
+            }
+        }
     }
 
     /// Triangles over the grid (vertex indices = pixel indices), two per 2×2 block
@@ -146,9 +166,13 @@ mod tests {
         // Left half at z = 10, right half at z = 30: a discontinuity between columns 3 and 4.
         let z: Vec<f32> = (0..48).map(|i| if i % 8 < 4 { 10.0 } else { 30.0 }).collect();
         let c = Cloud::from_depth(&DepthMap { width: 8, height: 6, z }, &cam());
-        let crossing = c.edges().filter(|(p, q)| (p[2] - q[2]).abs() > 1.0).count();
+        let (mut crossing, mut edges) = (0, 0);
+        c.for_each_edge(|p, q| {
+            edges += 1;
+            crossing += usize::from((p[2] - q[2]).abs() > 1.0);
+        });
         assert_eq!(crossing, 0);
-        assert_eq!(c.edges().count(), 2 * (3 * 6 + 4 * 5)); // two 4×6 halves
+        assert_eq!(edges, 2 * (3 * 6 + 4 * 5)); // two 4×6 halves
         assert_eq!(c.triangles().len(), 2 * 2 * (3 * 5));
         // A flat plane faces the camera: normal (0, 0, -1).
         let n = c.normals()[2 * 8 + 1];

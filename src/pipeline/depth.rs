@@ -30,6 +30,9 @@ use super::camera::Camera;
 use super::fov::FovMask;
 use super::frame::RgbFrame;
 use super::light::LightParams;
+use super::median::median5;
+use super::sfs;
+use std::sync::Arc;
 
 /// A z-depth map in relative units (up to scale); NaN where no depth is known.
 #[derive(Clone, Debug, PartialEq)]
@@ -127,7 +130,50 @@ pub struct Photometric {
     /// shading cancels. Whiter tissue (cords, cartilage rings) has a higher G/R
     /// and a higher red albedo; vessels a lower one. 0 turns it off.
     pub albedo_exponent: f64,
-    rays: Option<(Camera, Vec<[f32; 3]>)>,
+    /// What depends only on the camera and the light, kept from frame to frame.
+    view: Option<Arc<View>>,
+}
+
+/// The per-pixel terms of the inversion that depend only on the camera and the
+/// light: the same for every frame of a video, so computed once.
+#[derive(Debug)]
+struct View {
+    camera: Camera,
+    light: LightParams,
+    /// Rays and their neighbour angles.
+    grid: sfs::Grid,
+    /// I^γ of every 8-bit level.
+    linear: [f64; 256],
+    /// spot(ψ)·V(ψ) of every pixel.
+    falloff: Vec<f64>,
+}
+
+impl View {
+    fn new(camera: &Camera, light: LightParams) -> Self {
+        let rays: Vec<[f32; 3]> = camera
+            .rays()
+            .iter()
+            .map(|r| {
+                let r = r.unwrap_or([0.0, 0.0, 1.0]);
+                [r[0] as f32, r[1] as f32, r[2] as f32]
+            })
+            .collect();
+        let falloff = rays
+            .iter()
+            .map(|r| {
+                let cos_psi = f64::from(r[2]);
+                light.spot(cos_psi) * light.vignetting(cos_psi)
+            })
+            .collect();
+        let linear = std::array::from_fn(|v| light.inverse_response(v as f64 / 255.0));
+        Self {
+            camera: *camera,
+            light,
+            grid: sfs::Grid::new(camera.width, camera.height, rays),
+            linear,
+            falloff,
+        }
+    }
 }
 
 impl Photometric {
@@ -138,7 +184,7 @@ impl Photometric {
             dark_floor: 6,
             cosine: Cosine::Solved,
             albedo_exponent: 0.45,
-            rays: None,
+            view: None,
         }
     }
 
@@ -147,27 +193,23 @@ impl Photometric {
         Self { cosine: Cosine::One, albedo_exponent: 0.0, ..Self::new(light) }
     }
 
-    fn rays(&mut self, camera: &Camera) -> &[[f32; 3]] {
-        let stale = self.rays.as_ref().is_none_or(|(c, _)| c != camera);
-        if stale {
-            let mut v = Vec::with_capacity(camera.width * camera.height);
-            for y in 0..camera.height {
-                for x in 0..camera.width {
-                    let r = camera.unproject([x as f64, y as f64]).unwrap_or([0.0, 0.0, 1.0]);
-                    v.push([r[0] as f32, r[1] as f32, r[2] as f32]);
-                }
+    fn view(&mut self, camera: &Camera) -> Arc<View> {
+        match &self.view {
+            Some(v) if v.camera == *camera && v.light == self.light => Arc::clone(v),
+            _ => {
+                let v = Arc::new(View::new(camera, self.light));
+                self.view = Some(Arc::clone(&v));
+                v
             }
-            self.rays = Some((*camera, v));
         }
-        self.rays.as_ref().map_or(&[], |(_, v)| v.as_slice())
     }
 }
 
 /// Divides q by the relative red albedo (G/R / median G/R)^k, with G/R taken in
 /// linear RGB over a 5×5 neighbourhood (noise in the dark green channel).
-fn correct_albedo(frame: &RgbFrame, fov: &FovMask, light: &LightParams, k: f64, q: &mut [f32]) {
+fn correct_albedo(frame: &RgbFrame, fov: &FovMask, linear: &[f64; 256], k: f64, q: &mut [f32]) {
     let (w, h) = (frame.width, frame.height);
-    let lin = |v: u8| light.inverse_response(f64::from(v) / 255.0) as f32;
+    let lin = |v: u8| linear[usize::from(v)] as f32;
     let (mut r, mut g) = (vec![f32::NAN; w * h], vec![f32::NAN; w * h]);
     for y in 0..h {
         for x in fov.xs(y) {
@@ -230,59 +272,45 @@ fn lumen_axis(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]]) -> Option<[f32
     (n > 0.0).then(|| [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32])
 }
 
-/// Median of a 5×5 window over finite values, in place (NaN stays NaN).
-fn median5(w: usize, h: usize, v: &mut [f32]) {
-    let src = v.to_vec();
-    let mut win: Vec<f32> = Vec::with_capacity(25);
-    for y in 0..h {
-        for x in 0..w {
-            if !src[y * w + x].is_finite() {
-                continue;
-            }
-            win.clear();
-            for yy in y.saturating_sub(2)..(y + 3).min(h) {
-                for xx in x.saturating_sub(2)..(x + 3).min(w) {
-                    let s = src[yy * w + xx];
-                    if s.is_finite() {
-                        win.push(s);
-                    }
-                }
-            }
-            let k = win.len() / 2;
-            win.select_nth_unstable_by(k, f32::total_cmp);
-            v[y * w + x] = win[k];
-        }
-    }
-}
-
 /// Box blur of radius r over finite values (NaN stays NaN), separable.
 fn box_blur(w: usize, h: usize, v: &[f32], r: usize) -> Vec<f32> {
-    let pass = |src: &[f32], horizontal: bool| -> Vec<f32> {
-        let mut out = vec![f32::NAN; w * h];
-        for y in 0..h {
-            for x in 0..w {
-                if !src[y * w + x].is_finite() {
-                    continue;
-                }
+    // Each output sums its window's finite values in increasing position;
+    // adding 0 for a hole leaves the sum as it is, so the sums need no branch.
+    let finite = |x: f32| if x.is_finite() { (x, 1.0f32) } else { (0.0, 0.0) };
+    let mut across = vec![f32::NAN; w * h];
+    for (src, out) in v.chunks_exact(w).zip(across.chunks_exact_mut(w)) {
+        for x in 0..w {
+            if src[x].is_finite() {
                 let (mut s, mut n) = (0.0f32, 0.0f32);
-                let (lo, hi, fixed) = if horizontal {
-                    (x.saturating_sub(r), (x + r + 1).min(w), y)
-                } else {
-                    (y.saturating_sub(r), (y + r + 1).min(h), x)
-                };
-                for k in lo..hi {
-                    let val = if horizontal { src[fixed * w + k] } else { src[k * w + fixed] };
-                    if val.is_finite() {
-                        s += val;
-                        n += 1.0;
-                    }
+                for &val in &src[x.saturating_sub(r)..(x + r + 1).min(w)] {
+                    let (a, b) = finite(val);
+                    s += a;
+                    n += b;
                 }
-                out[y * w + x] = s / n;
+                out[x] = s / n;
             }
         }
-        out
-    };
-    pass(&pass(v, true), false)
+    }
+    // Down the columns, a row at a time.
+    let mut out = vec![f32::NAN; w * h];
+    let (mut s, mut n) = (vec![0f32; w], vec![0f32; w]);
+    for y in 0..h {
+        s.fill(0.0);
+        n.fill(0.0);
+        for k in y.saturating_sub(r)..(y + r + 1).min(h) {
+            for ((s, n), &val) in s.iter_mut().zip(&mut n).zip(&across[k * w..(k + 1) * w]) {
+                let (a, b) = finite(val);
+                *s += a;
+                *n += b;
+            }
+        }
+        for (x, o) in out[y * w..(y + 1) * w].iter_mut().enumerate() {
+            if across[y * w + x].is_finite() {
+                *o = s[x] / n[x];
+            }
+        }
+    }
+    out
 }
 
 /// Fills NaN holes marked in `fill` from their finite neighbours (repeated dilation).
@@ -323,8 +351,9 @@ fn fill_holes(w: usize, h: usize, v: &mut [f32], fill: &[bool]) {
 /// Replaces the closed form's ln d = −½ ln q by the shape-from-shading solution
 /// ([`super::sfs`]), started on the rim of the field of view with the tube prior
 /// cos θ = sin(angle to the lumen axis), clamped to [0.2, 1].
-fn solve_cosine(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]], closed: &[f32]) -> Vec<f32> {
+fn solve_cosine(frame: &RgbFrame, fov: &FovMask, grid: &sfs::Grid, closed: &[f32]) -> Vec<f32> {
     let (w, h) = (frame.width, frame.height);
+    let rays = &grid.rays;
     let log_q: Vec<f32> = closed.iter().map(|&d| -2.0 * d).collect();
     let axis = lumen_axis(frame, fov, rays).unwrap_or([0.0, 0.0, 1.0]);
     let tube = |i: usize| {
@@ -332,23 +361,25 @@ fn solve_cosine(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]], closed: &[f3
         let c = (r[0] * axis[0] + r[1] * axis[1] + r[2] * axis[2]).clamp(-1.0, 1.0);
         closed[i] + 0.5 * (1.0 - c * c).sqrt().clamp(0.2, 1.0).ln()
     };
+    let inside = fov.to_bitmap();
     let mut seeds = Vec::new();
     for y in 0..h {
         for x in fov.xs(y) {
             let i = y * w + x;
             let rim = x == 0
-                || !fov.contains(x - 1, y)
-                || !fov.contains(x + 1, y)
+                || x + 1 == w
                 || y == 0
                 || y + 1 == h
-                || !fov.contains(x, y - 1)
-                || !fov.contains(x, y + 1);
+                || !inside[i - 1]
+                || !inside[i + 1]
+                || !inside[i - w]
+                || !inside[i + w];
             if rim && closed[i].is_finite() {
                 seeds.push((i, tube(i)));
             }
         }
     }
-    let mut out = super::sfs::propagate(w, h, &log_q, rays, &seeds);
+    let mut out = sfs::propagate(grid, &log_q, &seeds);
     // Islands the front cannot reach (walled in by the dark lumen) keep the tube prior.
     for (i, v) in out.iter_mut().enumerate() {
         if v.is_nan() && closed[i].is_finite() {
@@ -378,9 +409,9 @@ impl DepthEstimator for Photometric {
     ) -> Result<DepthMap, DepthError> {
         check_sizes(frame, camera, fov)?;
         let (w, h) = (frame.width, frame.height);
-        let light = self.light;
         let (sat, floor) = (self.saturation, self.dark_floor);
-        let rays = self.rays(camera).to_vec();
+        let view = self.view(camera);
+        let rays = &view.grid.rays;
         // Linear radiance of the red channel, corrected for the spotlight and vignetting:
         // q = I^γ / (spot(ψ) V(ψ)), so that d = √(cos θ / q).
         let mut q = vec![f32::NAN; w * h];
@@ -396,13 +427,11 @@ impl DepthEstimator for Photometric {
                 if red < floor {
                     continue;
                 }
-                let cos_psi = f64::from(rays[i][2]);
-                let lin = light.inverse_response(f64::from(red) / 255.0);
-                q[i] = (lin / (light.spot(cos_psi) * light.vignetting(cos_psi))) as f32;
+                q[i] = (view.linear[usize::from(red)] / view.falloff[i]) as f32;
             }
         }
         if self.albedo_exponent != 0.0 {
-            correct_albedo(frame, fov, &light, self.albedo_exponent, &mut q);
+            correct_albedo(frame, fov, &view.linear, self.albedo_exponent, &mut q);
         }
         // The closed form d = 1/√q (cos θ = 1), highlights filled, then filtered.
         let mut logd: Vec<f32> = q
@@ -412,11 +441,11 @@ impl DepthEstimator for Photometric {
         fill_holes(w, h, &mut logd, &saturated);
         median5(w, h, &mut logd);
         if self.cosine == Cosine::Solved {
-            logd = solve_cosine(frame, fov, &rays, &logd);
+            logd = solve_cosine(frame, fov, &view.grid, &logd);
         }
         let z = logd
             .iter()
-            .zip(&rays)
+            .zip(rays)
             .map(|(&l, r)| if l.is_finite() { l.exp() * r[2] } else { f32::NAN })
             .collect();
         Ok(DepthMap { width: w, height: h, z })

@@ -8,6 +8,7 @@ pub mod frame;
 pub mod grade;
 pub mod label;
 pub mod light;
+pub mod median;
 pub mod section;
 pub mod segment;
 pub mod sfs;

@@ -74,7 +74,7 @@ pub fn normalize(a: [f64; 3]) -> [f64; 3] {
 /// Cut points (3D) of the mesh with a plane.
 pub fn cut(cloud: &Cloud, plane: &Plane) -> Vec<[f64; 3]> {
     let mut out = Vec::new();
-    for (p, q) in cloud.edges() {
+    cloud.for_each_edge(|p, q| {
         let (sp, sq) = (plane.signed(p), plane.signed(q));
         if (sp <= 0.0 && sq > 0.0) || (sp > 0.0 && sq <= 0.0) {
             let t = sp / (sp - sq);
@@ -84,17 +84,17 @@ pub fn cut(cloud: &Cloud, plane: &Plane) -> Vec<[f64; 3]> {
                 f64::from(p[2]) + t * f64::from(q[2] - p[2]),
             ]);
         }
-    }
+    });
     out
 }
 
 /// Cut points (x, y) of the mesh with many planes z = depths[k] at once (depths ascending).
 pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
     let mut out = vec![Vec::new(); depths.len()];
-    for (p, q) in cloud.edges() {
+    cloud.for_each_edge(|p, q| {
         let (z0, z1) = (f64::from(p[2].min(q[2])), f64::from(p[2].max(q[2])));
         if z1 <= z0 {
-            continue;
+            return;
         }
         let start = depths.partition_point(|&d| d < z0);
         for (k, &d) in depths.iter().enumerate().skip(start) {
@@ -107,7 +107,7 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
                 f64::from(p[1]) + t * f64::from(q[1] - p[1]),
             ]);
         }
-    }
+    });
     out
 }
 

@@ -55,57 +55,126 @@ fn angle(a: [f32; 3], b: [f32; 3]) -> f64 {
     f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
 }
 
-/// Solves Σ ((w − a_i)⁺ / h_i)² = e^{−4w − 2 ln q} − 1 for w, the left side
-/// rising and the right side falling in w: Newton's method kept in a bracket.
+/// What the front needs of the camera: the ray of every pixel and the inverse
+/// angles to its right and lower neighbours (0 where there is none). It depends
+/// on the camera only, so one grid serves every frame of a video.
+#[derive(Clone, Debug)]
+pub struct Grid {
+    pub width: usize,
+    pub height: usize,
+    pub rays: Vec<[f32; 3]>,
+    gx: Vec<f64>,
+    gy: Vec<f64>,
+}
+
+impl Grid {
+    /// The grid of `width`×`height` pixels with these unit rays, row by row.
+    pub fn new(width: usize, height: usize, rays: Vec<[f32; 3]>) -> Self {
+        let n = rays.len().min(width * height);
+        let inverse = |h: f64| if h > 0.0 { 1.0 / h } else { 0.0 };
+        let gx = (0..n)
+            .map(|i| if i % width + 1 < width { inverse(angle(rays[i], rays[i + 1])) } else { 0.0 })
+            .collect();
+        let gy = (0..n)
+            .map(|i| if i + width < n { inverse(angle(rays[i], rays[i + width])) } else { 0.0 })
+            .collect();
+        Self { width, height, rays, gx, gy }
+    }
+}
+
+/// Solves Σ ((w − a_i)⁺ g_i)² = e^{−4w − 2 ln q} − 1 for w (g_i = 1/h_i, the
+/// upwind pairs are (a_i, g_i)), the left side rising and the right side
+/// falling in w: Halley's method kept in a bracket.
+///
+/// The start is the root with the right side replaced by its tangent at
+/// a₀ = min a_i, a quadratic solved exactly; a pixel's step u = w − a₀ is small,
+/// so the start is off by the tangent's error, about 8e·u² (e the right side
+/// plus one), divided by the slope of both sides: around 1e−6 for a step of
+/// 0.006 rad. Halley's error then falls as C·err³ with C = (f″/2f′)² of the
+/// order of 1e4, so a step below 3e−6 leaves under 1e−12 and is the answer;
+/// a larger step goes on until two iterates agree to 1e−7.
 fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
     let w_cf = -0.5 * log_q;
     let lo0 = upwind.iter().map(|u| u.0).fold(f64::INFINITY, f64::min);
     if lo0 >= w_cf {
         return lo0;
     }
-    let g = |w: f64| -> (f64, f64) {
-        let mut v = 0.0;
-        let mut dv = 0.0;
-        for &(a, h) in upwind {
-            let s = (w - a).max(0.0) / h;
-            v += s * s;
-            dv += 2.0 * s / h;
+    let rhs = |w: f64| (-4.0 * w - 2.0 * log_q).exp();
+    // f(w) = Σ ((w − a_i)⁺ g_i)² − e + 1, with f′ and f″.
+    let f = |w: f64| -> (f64, f64, f64) {
+        let (mut v, mut dv, mut ddv) = (0.0, 0.0, 0.0);
+        for &(a, g) in upwind {
+            if w > a {
+                let s = (w - a) * g;
+                v += s * s;
+                dv += 2.0 * s * g;
+                ddv += 2.0 * g * g;
+            }
         }
-        let e = (-4.0 * w - 2.0 * log_q).exp();
-        (v - (e - 1.0), dv + 4.0 * e)
+        let e = rhs(w);
+        (v - (e - 1.0), dv + 4.0 * e, ddv - 16.0 * e)
     };
     let (mut lo, mut hi) = (lo0, w_cf);
-    let mut w =
-        lo0 + 0.5 * upwind.iter().map(|u| u.1).fold(f64::INFINITY, f64::min).min(w_cf - lo0);
+    let mut w = start(upwind, rhs(lo0)).clamp(lo0, w_cf);
     for _ in 0..40 {
-        let (v, dv) = g(w);
+        let (v, dv, ddv) = f(w);
         if v > 0.0 {
             hi = w;
         } else {
             lo = w;
         }
-        let mut next = if dv > 0.0 { w - v / dv } else { 0.5 * (lo + hi) };
-        if !(next > lo && next < hi) {
-            next = 0.5 * (lo + hi);
+        let denom = 2.0 * dv * dv - v * ddv;
+        let halley = w - 2.0 * v * dv / denom;
+        if dv > 0.0 && denom > 0.0 && halley > lo && halley < hi {
+            if (halley - w).abs() < 3e-6 {
+                return halley;
+            }
+            w = halley;
+        } else {
+            let next = 0.5 * (lo + hi);
+            if (next - w).abs() < 1e-7 {
+                return next;
+            }
+            w = next;
         }
-        if (next - w).abs() < 1e-7 {
-            return next;
-        }
-        w = next;
     }
     w
 }
 
+/// The root of Σ ((w − a_i)⁺ g_i)² = (e − 1) − 4e·(w − a₀), a₀ = min a_i: the
+/// right side's tangent at a₀ (e its value there plus one). With u = w − a₀
+/// it is a quadratic in u, taking the upwind values from the smallest while
+/// they lie below the root.
+fn start(upwind: &[(f64, f64)], e: f64) -> f64 {
+    let mut sorted = [(0.0, 1.0); 2];
+    let n = upwind.len().min(2);
+    sorted[..n].copy_from_slice(&upwind[..n]);
+    if n == 2 && sorted[1].0 < sorted[0].0 {
+        sorted.swap(0, 1);
+    }
+    let r = (e - 1.0).max(0.0);
+    let (a0, g0) = sorted[0];
+    // g0² u² + 4e u − r = 0, in the form without cancellation.
+    let p = g0 * g0;
+    let u = 2.0 * r / (4.0 * e + (16.0 * e * e + 4.0 * p * r).sqrt());
+    if n < 2 || a0 + u <= sorted[1].0 {
+        return a0 + u;
+    }
+    // Both: p u² + q (u − d)² + 4e u − r = 0, d = a1 − a0.
+    let (a1, g1) = sorted[1];
+    let (q, d) = (g1 * g1, a1 - a0);
+    let (sa, sb, sc) = (p + q, 4.0 * e - 2.0 * q * d, q * d * d - r);
+    let root = (sb * sb - 4.0 * sa * sc).max(0.0).sqrt();
+    // The larger root, in the form that does not cancel.
+    a0 + if sb > 0.0 { -2.0 * sc / (sb + root) } else { (root - sb) / (2.0 * sa) }
+}
+
 /// Propagates w = ln d − ½ ln k over the pixels where `log_q` is finite, from
 /// the `seeds` (pixel, w) inwards. Pixels the front cannot reach stay NaN.
-pub fn propagate(
-    width: usize,
-    height: usize,
-    log_q: &[f32],
-    rays: &[[f32; 3]],
-    seeds: &[(usize, f32)],
-) -> Vec<f32> {
-    let n = width * height;
+pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32> {
+    let (width, height) = (grid.width, grid.height);
+    let n = (width * height).min(log_q.len()).min(grid.gx.len());
+    let (gx, gy) = (&grid.gx, &grid.gy);
     let mut w = vec![f32::INFINITY; n];
     let mut known = vec![false; n];
     let mut heap = BinaryHeap::new();
@@ -115,49 +184,51 @@ pub fn propagate(
             heap.push(key(v, i));
         }
     }
-    // Angular steps to the right and downward neighbour.
-    let hx: Vec<f64> = (0..n)
-        .map(|i| if i % width + 1 < width { angle(rays[i], rays[i + 1]) } else { 0.0 })
-        .collect();
-    let hy: Vec<f64> =
-        (0..n).map(|i| if i + width < n { angle(rays[i], rays[i + width]) } else { 0.0 }).collect();
-    // Neighbours along x and along y, each with the angle to it.
-    let axes = |i: usize| -> [[Option<(usize, f64)>; 2]; 2] {
-        let (x, y) = (i % width, i / width);
+    // Neighbours along x and along y of pixel i at (x, y), each with its
+    // coordinates and the inverse angle to it.
+    type Step = Option<(usize, usize, usize, f64)>;
+    let axes = |i: usize, x: usize, y: usize| -> [[Step; 2]; 2] {
         [
-            [(x > 0).then(|| (i - 1, hx[i - 1])), (x + 1 < width).then(|| (i + 1, hx[i]))],
             [
-                (y > 0).then(|| (i - width, hy[i - width])),
-                (y + 1 < height).then(|| (i + width, hy[i])),
+                (x > 0).then(|| (i - 1, x - 1, y, gx[i - 1])),
+                (x + 1 < width).then(|| (i + 1, x + 1, y, gx[i])),
+            ],
+            [
+                (y > 0).then(|| (i - width, x, y - 1, gy[i - width])),
+                (y + 1 < height && i + width < n).then(|| (i + width, x, y + 1, gy[i])),
             ],
         ]
     };
-    let mut upwind: Vec<(f64, f64)> = Vec::with_capacity(2);
     while let Some(Reverse(k)) = heap.pop() {
         let i = (k & 0xffff_ffff) as usize;
         if known[i] {
             continue;
         }
         known[i] = true;
-        for j in axes(i).into_iter().flatten().flatten().map(|(j, _)| j) {
+        let (x, y) = (i % width, i / width);
+        for (j, xj, yj, _) in axes(i, x, y).into_iter().flatten().flatten() {
             if known[j] || !log_q[j].is_finite() {
                 continue;
             }
             // The smaller known neighbour along each axis is the upwind one.
-            upwind.clear();
-            for pair in axes(j) {
+            let mut upwind = [(0.0, 0.0); 2];
+            let mut len = 0;
+            for pair in axes(j, xj, yj) {
                 let best = pair
                     .into_iter()
                     .flatten()
-                    .filter(|&(k, h)| known[k] && h > 0.0)
-                    .map(|(k, h)| (f64::from(w[k]), h))
+                    .filter(|&(k, _, _, g)| known[k] && g > 0.0)
+                    .map(|(k, _, _, g)| (f64::from(w[k]), g))
                     .min_by(|a, b| a.0.total_cmp(&b.0));
-                upwind.extend(best);
+                if let Some(b) = best {
+                    upwind[len] = b;
+                    len += 1;
+                }
             }
-            if upwind.is_empty() {
+            if len == 0 {
                 continue;
             }
-            let cand = solve(&upwind, f64::from(log_q[j])) as f32;
+            let cand = solve(&upwind[..len], f64::from(log_q[j])) as f32;
             if cand < w[j] {
                 w[j] = cand;
                 heap.push(key(cand, j));
@@ -212,7 +283,7 @@ mod tests {
                 (i, 0.5 * ((0.8 * s).ln() - log_q[i]))
             })
             .collect();
-        let est = propagate(w, h, &log_q, &r, &seeds);
+        let est = propagate(&Grid::new(w, h, r.clone()), &log_q, &seeds);
         let rel = |i: usize, d: f32| (d - truth[i]) / truth[i];
         let mut worst = 0.0f32;
         let mut worst_cf = 0.0f32;
@@ -239,10 +310,10 @@ mod tests {
     #[test]
     fn a_pixel_brighter_than_lambert_allows_keeps_the_upwind_depth() {
         // Upwind neighbour farther than this pixel's brightness allows (w_cf = 1).
-        let w = solve(&[(2.0, 0.01)], -2.0);
+        let w = solve(&[(2.0, 100.0)], -2.0);
         assert!((w - 2.0).abs() < 1e-12);
         // Otherwise the root lies between the neighbour and the closed form.
-        let w = solve(&[(0.0, 0.01)], -0.5);
+        let w = solve(&[(0.0, 100.0)], -0.5);
         assert!(w > 0.0 && w < 0.25, "{w}");
     }
 }

@@ -16,7 +16,9 @@ use serde::{Deserialize, Serialize};
 use super::keyframe::{
     self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter, StartSpec,
 };
-use super::measure::{self, Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
+use super::measure::{
+    self, Band, BandFrames, FrameAnalysis, FrameError, MeasureContext, MeasureTimings,
+};
 use super::uncertainty::{self, Interval};
 use crate::io::calib::{self, CalibError, Calibration};
 use crate::io::onnx_depth::{OnnxDepth, OnnxError};
@@ -510,6 +512,8 @@ pub fn analyze_with(
         progress(Stage::Measure, 0, 1);
         let mut fa = measure::measure_frame(frames.as_mut(), k, &ctx, depth.as_mut())?;
         progress(Stage::Measure, 1, 1);
+        // The band measures every frame as read automatically, the keyframe too.
+        let automatic = fa.measurement.as_ref().ok().map(|m| (m.psa, m.psd));
         if let Ok(m) = &fa.measurement
             && !req.sections.is_empty()
         {
@@ -524,8 +528,9 @@ pub fn analyze_with(
         if req.band > 0 && fa.measurement.is_ok() {
             let t2 = Instant::now();
             let report = |d, t| progress(Stage::Band, d, t);
+            let around = BandFrames { keyframe: k, half: req.band, measured: automatic };
             measured.band =
-                measure::band(frames.as_mut(), k, req.band, &ctx, depth.as_mut(), &report, cancel)
+                measure::band(frames.as_mut(), around, &ctx, depth.as_mut(), &report, cancel)
                     .map_err(|e| match e {
                         FrameError::Cancelled => AnalysisError::Cancelled,
                         e => e.into(),

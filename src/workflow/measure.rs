@@ -165,26 +165,40 @@ fn min_med_max(v: &mut [f64]) -> [f64; 3] {
     [v[0], med, v[n - 1]]
 }
 
-/// Measures frames keyframe − half … keyframe + half (clipped to the video),
-/// spread over the available cores when the source reopens and the estimator
-/// forks (each thread then has its own decoder and estimator); progress is
-/// reported from the calling thread, and `cancel` stops every thread between frames.
+/// The frames of a band: keyframe − half … keyframe + half, clipped to the video.
+#[derive(Clone, Copy, Debug)]
+pub struct BandFrames {
+    pub keyframe: usize,
+    pub half: usize,
+    /// The keyframe's (PSA, PSD) when it has been measured already: it is
+    /// taken as it is rather than measured a second time.
+    pub measured: Option<(f64, f64)>,
+}
+
+/// Measures the frames of `frames`, spread over the available cores when the
+/// source reopens and the estimator forks (each thread then has its own decoder
+/// and estimator, and takes the next frame not yet taken, so each decodes
+/// forward); progress is reported from the calling thread, and `cancel` stops
+/// every thread between frames.
 ///
 /// # Errors
 /// As [`measure_frame`]; [`FrameError::Cancelled`] when cancelled.
 pub fn band(
     source: &mut dyn FrameSource,
-    keyframe: usize,
-    half: usize,
+    frames: BandFrames,
     ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
     progress: &dyn Fn(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<Option<Band>, FrameError> {
+    let BandFrames { keyframe, half, measured: known } = frames;
     let n = source.info().frames;
     let (a, b) = (keyframe.saturating_sub(half), (keyframe + half).min(n.saturating_sub(1)));
     let total = (b + 1).saturating_sub(a);
-    let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total.max(1));
+    let known = known.filter(|_| (a..=b).contains(&keyframe));
+    let todo: Vec<usize> = (a..=b).filter(|&f| known.is_none() || f != keyframe).collect();
+    let threads =
+        std::thread::available_parallelism().map_or(1, |t| t.get()).min(todo.len().max(1));
     let mut helpers: Vec<(Box<dyn FrameSource>, Box<dyn DepthEstimator>)> = Vec::new();
     // Fork first: a video is only reopened for an estimator that can run beside.
     for _ in 1..threads {
@@ -193,16 +207,15 @@ pub fn band(
             _ => break,
         }
     }
-    let stride = helpers.len() + 1;
-    let done = AtomicUsize::new(0);
-    // Frame k·stride + t goes to thread t; each returns its (psa, psd) pairs.
-    let run = |t: usize,
-               src: &mut dyn FrameSource,
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(usize::from(known.is_some()));
+    // Each thread returns its (psa, psd) pairs.
+    let run = |src: &mut dyn FrameSource,
                est: &mut dyn DepthEstimator,
                report: &dyn Fn()|
      -> Result<Vec<(f64, f64)>, FrameError> {
         let mut out = Vec::new();
-        for f in (a..=b).skip(t).step_by(stride) {
+        while let Some(&f) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
             if cancel.load(Ordering::Relaxed) {
                 return Err(FrameError::Cancelled);
             }
@@ -224,18 +237,16 @@ pub fn band(
     let results: Vec<Result<Vec<(f64, f64)>, FrameError>> = std::thread::scope(|s| {
         let handles: Vec<_> = helpers
             .iter_mut()
-            .enumerate()
-            .map(|(k, (src, est))| s.spawn(move || run(k + 1, src.as_mut(), est.as_mut(), &|| {})))
+            .map(|(src, est)| s.spawn(move || run(src.as_mut(), est.as_mut(), &|| {})))
             .collect();
-        let mut all =
-            vec![run(0, source, depth, &|| progress(done.load(Ordering::Relaxed), total))];
+        let mut all = vec![run(source, depth, &|| progress(done.load(Ordering::Relaxed), total))];
         all.extend(
             handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
         );
         all
     });
     progress(total, total);
-    let mut pairs = Vec::new();
+    let mut pairs: Vec<(f64, f64)> = known.into_iter().collect();
     for r in results {
         pairs.extend(r?);
     }

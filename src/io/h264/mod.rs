@@ -12,7 +12,7 @@ pub(crate) mod bits;
 pub mod yuv;
 
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::io::{Read, Seek, SeekFrom};
 
 use openh264::OpenH264API;
 use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
@@ -108,7 +108,9 @@ impl Index {
 pub struct H264Source {
     info: SourceInfo,
     index: std::sync::Arc<Index>,
-    reader: BufReader<File>,
+    /// Unbuffered: each sample is one seek and one read of its own size (a
+    /// buffer would be refilled whole after every seek).
+    reader: File,
     cursor: Option<Cursor>,
     buf: Vec<u8>,
 }
@@ -126,7 +128,7 @@ impl H264Source {
         let mut source = Self {
             info,
             index: std::sync::Arc::new(index),
-            reader: BufReader::with_capacity(1 << 20, file),
+            reader: file,
             cursor: None,
             buf: Vec::new(),
         };
@@ -240,7 +242,7 @@ enum PacketError {
 
 /// Reads sample `i` as an Annex-B access unit.
 fn read_packet(
-    reader: &mut BufReader<File>,
+    reader: &mut File,
     buf: &mut Vec<u8>,
     index: &Index,
     i: usize,
@@ -395,7 +397,7 @@ impl FrameSource for H264Source {
         Ok(Box::new(Self {
             info: self.info.clone(),
             index: self.index.clone(),
-            reader: BufReader::with_capacity(1 << 20, file),
+            reader: file,
             cursor: None,
             buf: Vec::new(),
         }))

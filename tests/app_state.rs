@@ -216,6 +216,55 @@ fn a_field_of_view_given_by_hand_is_used_kept_and_checked() {
     assert!(e.contains("fov") && e.contains("stenoscope.json"), "{e}");
 }
 
+/// The field of view detected on opening is kept in the sidecar (no edit to
+/// undo) and taken, not detected again, while the file is unchanged.
+#[test]
+fn the_detected_field_of_view_is_kept_and_used_while_the_file_is_unchanged() {
+    use stenoscope::app::sidecar::DetectedFov;
+    use stenoscope::pipeline::fov::FovMask;
+    let (dir, video) = demo_copy();
+    // Without the calibration's circle, the field of view is detected.
+    let calib = dir.path().join("calib.json");
+    let mut c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&calib).unwrap()).unwrap();
+    c.as_object_mut().unwrap().remove("fov");
+    std::fs::write(&calib, c.to_string()).unwrap();
+    let mut review = Review::open(&video, 120, 25.0).unwrap();
+    let first = jobs::analyse(video.clone(), review.annotations.clone(), Default::default())
+        .wait()
+        .unwrap();
+    let detected = first.analysis.fov.clone();
+    assert_eq!(first.analysis.fov_detected_from, Some(0));
+    review.set_analysis(first);
+    assert!(!review.undo().unwrap(), "keeping the detection is not an edit");
+    let reopened = Review::open(&video, 120, 25.0).unwrap();
+    let kept = reopened.annotations.fov_detected.clone().expect("kept in the sidecar");
+    assert_eq!(kept.valid_for(&video), Some((0, detected.clone())));
+    let text = std::fs::read_to_string(video.with_file_name("video.mp4.stenoscope.json")).unwrap();
+    assert!(text.contains("\"version\": 2") && text.contains("fov_detected"), "{text}");
+
+    // A different mask planted in the sidecar is what the next analysis uses.
+    let (w, h) = (detected.width, detected.height);
+    let planted = FovMask::circle(w, h, w as f64 / 2.0, h as f64 / 2.0, h as f64 / 2.0).unwrap();
+    let mut a = reopened.annotations.clone();
+    a.fov_detected = DetectedFov::of(&video, 0, &planted);
+    let req = jobs::request(&video, &a, &Default::default());
+    assert_eq!(req.known_fov.as_ref().map(|k| &k.1), Some(&planted));
+    let r = jobs::analyse(video.clone(), a.clone(), Default::default()).wait().unwrap();
+    assert_eq!(r.analysis.fov, planted);
+    // A pass from another first frame detects it again.
+    let later = stenoscope::app::sidecar::Annotations { tracking_start: Some(5), ..a.clone() };
+    let r = jobs::analyse(video.clone(), later, Default::default()).wait().unwrap();
+    assert_ne!(r.analysis.fov, planted);
+
+    // Once the file changes, the kept mask no longer holds.
+    let file = std::fs::File::options().write(true).open(&video).unwrap();
+    file.set_modified(std::time::SystemTime::now() + std::time::Duration::from_secs(60)).unwrap();
+    assert_eq!(a.fov_detected.as_ref().unwrap().valid_for(&video), None);
+    let r = jobs::analyse(video.clone(), a, Default::default()).wait().unwrap();
+    assert_eq!(r.analysis.fov, detected);
+}
+
 #[test]
 fn the_report_export_files_dicom_when_the_name_ends_in_dcm() {
     use dicom_dictionary_std::{tags, uids};

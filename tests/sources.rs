@@ -55,6 +55,23 @@ fn mp4_seek_gives_the_same_pixels_as_sequential_decoding() {
     assert!(reopened.frame(50).unwrap() == frames[50]);
 }
 
+/// Without B-frames a seek to an IDR keeps the decoder; the pictures are those
+/// of sequential decoding, also when the seek lands on the IDR just decoded or
+/// on the next one straight after an IDR.
+#[test]
+fn mp4_seeks_that_keep_the_decoder_give_the_same_pixels() {
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/video.mp4");
+    let mut seq = io::mp4::open(&demo).unwrap();
+    assert!(!seq.has_b_frames());
+    let n = seq.info().frames;
+    let frames: Vec<RgbFrame> = (0..n).map(|i| seq.frame(i).unwrap()).collect();
+    // Sync samples at 0, 25, 50, 75, 100.
+    let mut jump = io::mp4::open(&demo).unwrap();
+    for &k in &[37usize, 12, 99, 50, 50, 0, 75, 25, 100, 3, 49, 75, 76, 1, 119, 26, 0] {
+        assert!(jump.frame(k).unwrap() == frames[k], "frame {k} differs after a seek");
+    }
+}
+
 #[test]
 fn mp4_frames_come_in_presentation_order() {
     // Reference thumbnails decoded by ffmpeg; each of our frames must match its

@@ -257,7 +257,12 @@ impl AppState {
         if let Some(r) = o.job.as_mut().and_then(Job::take) {
             o.job = None;
             match r {
-                Ok(a) => o.review.set_analysis(a),
+                Ok(a) => {
+                    o.review.set_analysis(a);
+                    if let Some((video, a)) = o.review.take_unsaved() {
+                        o.saver.save(video, a);
+                    }
+                }
                 Err(e) => o.review.error = Some(e.to_string()),
             }
         }

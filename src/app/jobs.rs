@@ -143,6 +143,7 @@ pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
         band: BAND_HALF,
         // The sidecar's spec was checked when it was loaded or set.
         fov: a.fov.as_deref().and_then(|s| s.parse().ok()).unwrap_or(FovSpec::Auto),
+        known_fov: a.fov_detected.as_ref().and_then(|d| d.valid_for(video)),
         ..Request::new(video)
     }
 }

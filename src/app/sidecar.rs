@@ -1,16 +1,25 @@
 //! The annotations sidecar `VIDEO.stenoscope.json`, written atomically (a
 //! temporary file, then a rename) so that no annotation is ever half-written.
 //!
-//! Schema: `{"version": 1, "tracking_start": N|null, "keyframe_override": N|null,
+//! Schema: `{"version": 2, "tracking_start": N|null, "keyframe_override": N|null,
 //! "optimal_interval": [a,b]|null, "section_override": {"stenosis_depth": x|null,
 //! "reference_depth": y|null}, "calibration": PATH|null, "fov": SPEC}`, where
 //! `fov` (optional, absent when automatic) is the field of view given by hand,
 //! written as `--fov` takes it (`circle:cx,cy,r`, `polygon:x1,y1,…`, `mask:PNG`, `none`).
+//!
+//! Version 2 adds `fov_detected` (optional): the field of view detected on the
+//! video, `{"file_size", "file_modified_ns", "detector", "from", "mask": {"kind",
+//! "width", "height", "confidence", "rows": [[[x0, x1], …], …]}}`, so that
+//! opening the video again does not detect it again. It holds while the file
+//! keeps its size and modification time, the detector its version
+//! ([`DETECTOR_VERSION`]) and the pass its first frame (`from`). Version 1
+//! files are read as they are.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::pipeline::fov::{DETECTOR_VERSION, FovMask, StoredMask};
 pub use crate::pipeline::stenosis::SectionOverride;
 
 /// Everything the clinician annotates on a procedure.
@@ -26,6 +35,57 @@ pub struct Annotations {
     /// The field of view given by hand (a `--fov` spec); `None` detects it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fov: Option<String>,
+    /// The field of view detected on the video (not an annotation: a cache,
+    /// dropped rather than refused when it cannot be read).
+    #[serde(default, skip_serializing_if = "Option::is_none", deserialize_with = "lenient")]
+    pub fov_detected: Option<DetectedFov>,
+}
+
+/// A field of view detected on a video, with what it depends on.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DetectedFov {
+    pub file_size: u64,
+    /// Modification time, nanoseconds since the Unix epoch.
+    pub file_modified_ns: u64,
+    /// [`DETECTOR_VERSION`] of the detection.
+    pub detector: u32,
+    /// The first frame it was detected from.
+    pub from: usize,
+    pub mask: StoredMask,
+}
+
+fn lenient<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<DetectedFov>, D::Error> {
+    let v = serde_json::Value::deserialize(d)?;
+    Ok(serde_json::from_value(v).ok())
+}
+
+/// The size and modification time of `video`, `None` when unreadable.
+fn stamp(video: &Path) -> Option<(u64, u64)> {
+    let meta = std::fs::metadata(video).ok()?;
+    let modified = meta.modified().ok()?.duration_since(std::time::UNIX_EPOCH).ok()?;
+    Some((meta.len(), u64::try_from(modified.as_nanos()).ok()?))
+}
+
+impl DetectedFov {
+    /// The record of `mask`, detected on `video` from frame `from` on; `None`
+    /// when the file's size or time cannot be read.
+    pub fn of(video: &Path, from: usize, mask: &FovMask) -> Option<Self> {
+        let (file_size, file_modified_ns) = stamp(video)?;
+        Some(Self {
+            file_size,
+            file_modified_ns,
+            detector: DETECTOR_VERSION,
+            from,
+            mask: mask.stored(),
+        })
+    }
+
+    /// The first frame and the mask, while they still hold for `video`.
+    pub fn valid_for(&self, video: &Path) -> Option<(usize, FovMask)> {
+        let fresh = stamp(video)? == (self.file_size, self.file_modified_ns)
+            && self.detector == DETECTOR_VERSION;
+        fresh.then(|| FovMask::from_stored(&self.mask).ok()).flatten().map(|m| (self.from, m))
+    }
 }
 
 impl Default for Annotations {
@@ -38,11 +98,12 @@ impl Default for Annotations {
             section_override: SectionOverride::default(),
             calibration: None,
             fov: None,
+            fov_detected: None,
         }
     }
 }
 
-pub const SCHEMA_VERSION: u32 = 1;
+pub const SCHEMA_VERSION: u32 = 2;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SidecarError {
@@ -74,14 +135,19 @@ pub fn load(video: &Path) -> Result<Option<Annotations>, SidecarError> {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
         Err(e) => return Err(SidecarError::Read { path, source: e }),
     };
-    let a: Annotations = serde_json::from_str(&text)
+    let mut a: Annotations = serde_json::from_str(&text)
         .map_err(|e| SidecarError::Invalid { path: path.clone(), reason: e.to_string() })?;
-    if a.version != SCHEMA_VERSION {
+    if !(1..=SCHEMA_VERSION).contains(&a.version) {
         return Err(SidecarError::Invalid {
             path,
-            reason: format!("schema version {} is not {SCHEMA_VERSION}", a.version),
+            reason: format!(
+                "schema version {} is not one this version reads (1 to {SCHEMA_VERSION})",
+                a.version
+            ),
         });
     }
+    // Saved again, it is written in the current schema.
+    a.version = SCHEMA_VERSION;
     if let Some([x, y]) = a.optimal_interval
         && x > y
     {
@@ -142,6 +208,32 @@ mod tests {
         }
         // No temporary file is left behind.
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn version_1_is_read_and_the_kept_field_of_view_is_lenient() {
+        let dir = tempfile::tempdir().unwrap();
+        let video = dir.path().join("v.mp4");
+        std::fs::write(&video, b"not a video, only its size and time matter").unwrap();
+        std::fs::write(path_for(&video), r#"{"version": 1, "tracking_start": 4, "keyframe_override": null, "optimal_interval": null, "calibration": null}"#).unwrap();
+        let a = load(&video).unwrap().unwrap();
+        assert_eq!((a.version, a.tracking_start, a.fov_detected.clone()), (2, Some(4), None));
+        // A kept mask round-trips, and holds while the file is unchanged.
+        let mask = FovMask::circle(40, 30, 20.0, 15.0, 12.0).unwrap();
+        let kept = Annotations { fov_detected: DetectedFov::of(&video, 3, &mask), ..a };
+        save(&video, &kept).unwrap();
+        let back = load(&video).unwrap().unwrap();
+        assert_eq!(back, kept);
+        assert_eq!(back.fov_detected.unwrap().valid_for(&video), Some((3, mask)));
+        // A kept mask that cannot be read is dropped; the annotations still load.
+        let text =
+            std::fs::read_to_string(path_for(&video)).unwrap().replace("\"rows\"", "\"rowz\"");
+        std::fs::write(path_for(&video), text).unwrap();
+        let a = load(&video).unwrap().unwrap();
+        assert_eq!((a.tracking_start, a.fov_detected), (Some(4), None));
+        // A later schema is refused, naming the version.
+        std::fs::write(path_for(&video), r#"{"version": 3, "tracking_start": null, "keyframe_override": null, "optimal_interval": null, "calibration": null}"#).unwrap();
+        assert!(load(&video).unwrap_err().to_string().contains("schema version 3"));
     }
 
     #[test]

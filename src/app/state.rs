@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use std::sync::Arc;
 
-use super::sidecar::{self, Annotations, SidecarError};
+use super::sidecar::{self, Annotations, DetectedFov, SidecarError};
 use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::Scene;
 use crate::workflow::ProcedureAnalysis;
@@ -74,8 +74,19 @@ impl Review {
         Ok(Self { video: Some(video.to_path_buf()), frames, fps, annotations, ..Self::default() })
     }
 
-    /// Takes a finished analysis.
+    /// Takes a finished analysis, and keeps the field of view it detected in
+    /// the sidecar (not as an edit: there is nothing to undo).
     pub fn set_analysis(&mut self, a: Analysed) {
+        if let (Some(video), Some(from), None) =
+            (&self.video, a.analysis.fov_detected_from, &self.annotations.fov)
+        {
+            let detected = DetectedFov::of(video, from, &a.analysis.fov);
+            if detected.is_some() && detected != self.annotations.fov_detected {
+                self.annotations.fov_detected = detected;
+                // A sidecar that cannot be written only means detecting again next time.
+                let _ = self.save();
+            }
+        }
         self.analysis = Some(a.analysis);
         self.scenes = a.scenes;
         self.generation += 1;

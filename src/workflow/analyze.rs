@@ -200,6 +200,9 @@ pub struct Request {
     /// Put a DICOM input's patient and study values in the JSON (`--include-patient`);
     /// without it the JSON names the study and series by their UIDs only.
     pub include_patient: bool,
+    /// A field of view detected before on this file (see
+    /// [`KeyframeOptions::known_fov`]); used only when the field of view is auto.
+    pub known_fov: Option<(usize, FovMask)>,
 }
 
 impl Request {
@@ -223,6 +226,7 @@ impl Request {
             band: 10,
             uncertainty: true,
             include_patient: false,
+            known_fov: None,
         }
     }
 }
@@ -322,6 +326,9 @@ pub struct ProcedureAnalysis {
     pub tracking_start: usize,
     pub tracking_start_source: StartSource,
     pub fov: FovMask,
+    /// The first frame the field of view was detected from, when it was
+    /// detected (see [`KeyframeResult::fov_detected_from`]).
+    pub fov_detected_from: Option<usize>,
     /// The keyframe of the intensity pass (step 1).
     pub auto_keyframe: Option<usize>,
     /// Frames from the tracking start to the keyframe (or the end).
@@ -431,6 +438,7 @@ pub fn analyze_with(
         start: req.start.spec(),
         stop_at_keyframe: !req.to_end,
         threads: req.threads,
+        known_fov: req.known_fov.clone().filter(|_| fov == FovSpec::Auto),
         fov,
         segmenter: req.segmenter,
     };
@@ -471,6 +479,7 @@ pub fn analyze_with(
             _ => StartSource::User,
         },
         fov: pass.fov,
+        fov_detected_from: pass.fov_detected_from,
         auto_keyframe: pass.keyframe,
         per_frame: pass.per_frame,
         measured: None,

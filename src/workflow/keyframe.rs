@@ -62,6 +62,10 @@ pub struct KeyframeOptions {
     /// Worker threads; 0 picks the number of cores.
     pub threads: usize,
     pub fov: FovSpec,
+    /// A mask detected before on this file from frames starting at `.0` (the
+    /// app's sidecar keeps it): taken instead of detecting again when `fov` is
+    /// auto, the pass starts there and the size matches.
+    pub known_fov: Option<(usize, FovMask)>,
     pub segmenter: Segmenter,
 }
 
@@ -72,6 +76,7 @@ impl Default for KeyframeOptions {
             stop_at_keyframe: true,
             threads: 0,
             fov: FovSpec::Auto,
+            known_fov: None,
             segmenter: Segmenter::Intensity,
         }
     }
@@ -127,6 +132,9 @@ pub struct FrameRecord {
 #[derive(Clone, Debug)]
 pub struct KeyframeResult {
     pub fov: FovMask,
+    /// The first frame the mask was detected from, when it was detected
+    /// (`fov` auto), now or before ([`KeyframeOptions::known_fov`]).
+    pub fov_detected_from: Option<usize>,
     /// The tracking start used.
     pub start: usize,
     /// Why, when the start was found automatically.
@@ -254,7 +262,17 @@ pub fn run(
             frames: info.frames,
         });
     }
-    let fov = field_of_view(source, &opts.fov, from)?;
+    let fov = match &opts.known_fov {
+        Some((f, m))
+            if opts.fov == FovSpec::Auto
+                && *f == from
+                && (m.width, m.height) == (info.width, info.height) =>
+        {
+            m.clone()
+        }
+        _ => field_of_view(source, &opts.fov, from)?,
+    };
+    let fov_detected_from = (opts.fov == FovSpec::Auto).then_some(from);
     let pass = Pass { params, opts, fov: &fov, progress, cancel };
     let mut selector = KeyframeSelector::new(params.track);
     let mut per_frame = Vec::new();
@@ -310,7 +328,7 @@ pub fn run(
             (selector.keyframe(), found.start, Some(found.reason))
         }
     };
-    Ok(KeyframeResult { fov, start, start_reason, keyframe, per_frame })
+    Ok(KeyframeResult { fov, fov_detected_from, start, start_reason, keyframe, per_frame })
 }
 
 /// What a segmenting pass runs with, besides its source and first frame.

@@ -92,6 +92,9 @@ struct Cursor {
     pending: std::collections::VecDeque<(usize, RgbFrame)>,
     /// The decoder has been flushed at the end of the stream.
     drained: bool,
+    /// Pictures fed and not yet emitted: a decoder with an output delay (a VUI
+    /// that allows reordering, even without B-frames) still holds them.
+    held: usize,
 }
 
 impl Index {
@@ -146,19 +149,38 @@ impl H264Source {
     }
 
     /// Restarts the decoder at the sync sample that precedes frame `pres`.
+    ///
+    /// The decoder in use is kept when the sync sample is an IDR picture, which
+    /// empties the decoder's references, and no picture waits in it (no
+    /// B-frames, every picture fed emitted: [`Cursor::held`], not flushed, no
+    /// error since: an error drops the cursor); a new decoder would allocate
+    /// and clear its picture buffers again, the larger part of a seek's cost.
+    /// The same IDR fed twice in a row decodes as the same picture
+    /// (`tests/sources.rs`).
     fn seek_to(&mut self, pres: usize) -> Result<(), SourceError> {
         let d = self.index.decode_of_pres[pres];
         let g = self.index.syncs[self.index.gop_of(d)];
-        let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
-        let mut decoder = Decoder::with_api_config(OpenH264API::from_source(), config)
-            .map_err(|e| self.decode_error(pres, e))?;
-        decoder.decode(&self.index.headers).map_err(|e| self.decode_error(pres, e))?;
+        let reusable = !self.index.b_frames
+            && self.cursor.as_ref().is_some_and(|c| !c.drained && c.held == 0)
+            && read_packet(&mut self.reader, &mut self.buf, &self.index, g)
+                .is_ok_and(|au| starts_with_idr(&au));
+        let decoder = match self.cursor.take() {
+            Some(c) if reusable => c.decoder,
+            _ => {
+                let config = DecoderConfig::new().flush_after_decode(Flush::NoFlush);
+                let mut decoder = Decoder::with_api_config(OpenH264API::from_source(), config)
+                    .map_err(|e| self.decode_error(pres, e))?;
+                decoder.decode(&self.index.headers).map_err(|e| self.decode_error(pres, e))?;
+                decoder
+            }
+        };
         self.cursor = Some(Cursor {
             decoder,
             next_sample: g,
             next_pres: self.index.samples[g].pres,
             pending: Default::default(),
             drained: false,
+            held: 0,
         });
         Ok(())
     }
@@ -213,8 +235,13 @@ impl H264Source {
                             // A length field past the sample's end is a damaged packet, not a damaged file.
                             PacketError::Damaged(reason) => self.decode_error(target, reason),
                         })?;
+                    cur.held += 1;
                     let options = DecodeOptions::new().flush_after_decode(Flush::NoFlush);
-                    match cur.decoder.decode_with_options(&packet, options) {
+                    let decoded = cur.decoder.decode_with_options(&packet, options);
+                    if matches!(decoded, Ok(Some(_))) {
+                        cur.held = cur.held.saturating_sub(1);
+                    }
+                    match decoded {
                         // Pictures before the target need no colour conversion.
                         Ok(Some(_)) if cur.next_pres < target => {
                             vec![RgbFrame { width: 0, height: 0, data: Vec::new() }]
@@ -306,6 +333,23 @@ fn length_prefixed_to_annex_b(buf: &[u8], ls: usize) -> Option<Vec<u8>> {
         p = end;
     }
     Some(out)
+}
+
+/// True when the first picture NAL unit of an Annex-B access unit is an IDR slice.
+fn starts_with_idr(au: &[u8]) -> bool {
+    let mut i = 0;
+    while i + 3 < au.len() {
+        if au[i..i + 3] == [0, 0, 1] {
+            let t = au[i + 3] & 0x1f;
+            if (1..=5).contains(&t) {
+                return t == 5;
+            }
+            i += 3;
+        } else {
+            i += 1;
+        }
+    }
+    false
 }
 
 /// A decoded picture in RGB, converted as the ffmpeg CLI converts it ([`yuv`]).

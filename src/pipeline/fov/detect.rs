@@ -76,6 +76,11 @@ struct Border {
     noise: f64,
 }
 
+/// The detector's version: a mask kept from an earlier detection (the app's
+/// sidecar) is used only when it came from this version. Raise it whenever
+/// [`detect`] can give another mask for the same frames.
+pub const DETECTOR_VERSION: u32 = 1;
+
 /// Detects the field of view from grayscale frames sampled over the procedure.
 ///
 /// # Returns

@@ -16,15 +16,15 @@ mod shape;
 
 use std::path::PathBuf;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::frame::BoxXywh;
 
-pub use detect::detect;
+pub use detect::{DETECTOR_VERSION, detect};
 pub use shape::fit_circle;
 
 /// The shape a mask was drawn from or recognised as.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum FovKind {
     /// No border: the whole frame.
@@ -96,6 +96,19 @@ pub enum FovError {
     SizeMismatch { got_w: usize, got_h: usize, want_w: usize, want_h: usize },
     #[error("the field-of-view mask {} must be read from its file before use", .0.display())]
     MaskNotRead(PathBuf),
+    #[error("the stored field-of-view mask is not valid: {0}")]
+    BadStored(String),
+}
+
+/// A mask written out (the app's sidecar keeps the detected one): each row's
+/// runs of columns `[x0, x1)`, rows from the top.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StoredMask {
+    pub kind: FovKind,
+    pub width: usize,
+    pub height: usize,
+    pub confidence: f64,
+    pub rows: Vec<Vec<[u32; 2]>>,
 }
 
 fn parse_numbers(rest: &str) -> Option<Vec<f64>> {
@@ -186,6 +199,54 @@ impl FovMask {
         }
         rows.push(runs.len());
         Self { kind, width, height, confidence: 1.0, runs, rows }
+    }
+
+    /// The mask written out.
+    pub fn stored(&self) -> StoredMask {
+        StoredMask {
+            kind: self.kind,
+            width: self.width,
+            height: self.height,
+            confidence: self.confidence,
+            rows: (0..self.height)
+                .map(|y| self.row(y).iter().map(|&(a, b)| [a, b]).collect())
+                .collect(),
+        }
+    }
+
+    /// The mask a [`StoredMask`] describes.
+    ///
+    /// # Errors
+    /// [`FovError::BadStored`] when its rows do not match its height, a run is
+    /// empty, out of order or past the width, the confidence is outside [0, 1],
+    /// or no pixel is inside.
+    pub fn from_stored(s: &StoredMask) -> Result<Self, FovError> {
+        let bad = |what: String| Err(FovError::BadStored(what));
+        if s.rows.len() != s.height || s.width == 0 || s.width > u32::MAX as usize {
+            return bad(format!("{} rows for a height of {}", s.rows.len(), s.height));
+        }
+        if !(0.0..=1.0).contains(&s.confidence) {
+            return bad(format!("confidence {} is outside [0, 1]", s.confidence));
+        }
+        for (y, row) in s.rows.iter().enumerate() {
+            let mut end = 0;
+            for &[a, b] in row {
+                if a < end || b <= a || b as usize > s.width {
+                    return bad(format!(
+                        "row {y}: run [{a}, {b}) is empty, out of order or past the width"
+                    ));
+                }
+                end = b;
+            }
+        }
+        let mut mask = Self::from_rows(s.kind, s.width, s.height, |y, out| {
+            out.extend(s.rows[y].iter().map(|&[a, b]| (a, b)));
+        });
+        if mask.area_px() == 0 {
+            return bad("no pixel is inside".into());
+        }
+        mask.confidence = s.confidence;
+        Ok(mask)
     }
 
     /// A mask with one span `[x0, x1)` per row (empty when x1 ≤ x0).
@@ -383,6 +444,26 @@ impl FovMask {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_stored_mask_reads_back_and_a_bad_one_is_refused() {
+        let mut m = FovMask::polygon(30, 20, &[(2.0, 1.0), (27.0, 3.0), (15.0, 18.0)]).unwrap();
+        m.confidence = 0.75;
+        let s = m.stored();
+        assert_eq!(FovMask::from_stored(&s).unwrap(), m);
+        let json = serde_json::to_string(&s).unwrap();
+        assert_eq!(serde_json::from_str::<StoredMask>(&json).unwrap(), s);
+        let broken = |f: &dyn Fn(&mut StoredMask)| {
+            let mut b = s.clone();
+            f(&mut b);
+            FovMask::from_stored(&b).unwrap_err().to_string()
+        };
+        assert!(broken(&|b| b.rows.pop().map_or((), drop)).contains("rows"));
+        assert!(broken(&|b| b.rows[10] = vec![[5, 9], [8, 12]]).contains("row 10"));
+        assert!(broken(&|b| b.rows[10] = vec![[25, 31]]).contains("past the width"));
+        assert!(broken(&|b| b.confidence = 1.5).contains("confidence"));
+        assert!(broken(&|b| b.rows.iter_mut().for_each(Vec::clear)).contains("no pixel"));
+    }
 
     #[test]
     fn spec_parses_and_rejects() {

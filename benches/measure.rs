@@ -2,17 +2,28 @@
 //! closed form for comparison, or the test ONNX model
 //! through tract), 3D model, area profile and sections, on a rendered phantom
 //! frame. The phantom is rendered once, outside the measurement.
+//!
+//! Then, on a 120-frame 640×512 phantom video (rendered once under the target
+//! directory), what `analyze` runs after step 1: the repeatability band of
+//! keyframe ± 10 frames (decoded from the file, the keyframe's own reading
+//! reused) and the keyframe → PSA with its interval (point estimate, band and
+//! light readings).
+
+use std::sync::atomic::AtomicBool;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 
 use stenoscope::io::onnx_depth::OnnxDepth;
+use stenoscope::io::{self, FrameSource, calib};
 use stenoscope::pipeline::cloud::Cloud;
 use stenoscope::pipeline::depth::{DepthEstimator, Photometric};
 use stenoscope::pipeline::fov::FovMask;
 use stenoscope::pipeline::segment::{self, SegmentParams};
 use stenoscope::pipeline::stenosis::{self, DarkRegion, MeasureParams};
 use stenoscope::synth::{Phantom, SynthParams, render};
-use stenoscope::workflow::measure::{self, FrameAnalysis, MeasureContext, MeasureTimings};
+use stenoscope::workflow::measure::{
+    self, BandFrames, FrameAnalysis, MeasureContext, MeasureTimings,
+};
 use stenoscope::workflow::uncertainty;
 
 fn bench(c: &mut Criterion) {
@@ -50,6 +61,68 @@ fn bench(c: &mut Criterion) {
     }
     g.finish();
     sensitivity(c, &ph, frame, &fov);
+    band_and_interval(c);
+}
+
+/// The 640×512 phantom procedure, rendered on first use (about a minute).
+fn phantom_video() -> std::path::PathBuf {
+    let target = std::env::var_os("CARGO_TARGET_DIR").map_or_else(
+        || std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target"),
+        std::path::PathBuf::from,
+    );
+    let dir = target.join("bench-data/measure_phantom_640x512");
+    if !dir.join("video.mp4").exists() {
+        eprintln!("rendering a 120-frame 640x512 phantom (a minute, once)…");
+        let tmp = dir.with_extension("tmp");
+        let _ = std::fs::remove_dir_all(&tmp);
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+            .args(["synth", "--frames", "120", "--size", "640x512"])
+            .arg(&tmp)
+            .output()
+            .unwrap_or_else(|e| panic!("synth: {e}"));
+        assert!(out.status.success(), "synth: {}", String::from_utf8_lossy(&out.stderr));
+        std::fs::rename(&tmp, &dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    }
+    dir
+}
+
+fn band_and_interval(c: &mut Criterion) {
+    let dir = phantom_video();
+    let video = dir.join("video.mp4");
+    let cal = calib::load(&dir.join("calib.json")).unwrap_or_else(|e| panic!("{e}"));
+    let mut src = io::open(&video).unwrap_or_else(|e| panic!("{e}"));
+    let fov = FovMask::full(640, 512);
+    let (seg, mp) = (SegmentParams::default(), MeasureParams::default());
+    let ctx = MeasureContext { camera: &cal.camera, fov: &fov, segment: &seg, measure: &mp };
+    let (k, no) = (50, AtomicBool::new(false));
+    let mut est = Photometric::new(cal.light);
+    let perturbed =
+        uncertainty::perturbations(cal.light, uncertainty::edge_half_angle(&cal.camera, &fov));
+    let mut g = c.benchmark_group("measure_band");
+    g.sample_size(10);
+    let keyframe = |src: &mut dyn FrameSource, est: &mut Photometric| {
+        let fa = measure::measure_frame(src, k, &ctx, est).unwrap_or_else(|e| panic!("{e}"));
+        let m = fa.measurement.as_ref().map(|m| (m.psa, m.psd)).ok();
+        (fa, BandFrames { keyframe: k, half: 10, measured: m })
+    };
+    let (_, around) = keyframe(src.as_mut(), &mut est);
+    g.bench_function(BenchmarkId::new("band_pm10", "640x512"), |b| {
+        b.iter(|| measure::band(src.as_mut(), around, &ctx, &mut est, &|_, _| {}, &no).ok())
+    });
+    g.bench_function(BenchmarkId::new("keyframe_to_psa_with_interval", "640x512"), |b| {
+        b.iter(|| {
+            let (fa, around) = keyframe(src.as_mut(), &mut est);
+            let band = measure::band(src.as_mut(), around, &ctx, &mut est, &|_, _| {}, &no)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let sections = Default::default();
+            let readings =
+                uncertainty::photometric_readings(&fa, k, &video, &ctx, &perturbed, &sections)
+                    .unwrap_or_else(|e| panic!("{e}"));
+            let m = fa.measurement.as_ref().ok()?;
+            Some(uncertainty::Interval::new(m.psa, m.psd, band.as_ref(), readings))
+        })
+    });
+    g.finish();
 }
 
 /// The interval's light readings: the keyframe measured again with each light

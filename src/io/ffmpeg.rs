@@ -164,7 +164,7 @@ impl FfmpegSource {
     }
 
     /// The DICOM study the frames belong to.
-    pub fn with_study(mut self, study: Option<std::sync::Arc<super::dicom::StudyInfo>>) -> Self {
+    pub fn with_study(mut self, study: Option<std::sync::Arc<super::study::StudyInfo>>) -> Self {
         self.info.study = study;
         self
     }

@@ -18,6 +18,7 @@ pub mod open;
 pub mod ply;
 pub mod sam;
 pub mod source;
+pub mod study;
 
 pub use open::{Decoder, open, open_with};
 pub use source::{FrameSource, SourceError, SourceInfo};

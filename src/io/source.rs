@@ -18,7 +18,7 @@ pub struct SourceInfo {
     /// A short name of the decoder, e.g. "openh264", "png-folder", "ffmpeg".
     pub backend: &'static str,
     /// The patient, study and series of a DICOM recording; `None` for other inputs.
-    pub study: Option<std::sync::Arc<super::dicom::StudyInfo>>,
+    pub study: Option<std::sync::Arc<super::study::StudyInfo>>,
 }
 
 #[derive(Debug, thiserror::Error)]

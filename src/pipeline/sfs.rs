@@ -176,7 +176,9 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
     let n = (width * height).min(log_q.len()).min(grid.gx.len());
     let (gx, gy) = (&grid.gx, &grid.gy);
     let mut w = vec![f32::INFINITY; n];
-    let mut known = vec![false; n];
+    // The w of accepted pixels, +∞ for the others: an axis's upwind value is
+    // the smaller of its two, with no test of which are accepted.
+    let mut acc = vec![f32::INFINITY; n];
     let mut heap = BinaryHeap::new();
     for &(i, v) in seeds {
         if i < n && log_q[i].is_finite() && v < w[i] {
@@ -184,50 +186,49 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
             heap.push(key(v, i));
         }
     }
-    // Neighbours along x and along y of pixel i at (x, y), each with its
-    // coordinates and the inverse angle to it.
-    type Step = Option<(usize, usize, usize, f64)>;
-    let axes = |i: usize, x: usize, y: usize| -> [[Step; 2]; 2] {
-        [
-            [
-                (x > 0).then(|| (i - 1, x - 1, y, gx[i - 1])),
-                (x + 1 < width).then(|| (i + 1, x + 1, y, gx[i])),
-            ],
-            [
-                (y > 0).then(|| (i - width, x, y - 1, gy[i - width])),
-                (y + 1 < height && i + width < n).then(|| (i + width, x, y + 1, gy[i])),
-            ],
-        ]
+    // The upwind (w, 1/h) along one axis of pixel j from its two neighbours
+    // (index, inverse angle), absent ones as None; the first wins a tie.
+    let upwind_of = |acc: &[f32], a: Option<(usize, f64)>, b: Option<(usize, f64)>| {
+        let value = |s: Option<(usize, f64)>| match s {
+            Some((k, g)) if g > 0.0 => (acc[k], g),
+            _ => (f32::INFINITY, 0.0),
+        };
+        let (va, vb) = (value(a), value(b));
+        let best = if vb.0 < va.0 { vb } else { va };
+        best.0.is_finite().then(|| (f64::from(best.0), best.1))
     };
     while let Some(Reverse(k)) = heap.pop() {
         let i = (k & 0xffff_ffff) as usize;
-        if known[i] {
+        if acc[i].is_finite() {
             continue;
         }
-        known[i] = true;
+        acc[i] = w[i];
         let (x, y) = (i % width, i / width);
-        for (j, xj, yj, _) in axes(i, x, y).into_iter().flatten().flatten() {
-            if known[j] || !log_q[j].is_finite() {
+        let neighbours = [
+            (x > 0).then(|| (i - 1, x - 1, y)),
+            (x + 1 < width).then(|| (i + 1, x + 1, y)),
+            (y > 0).then(|| (i - width, x, y - 1)),
+            (y + 1 < height && i + width < n).then(|| (i + width, x, y + 1)),
+        ];
+        for (j, xj, yj) in neighbours.into_iter().flatten() {
+            if acc[j].is_finite() || !log_q[j].is_finite() {
                 continue;
             }
-            // The smaller known neighbour along each axis is the upwind one.
-            let mut upwind = [(0.0, 0.0); 2];
-            let mut len = 0;
-            for pair in axes(j, xj, yj) {
-                let best = pair
-                    .into_iter()
-                    .flatten()
-                    .filter(|&(k, _, _, g)| known[k] && g > 0.0)
-                    .map(|(k, _, _, g)| (f64::from(w[k]), g))
-                    .min_by(|a, b| a.0.total_cmp(&b.0));
-                if let Some(b) = best {
-                    upwind[len] = b;
-                    len += 1;
-                }
-            }
-            if len == 0 {
-                continue;
-            }
+            let along_x = upwind_of(
+                &acc,
+                (xj > 0).then(|| (j - 1, gx[j - 1])),
+                (xj + 1 < width).then(|| (j + 1, gx[j])),
+            );
+            let along_y = upwind_of(
+                &acc,
+                (yj > 0).then(|| (j - width, gy[j - width])),
+                (yj + 1 < height && j + width < n).then(|| (j + width, gy[j])),
+            );
+            let (upwind, len) = match (along_x, along_y) {
+                (Some(a), Some(b)) => ([a, b], 2),
+                (Some(a), None) | (None, Some(a)) => ([a, a], 1),
+                (None, None) => continue,
+            };
             let cand = solve(&upwind[..len], f64::from(log_q[j])) as f32;
             if cand < w[j] {
                 w[j] = cand;
@@ -235,7 +236,7 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
             }
         }
     }
-    w.into_iter().zip(known).map(|(v, k)| if k { v } else { f32::NAN }).collect()
+    acc.into_iter().map(|v| if v.is_finite() { v } else { f32::NAN }).collect()
 }
 
 #[cfg(test)]

@@ -91,12 +91,32 @@ pub fn cut(cloud: &Cloud, plane: &Plane) -> Vec<[f64; 3]> {
 /// Cut points (x, y) of the mesh with many planes z = depths[k] at once (depths ascending).
 pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
     let mut out = vec![Vec::new(); depths.len()];
+    // The first plane at or beyond an edge's near end: guessed from the mean
+    // spacing (the profile's planes are evenly spaced), then corrected, which
+    // gives what a binary search gives for any ascending depths.
+    let (first, last) =
+        (depths.first().copied().unwrap_or(0.0), depths.last().copied().unwrap_or(0.0));
+    let spacing = (last - first) / depths.len().saturating_sub(1).max(1) as f64;
+    let first_at_or_beyond = |z: f64| -> usize {
+        let mut k = if spacing > 0.0 {
+            ((z - first) / spacing).ceil().clamp(0.0, depths.len() as f64) as usize
+        } else {
+            depths.partition_point(|&d| d < z)
+        };
+        while k < depths.len() && depths[k] < z {
+            k += 1;
+        }
+        while k > 0 && depths[k - 1] >= z {
+            k -= 1;
+        }
+        k
+    };
     cloud.for_each_edge(|p, q| {
         let (z0, z1) = (f64::from(p[2].min(q[2])), f64::from(p[2].max(q[2])));
         if z1 <= z0 {
             return;
         }
-        let start = depths.partition_point(|&d| d < z0);
+        let start = first_at_or_beyond(z0);
         for (k, &d) in depths.iter().enumerate().skip(start) {
             if d >= z1 {
                 break;

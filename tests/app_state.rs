@@ -265,6 +265,27 @@ fn the_detected_field_of_view_is_kept_and_used_while_the_file_is_unchanged() {
     assert_eq!(r.analysis.fov, detected);
 }
 
+/// A sidecar write that fails is shown for the clinician's annotations, and
+/// not for the field of view the app keeps for itself (a read-only archive).
+#[test]
+fn a_failed_write_of_the_kept_field_of_view_is_not_reported() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("no such folder").join("video.mp4");
+    let saver = jobs::Saver::start();
+    let wait = |s: &jobs::Saver| {
+        while s.busy() {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+    };
+    saver.save_quietly(video.clone(), Default::default());
+    wait(&saver);
+    assert!(saver.error().is_none());
+    saver.save(video, Default::default());
+    wait(&saver);
+    let e = saver.error().expect("an edit that cannot be saved is reported").to_string();
+    assert!(e.contains("video.mp4.stenoscope.json"), "{e}");
+}
+
 #[test]
 fn the_report_export_files_dicom_when_the_name_ends_in_dcm() {
     use dicom_dictionary_std::{tags, uids};

@@ -259,8 +259,8 @@ impl AppState {
             match r {
                 Ok(a) => {
                     o.review.set_analysis(a);
-                    if let Some((video, a)) = o.review.take_unsaved() {
-                        o.saver.save(video, a);
+                    if let Some((video, a)) = o.review.take_cache_unsaved() {
+                        o.saver.save_quietly(video, a);
                     }
                 }
                 Err(e) => o.review.error = Some(e.to_string()),

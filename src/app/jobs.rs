@@ -271,7 +271,8 @@ pub fn open(path: Option<PathBuf>) -> Job<Opened> {
 /// queued write before it is dropped (no annotation is lost when the window
 /// closes or another procedure opens).
 pub struct Saver {
-    tx: Option<mpsc::Sender<(PathBuf, Annotations)>>,
+    /// The video, its annotations, and whether a failure is reported.
+    tx: Option<mpsc::Sender<(PathBuf, Annotations, bool)>>,
     errors: mpsc::Receiver<SidecarError>,
     queued: Arc<std::sync::atomic::AtomicUsize>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -279,13 +280,15 @@ pub struct Saver {
 
 impl Saver {
     pub fn start() -> Self {
-        let (tx, rx) = mpsc::channel::<(PathBuf, Annotations)>();
+        let (tx, rx) = mpsc::channel::<(PathBuf, Annotations, bool)>();
         let (etx, errors) = mpsc::channel();
         let queued = Arc::new(std::sync::atomic::AtomicUsize::new(0));
         let q = queued.clone();
         let thread = std::thread::spawn(move || {
-            for (video, a) in rx {
-                if let Err(e) = sidecar::save(&video, &a) {
+            for (video, a, report) in rx {
+                if let Err(e) = sidecar::save(&video, &a)
+                    && report
+                {
                     let _ = etx.send(e);
                 }
                 q.fetch_sub(1, Ordering::SeqCst);
@@ -294,11 +297,22 @@ impl Saver {
         Self { tx: Some(tx), errors, queued, thread: Some(thread) }
     }
 
-    /// Queues the annotations of `video` for writing.
+    /// Queues the annotations of `video` for writing; a failure is reported by [`Saver::error`].
     pub fn save(&self, video: PathBuf, a: Annotations) {
+        self.queue(video, a, true);
+    }
+
+    /// Queues annotations whose only change is what the app keeps for itself
+    /// (the detected field of view): a failure, such as a read-only archive,
+    /// only means detecting again next time, and is not reported.
+    pub fn save_quietly(&self, video: PathBuf, a: Annotations) {
+        self.queue(video, a, false);
+    }
+
+    fn queue(&self, video: PathBuf, a: Annotations, report: bool) {
         if let Some(tx) = &self.tx {
             self.queued.fetch_add(1, Ordering::SeqCst);
-            if tx.send((video, a)).is_err() {
+            if tx.send((video, a, report)).is_err() {
                 self.queued.fetch_sub(1, Ordering::SeqCst);
             }
         }

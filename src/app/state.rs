@@ -61,6 +61,8 @@ pub struct Review {
     /// The DICOM study of the video (patient header), not kept in the sidecar.
     pub study: Option<std::sync::Arc<crate::io::dicom::StudyInfo>>,
     unsaved: bool,
+    /// Only the kept field of view changed since the last write (deferred saving).
+    cache_unsaved: bool,
 }
 
 impl Review {
@@ -83,8 +85,12 @@ impl Review {
             let detected = DetectedFov::of(video, from, &a.analysis.fov);
             if detected.is_some() && detected != self.annotations.fov_detected {
                 self.annotations.fov_detected = detected;
-                // A sidecar that cannot be written only means detecting again next time.
-                let _ = self.save();
+                if self.deferred_save {
+                    self.cache_unsaved = true;
+                } else {
+                    // A sidecar that cannot be written only means detecting again next time.
+                    let _ = sidecar::save(video, &self.annotations);
+                }
             }
         }
         self.analysis = Some(a.analysis);
@@ -141,8 +147,19 @@ impl Review {
         }
     }
 
+    /// The annotations to write when only the kept field of view changed since
+    /// the last call (with deferred saving), for a write whose failure is not shown.
+    pub fn take_cache_unsaved(&mut self) -> Option<(PathBuf, Annotations)> {
+        if !std::mem::take(&mut self.cache_unsaved) {
+            return None;
+        }
+        Some((self.video.clone()?, self.annotations.clone()))
+    }
+
     /// The annotations to write, when edits were deferred since the last call.
     pub fn take_unsaved(&mut self) -> Option<(PathBuf, Annotations)> {
+        // They hold the kept field of view too.
+        self.cache_unsaved &= !self.unsaved;
         if !std::mem::take(&mut self.unsaved) {
             return None;
         }

@@ -70,6 +70,13 @@ fn mp4_seeks_that_keep_the_decoder_give_the_same_pixels() {
     for &k in &[37usize, 12, 99, 50, 50, 0, 75, 25, 100, 3, 49, 75, 76, 1, 119, 26, 0] {
         assert!(jump.frame(k).unwrap() == frames[k], "frame {k} differs after a seek");
     }
+    // Frames converted into recycled buffers (which still hold other frames) are the same.
+    let mut into = io::mp4::open(&demo).unwrap();
+    let mut buf = RgbFrame { width: 0, height: 0, data: Vec::new() };
+    for k in (0..n).rev().step_by(3).chain(0..n) {
+        into.frame_into(k, &mut buf).unwrap();
+        assert!(buf == frames[k], "frame {k} differs through frame_into");
+    }
 }
 
 #[test]

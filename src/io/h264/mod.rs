@@ -116,6 +116,9 @@ pub struct H264Source {
     reader: File,
     cursor: Option<Cursor>,
     buf: Vec<u8>,
+    /// RGB buffers handed back through [`FrameSource::frame_into`], converted
+    /// into again: a fresh frame-sized buffer costs a page fault per 4 KiB.
+    spare: Vec<Vec<u8>>,
 }
 
 impl H264Source {
@@ -134,6 +137,7 @@ impl H264Source {
             reader: file,
             cursor: None,
             buf: Vec::new(),
+            spare: Vec::new(),
         };
         let first = source.frame(0)?;
         source.info.width = first.width;
@@ -221,7 +225,7 @@ impl H264Source {
                     let colour = self.index.colour;
                     frames
                         .iter()
-                        .map(|f| to_rgb(f, colour))
+                        .map(|f| to_rgb(f, colour, self.spare.pop().unwrap_or_default()))
                         .collect::<Result<_, _>>()
                         .map_err(|e| self.decode_error(target, e))?
                 } else {
@@ -247,7 +251,7 @@ impl H264Source {
                             vec![RgbFrame { width: 0, height: 0, data: Vec::new() }]
                         }
                         Ok(Some(yuv)) => vec![
-                            to_rgb(&yuv, self.index.colour)
+                            to_rgb(&yuv, self.index.colour, self.spare.pop().unwrap_or_default())
                                 .map_err(|e| self.decode_error(target, e))?,
                         ],
                         Ok(None) => Vec::new(),
@@ -356,11 +360,16 @@ fn starts_with_idr(au: &[u8]) -> bool {
 fn to_rgb(
     pic: &openh264::decoder::DecodedYUV<'_>,
     colour: Colour,
+    mut data: Vec<u8>,
 ) -> Result<RgbFrame, yuv::YuvError> {
     let (width, height) = pic.dimensions();
     let (y_stride, uv_stride, _) = pic.strides();
     let planes = Yuv420 { y: pic.y(), u: pic.u(), v: pic.v(), y_stride, uv_stride, width, height };
-    let mut data = vec![0u8; width * height * 3];
+    // Every byte is written below: a recycled buffer of the right size is not cleared first.
+    if data.len() != width * height * 3 {
+        data.clear();
+        data.resize(width * height * 3, 0);
+    }
     yuv420_to_rgb24(&planes, colour, &mut data)?;
     Ok(RgbFrame { width, height, data })
 }
@@ -421,6 +430,15 @@ impl FrameSource for H264Source {
         Ok(frame)
     }
 
+    fn frame_into(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
+        let old = std::mem::take(&mut dst.data);
+        if old.capacity() > 0 && self.spare.len() < 4 {
+            self.spare.push(old);
+        }
+        *dst = self.frame(index)?;
+        Ok(())
+    }
+
     fn chunk_starts(&self) -> Vec<usize> {
         let first = self.index.first_shown;
         let mut starts: Vec<usize> = self
@@ -444,6 +462,7 @@ impl FrameSource for H264Source {
             reader: file,
             cursor: None,
             buf: Vec::new(),
+            spare: Vec::new(),
         }))
     }
 }

@@ -200,8 +200,8 @@ pub struct Request {
     /// Put a DICOM input's patient and study values in the JSON (`--include-patient`);
     /// without it the JSON names the study and series by their UIDs only.
     pub include_patient: bool,
-    /// A field of view detected before on this file (see
-    /// [`KeyframeOptions::known_fov`]); used only when the field of view is auto.
+    /// A field of view detected before on this file, used only when the field
+    /// of view is auto (see [`KeyframeOptions::known_fov`]).
     pub known_fov: Option<(usize, FovMask)>,
 }
 
@@ -327,7 +327,7 @@ pub struct ProcedureAnalysis {
     pub tracking_start_source: StartSource,
     pub fov: FovMask,
     /// The first frame the field of view was detected from, when it was
-    /// detected (see [`KeyframeResult::fov_detected_from`]).
+    /// detected (see [`keyframe::KeyframeResult::fov_detected_from`]).
     pub fov_detected_from: Option<usize>,
     /// The keyframe of the intensity pass (step 1).
     pub auto_keyframe: Option<usize>,
@@ -438,7 +438,7 @@ pub fn analyze_with(
         start: req.start.spec(),
         stop_at_keyframe: !req.to_end,
         threads: req.threads,
-        known_fov: req.known_fov.clone().filter(|_| fov == FovSpec::Auto),
+        known_fov: req.known_fov.clone(),
         fov,
         segmenter: req.segmenter,
     };

@@ -1,9 +1,7 @@
 //! DICOM in: the study a recording belongs to, and (in the submodules) its frames.
 //!
-//! Privacy: the patient and study values here come from the file's patient and
-//! study modules. They are shown in the app's header (which the user can hide)
-//! and written out only where the user asks (`--include-patient`, the report's
-//! patient checkbox); the UIDs alone link results back to the study.
+//! Privacy: the patient and study values read here ([`StudyInfo`]) are shown and
+//! written out only as [`super::study`] says.
 
 pub use super::study::StudyInfo;
 

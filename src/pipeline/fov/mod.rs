@@ -222,8 +222,11 @@ impl FovMask {
     /// or no pixel is inside.
     pub fn from_stored(s: &StoredMask) -> Result<Self, FovError> {
         let bad = |what: String| Err(FovError::BadStored(what));
-        if s.rows.len() != s.height || s.width == 0 || s.width > u32::MAX as usize {
+        if s.rows.len() != s.height {
             return bad(format!("{} rows for a height of {}", s.rows.len(), s.height));
+        }
+        if s.width == 0 || s.width > u32::MAX as usize {
+            return bad(format!("width {}", s.width));
         }
         if !(0.0..=1.0).contains(&s.confidence) {
             return bad(format!("confidence {} is outside [0, 1]", s.confidence));

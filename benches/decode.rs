@@ -60,7 +60,9 @@ fn bench(c: &mut Criterion) {
 fn convert(c: &mut Criterion) {
     use openh264::decoder::Decoder;
     use openh264::formats::YUVSource;
-    use stenoscope::io::h264::yuv::{Colour, Yuv420, yuv420_to_rgb24};
+    use stenoscope::io::h264::yuv::{Colour, Yuv420, yuv420_to_gray, yuv420_to_rgb24};
+    use stenoscope::pipeline::frame::GrayPlane;
+    use stenoscope::pipeline::segment;
     let mut g = c.benchmark_group("yuv_to_rgb");
     for (w, h) in [(640usize, 512usize), (1280, 1024)] {
         let mut enc = openh264::encoder::Encoder::new().unwrap_or_else(|e| panic!("{e}"));
@@ -93,6 +95,23 @@ fn convert(c: &mut Criterion) {
             &(),
             |b, _| b.iter(|| pic.write_rgb8(&mut out)),
         );
+        // Step 1's plane: the gray of the exact RGB, straight from the YUV,
+        // against the two passes it replaces.
+        let mut gray = GrayPlane { width: w, height: h, data: vec![0u8; w * h] };
+        g.bench_with_input(BenchmarkId::new("gray_fused", format!("{w}x{h}")), &(), |b, _| {
+            b.iter(|| {
+                yuv420_to_gray(&planes, Colour::default(), &mut gray.data)
+                    .unwrap_or_else(|e| panic!("{e}"))
+            })
+        });
+        let mut frame = RgbFrame { width: w, height: h, data: vec![0u8; w * h * 3] };
+        g.bench_with_input(BenchmarkId::new("gray_via_rgb", format!("{w}x{h}")), &(), |b, _| {
+            b.iter(|| {
+                yuv420_to_rgb24(&planes, Colour::default(), &mut frame.data)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                segment::gray_into(&frame, &mut gray);
+            })
+        });
     }
     g.finish();
 }

@@ -65,7 +65,7 @@ fn bordered(w: usize, h: usize) -> Vec<GrayPlane> {
     let base = frame(w, h);
     (0..9)
         .map(|k| {
-            let mut g = GrayPlane { width: 0, height: 0, data: Vec::new() };
+            let mut g = GrayPlane::default();
             gray_into(&base, &mut g);
             let r = 0.45 * h as f64;
             for y in 0..h {

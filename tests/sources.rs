@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use stenoscope::io::{self, FrameSource};
-use stenoscope::pipeline::frame::RgbFrame;
+use stenoscope::pipeline::frame::{GrayPlane, RgbFrame};
 use stenoscope::pipeline::segment::gray;
 
 fn data(name: &str) -> PathBuf {
@@ -72,10 +72,27 @@ fn mp4_seeks_that_keep_the_decoder_give_the_same_pixels() {
     }
     // Frames converted into recycled buffers (which still hold other frames) are the same.
     let mut into = io::mp4::open(&demo).unwrap();
-    let mut buf = RgbFrame { width: 0, height: 0, data: Vec::new() };
+    let mut buf = RgbFrame::default();
     for k in (0..n).rev().step_by(3).chain(0..n) {
         into.frame_into(k, &mut buf).unwrap();
         assert!(buf == frames[k], "frame {k} differs through frame_into");
+    }
+    // Gray and RGB requests mixed on one handle, forwards, backwards and on the
+    // same frame twice (a gray picture cannot give RGB back, so it decodes again).
+    let mut mixed = io::mp4::open(&demo).unwrap();
+    let mut plane = GrayPlane::default();
+    for (k, as_gray) in
+        [(5usize, false), (5, true), (6, true), (6, false), (7, true), (60, true), (60, false)]
+            .into_iter()
+            .chain([(30, true), (2, false), (3, true), (119, true), (118, false), (119, false)])
+    {
+        if as_gray {
+            mixed.gray_into(k, &mut plane).unwrap();
+            assert!(plane == gray(&frames[k]), "gray frame {k} differs");
+        } else {
+            mixed.frame_into(k, &mut buf).unwrap();
+            assert!(buf == frames[k], "frame {k} differs after gray requests");
+        }
     }
 }
 
@@ -307,5 +324,12 @@ fn rotation_metadata_turns_the_frames_as_players_do() {
         let wrong = dist(&thumb(&plain.rotated_cw((k + 2) % 4)), &thumb(&b));
         eprintln!("{degrees}°: {k} turns, same {same:.3}, opposite {wrong:.3}");
         assert!(same < 2.0 && same * 3.0 < wrong, "{degrees}°: {same} vs {wrong}");
+        // Step 1's gray plane is the turned frame's.
+        let mut plane = GrayPlane::default();
+        ours.gray_into(11, &mut plane).unwrap();
+        assert!(
+            plane == gray(&ours.frame(11).unwrap()),
+            "{degrees}°: the gray plane is not turned"
+        );
     }
 }

@@ -2,7 +2,8 @@
 //! (`ffmpeg -i FILE -f rawvideo -pix_fmt rgb24 -`, OpenCV's frames): on the
 //! committed clips, on a phantom, on streams whose VUI or `colr` box names
 //! another matrix or full range, and on random planes for every matrix and
-//! range ffmpeg tells apart. ffmpeg is required (`.ci/run` installs it).
+//! range ffmpeg tells apart; and the gray planes step 1 reads straight from
+//! the YUV are the gray of those frames. ffmpeg is required (`.ci/run` installs it).
 
 // Test helpers outside #[test] functions may panic too.
 #![allow(clippy::unwrap_used)]
@@ -14,6 +15,8 @@ use std::process::Command;
 
 use stenoscope::io::h264::yuv::{Colour, Matrix, Yuv420, yuv420_to_rgb24};
 use stenoscope::io::{self, FrameSource};
+use stenoscope::pipeline::frame::GrayPlane;
+use stenoscope::pipeline::segment;
 
 fn root(rel: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)
@@ -78,6 +81,9 @@ fn compare_with_ffmpeg(path: &Path) -> Comparison {
     assert_eq!(rgb.len(), n * w * h * 3, "{name}: ffmpeg gave another number of frames");
     assert_eq!(yuv.len(), n * yuv_len, "{name}: ffmpeg's YUV is not 8-bit 4:2:0");
     let mut differing = Vec::new();
+    // A second handle reads the gray planes in order beside the RGB frames.
+    let mut gray_source = s.reopen().unwrap();
+    let mut gray = GrayPlane::default();
     for (i, (want, planes)) in
         rgb.chunks_exact(w * h * 3).zip(yuv.chunks_exact(yuv_len)).enumerate()
     {
@@ -91,6 +97,12 @@ fn compare_with_ffmpeg(path: &Path) -> Comparison {
             "{name}: frame {i}: our conversion of ffmpeg's YUV is not ffmpeg's RGB"
         );
         let got = s.frame(i).unwrap();
+        // The straight YUV → gray of step 1 is the gray of those RGB bytes.
+        gray_source.gray_into(i, &mut gray).unwrap();
+        assert!(
+            gray.data == segment::gray(&got).data,
+            "{name}: frame {i}: the gray plane is not the gray of the RGB frame"
+        );
         let diff = got.data.iter().zip(want).map(|(a, b)| a.abs_diff(*b)).max().unwrap_or(0);
         if diff > 0 {
             let px =

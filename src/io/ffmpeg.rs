@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStdout, Command, Stdio};
 
 use super::source::{FrameSource, SourceError, SourceInfo};
-use crate::pipeline::frame::RgbFrame;
+use crate::pipeline::frame::{GrayPlane, RgbFrame};
 
 /// True when both `ffmpeg` and `ffprobe` run.
 pub fn available() -> bool {
@@ -50,6 +50,8 @@ pub struct FfmpegSource {
     stream: Option<Stream>,
     /// Frames where decoding can start cheaply (keyframes), when known.
     chunks: Vec<usize>,
+    /// The RGB frame [`FrameSource::gray_into`] reads into, reused.
+    scratch: RgbFrame,
 }
 
 /// Probes `input`, naming `path` (the user's file) in errors and in the info.
@@ -136,6 +138,7 @@ impl FfmpegSource {
             keep: None,
             stream: None,
             chunks: vec![0],
+            scratch: RgbFrame::default(),
         })
     }
 
@@ -160,6 +163,7 @@ impl FfmpegSource {
             keep: Some(keep),
             stream: None,
             chunks: vec![0],
+            scratch: RgbFrame::default(),
         })
     }
 
@@ -250,7 +254,7 @@ impl FrameSource for FfmpegSource {
     }
 
     fn frame(&mut self, index: usize) -> Result<RgbFrame, SourceError> {
-        let mut f = RgbFrame { width: 0, height: 0, data: Vec::new() };
+        let mut f = RgbFrame::default();
         self.frame_into(index, &mut f)?;
         Ok(f)
     }
@@ -272,6 +276,16 @@ impl FrameSource for FfmpegSource {
         self.read_next(index, dst)
     }
 
+    fn gray_into(&mut self, index: usize, dst: &mut GrayPlane) -> Result<(), SourceError> {
+        let mut rgb = std::mem::take(&mut self.scratch);
+        let read = self.frame_into(index, &mut rgb);
+        if read.is_ok() {
+            crate::pipeline::segment::gray_into(&rgb, dst);
+        }
+        self.scratch = rgb;
+        read
+    }
+
     fn chunk_starts(&self) -> Vec<usize> {
         self.chunks.clone()
     }
@@ -284,6 +298,7 @@ impl FrameSource for FfmpegSource {
             keep: self.keep.clone(),
             stream: None,
             chunks: self.chunks.clone(),
+            scratch: RgbFrame::default(),
         }))
     }
 }

@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use crate::pipeline::frame::RgbFrame;
+use crate::pipeline::frame::{GrayPlane, RgbFrame};
 
 /// What a source knows about its frames.
 #[derive(Clone, Debug, PartialEq)]
@@ -82,6 +82,14 @@ pub trait FrameSource: Send {
     /// where the source supports it).
     fn frame_into(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
         *dst = self.frame(index)?;
+        Ok(())
+    }
+
+    /// Frame `index` in OpenCV gray ([`crate::pipeline::segment::gray_into`]
+    /// of [`FrameSource::frame`]), into a reused plane: what step 1 reads. A
+    /// source that decodes YUV converts straight to the same gray.
+    fn gray_into(&mut self, index: usize, dst: &mut GrayPlane) -> Result<(), SourceError> {
+        crate::pipeline::segment::gray_into(&self.frame(index)?, dst);
         Ok(())
     }
 

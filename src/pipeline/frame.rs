@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 /// An 8-bit RGB frame, row-major, 3 bytes per pixel, no padding.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct RgbFrame {
     pub width: usize,
     pub height: usize,
@@ -77,7 +77,7 @@ impl RgbFrame {
 }
 
 /// An 8-bit single-channel plane, row-major.
-#[derive(Clone, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct GrayPlane {
     pub width: usize,
     pub height: usize,

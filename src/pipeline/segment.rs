@@ -88,7 +88,7 @@ fn gray_avx2(rgb: &[u8], gray: &mut [u8]) {
 
 /// Converts a frame to gray.
 pub fn gray(frame: &RgbFrame) -> GrayPlane {
-    let mut g = GrayPlane { width: 0, height: 0, data: Vec::new() };
+    let mut g = GrayPlane::default();
     gray_into(frame, &mut g);
     g
 }

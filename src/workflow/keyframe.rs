@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::io::{FrameSource, SourceError};
 use crate::pipeline::fov::{FovError, FovMask, FovSpec};
-use crate::pipeline::frame::{BoxXywh, RgbFrame};
+use crate::pipeline::frame::{BoxXywh, GrayPlane, RgbFrame};
 use crate::pipeline::segment::{self, SegmentError, SegmentParams};
 use crate::pipeline::slic::{self, SlicParams};
 use crate::pipeline::start::{self as auto, FrameCue, StartParams, StartReason};
@@ -85,15 +85,30 @@ impl Default for KeyframeOptions {
 /// A frame's detection boxes and its darkest pixel.
 type Detections = (Vec<BoxXywh>, Option<(i64, i64)>);
 
+/// A decoded frame: the gray plane step 1 reads, and the RGB frame when the
+/// segmenter needs colour too (SLIC); otherwise the source converts straight
+/// to gray ([`FrameSource::gray_into`]).
+#[derive(Default)]
+struct Pixels {
+    gray: GrayPlane,
+    rgb: Option<RgbFrame>,
+}
+
+impl Segmenter {
+    /// Whether it reads the RGB frame, not only the gray plane.
+    fn needs_rgb(self) -> bool {
+        matches!(self, Segmenter::Slic(_))
+    }
+}
+
 /// One frame's detections and darkest pixel with the chosen segmenter.
 fn detect(
-    frame: &crate::pipeline::frame::RgbFrame,
-    gray: &crate::pipeline::frame::GrayPlane,
+    px: &Pixels,
     fov: &FovMask,
     seg: &SegmentParams,
     segmenter: Segmenter,
 ) -> Result<Detections, SegmentError> {
-    let s = segment::lumen_gray(gray, fov, seg)?;
+    let s = segment::lumen_gray(&px.gray, fov, seg)?;
     match segmenter {
         Segmenter::Intensity => Ok((s.detections, s.darkest)),
         // The superpixel is the detection as it is: the area rule belongs to the
@@ -101,7 +116,8 @@ fn detect(
         Segmenter::Slic(p) => {
             let dets = s
                 .darkest
-                .and_then(|d| slic::darkest_segment(frame, fov, d, &p))
+                .zip(px.rgb.as_ref())
+                .and_then(|(d, frame)| slic::darkest_segment(frame, fov, d, &p))
                 .map(|(b, _)| vec![b])
                 .unwrap_or_default();
             Ok((dets, s.darkest))
@@ -193,7 +209,9 @@ pub fn field_of_view(
     }
     let mut grays = Vec::with_capacity(picks.len());
     for p in picks {
-        grays.push(segment::gray(&source.frame(p)?));
+        let mut gray = GrayPlane::default();
+        source.gray_into(p, &mut gray)?;
+        grays.push(gray);
     }
     crate::pipeline::fov::detect(&grays).map_err(fov_err)
 }
@@ -205,7 +223,7 @@ type WorkerMsg = Result<(usize, Option<Segmented>), KeyframeError>;
 
 /// What a decoder hands the segmenters.
 enum Decoded {
-    Frame(usize, RgbFrame),
+    Frame(usize, Pixels),
     /// Lost to a damaged packet.
     Lost(usize),
     Failed(KeyframeError),
@@ -377,24 +395,30 @@ fn segment_frames(
     let (frames_tx, frames_rx) = mpsc::sync_channel::<Decoded>(2 * threads);
     let frames_rx = std::sync::Mutex::new(frames_rx);
     // Frame buffers go back to the decoders: no allocation per frame.
-    let pool = std::sync::Mutex::new(Vec::<RgbFrame>::new());
+    let pool = std::sync::Mutex::new(Vec::<Pixels>::new());
+    let needs_rgb = opts.segmenter.needs_rgb();
+    // Each decoder reads through its own handle on the input; the first
+    // through the caller's, whose decoder is already set up (and may hold the
+    // first frame).
+    let decoders = threads.min(chunks.len());
+    let mut reopened = Vec::new();
+    for _ in 1..decoders {
+        match source.reopen() {
+            Ok(h) => reopened.push(h),
+            Err(e) => {
+                outcome = Err(e.into());
+                break;
+            }
+        }
+    }
+    let sources = std::iter::once(source).chain(reopened.iter_mut().map(|h| h.as_mut()));
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::sync_channel::<WorkerMsg>(256);
-        let decoders = threads.min(chunks.len());
         let mut handles = Vec::new();
-        for _ in 0..decoders {
+        for src in sources {
             let frames_tx = frames_tx.clone();
-            // Each decoder reads through its own handle on the input.
-            let handle = match source.reopen() {
-                Ok(h) => h,
-                Err(e) => {
-                    outcome = Err(e.into());
-                    break;
-                }
-            };
             let (chunks, next_chunk, stop, pool) = (&chunks, &next_chunk, &stop, &pool);
             handles.push(scope.spawn(move || {
-                let mut src = handle;
                 loop {
                     let c = next_chunk.fetch_add(1, Ordering::SeqCst);
                     let Some(&(a, b)) = chunks.get(c) else { break };
@@ -403,13 +427,19 @@ fn segment_frames(
                         if stop.load(Ordering::Relaxed) {
                             return;
                         }
-                        let mut frame = pool
+                        let mut px = pool
                             .lock()
                             .unwrap_or_else(|e| e.into_inner())
                             .pop()
-                            .unwrap_or(RgbFrame { width: 0, height: 0, data: Vec::new() });
-                        let msg = match src.frame_into(f, &mut frame) {
-                            Ok(()) => Decoded::Frame(f, frame),
+                            .unwrap_or_default();
+                        let read = if needs_rgb {
+                            let rgb = px.rgb.get_or_insert_with(RgbFrame::default);
+                            src.frame_into(f, rgb)
+                        } else {
+                            src.gray_into(f, &mut px.gray)
+                        };
+                        let msg = match read {
+                            Ok(()) => Decoded::Frame(f, px),
                             // A damaged packet: the frames up to the next sync sample
                             // depend on it and are lost; the next chunk decodes afresh.
                             Err(SourceError::Decode { .. }) => {
@@ -439,8 +469,6 @@ fn segment_frames(
             let segmenter = opts.segmenter;
             let path = info.path.clone();
             handles.push(scope.spawn(move || {
-                let mut gray =
-                    crate::pipeline::frame::GrayPlane { width: 0, height: 0, data: Vec::new() };
                 loop {
                     let next = frames_rx.lock().unwrap_or_else(|e| e.into_inner()).recv();
                     let Ok(decoded) = next else { return };
@@ -449,15 +477,17 @@ fn segment_frames(
                         continue;
                     }
                     let msg = match decoded {
-                        Decoded::Frame(f, frame) => {
-                            segment::gray_into(&frame, &mut gray);
-                            let msg = detect(&frame, &gray, fov, seg, segmenter)
+                        Decoded::Frame(f, mut px) => {
+                            if let Some(rgb) = &px.rgb {
+                                segment::gray_into(rgb, &mut px.gray);
+                            }
+                            let msg = detect(&px, fov, seg, segmenter)
                                 .map(|(d, k)| (f, Some((d, k))))
                                 .map_err(|source| KeyframeError::Segment {
                                     path: path.clone(),
                                     source,
                                 });
-                            pool.lock().unwrap_or_else(|e| e.into_inner()).push(frame);
+                            pool.lock().unwrap_or_else(|e| e.into_inner()).push(px);
                             msg
                         }
                         Decoded::Lost(g) => Ok((g, None)),

@@ -126,7 +126,7 @@ fn run(source: &mut dyn FrameSource, store: &ProxyStore, s: &Shared) -> bool {
     let total = source.info().frames;
     let mut starts = source.chunk_starts();
     starts.sort_unstable();
-    let mut frame = RgbFrame { width: 0, height: 0, data: Vec::new() };
+    let mut frame = RgbFrame::default();
     let mut i = 0usize;
     while i < total {
         while s.pause.load(Ordering::SeqCst) && !s.cancel.load(Ordering::SeqCst) {

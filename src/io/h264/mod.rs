@@ -18,9 +18,9 @@ use openh264::OpenH264API;
 use openh264::decoder::{DecodeOptions, Decoder, DecoderConfig, Flush};
 use openh264::formats::YUVSource;
 
-use self::yuv::{Colour, Yuv420, yuv420_to_rgb24};
+use self::yuv::{Colour, Yuv420, yuv420_to_gray, yuv420_to_rgb24};
 use super::source::{FrameSource, SourceError, SourceInfo};
-use crate::pipeline::frame::RgbFrame;
+use crate::pipeline::frame::{GrayPlane, RgbFrame};
 
 /// The largest sample read: no H.264 picture comes near it.
 const MAX_SAMPLE_BYTES: u32 = 256 << 20;
@@ -89,7 +89,7 @@ struct Cursor {
     /// Presentation index of the next picture the decoder will emit.
     next_pres: usize,
     /// Pictures already emitted but not yet asked for.
-    pending: std::collections::VecDeque<(usize, RgbFrame)>,
+    pending: std::collections::VecDeque<(usize, Picture)>,
     /// The decoder has been flushed at the end of the stream.
     drained: bool,
     /// Pictures fed and not yet emitted: a decoder with an output delay (a VUI
@@ -107,6 +107,22 @@ impl Index {
     }
 }
 
+/// What a picture is converted to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Want {
+    Rgb,
+    /// OpenCV gray straight from the YUV ([`yuv420_to_gray`]).
+    Gray,
+}
+
+/// A decoded picture as it was converted.
+enum Picture {
+    Rgb(RgbFrame),
+    Gray(GrayPlane),
+    /// A picture before the one asked for, not converted.
+    Skipped,
+}
+
 /// H.264 frames with frame-exact random access, decoded by openh264.
 pub struct H264Source {
     info: SourceInfo,
@@ -116,14 +132,16 @@ pub struct H264Source {
     reader: File,
     cursor: Option<Cursor>,
     buf: Vec<u8>,
-    /// RGB buffers handed back through [`FrameSource::frame_into`], converted
-    /// into again: a fresh frame-sized buffer costs a page fault per 4 KiB.
+    /// Buffers handed back through [`FrameSource::frame_into`] and
+    /// [`FrameSource::gray_into`], converted into again: a fresh frame-sized
+    /// buffer costs a page fault per 4 KiB.
     spare: Vec<Vec<u8>>,
 }
 
 impl H264Source {
     /// A source over `index` of the file at `info.path`. Decodes the first
-    /// frame to learn the picture size and to fail early on a broken stream.
+    /// frame to learn the picture size and to fail early on a broken stream,
+    /// and keeps it for the first read.
     ///
     /// # Errors
     /// [`SourceError`] naming the file when it cannot be read or decoded.
@@ -139,9 +157,20 @@ impl H264Source {
             buf: Vec::new(),
             spare: Vec::new(),
         };
-        let first = source.frame(0)?;
-        source.info.width = first.width;
-        source.info.height = first.height;
+        let first = source.picture(0, Want::Rgb)?;
+        let (width, height) = match &first {
+            Picture::Rgb(f) => (f.width, f.height),
+            _ => (0, 0),
+        };
+        // The size a player shows, after the track's quarter turns.
+        (source.info.width, source.info.height) =
+            if source.index.quarter_turns % 2 == 1 { (height, width) } else { (width, height) };
+        // The picture waits for the first read, so that a pass from frame 0
+        // does not decode it again.
+        let index = source.index.first_shown;
+        if let Some(cursor) = source.cursor.as_mut() {
+            cursor.pending.push_front((index, first));
+        }
         Ok(source)
     }
 
@@ -189,18 +218,23 @@ impl H264Source {
         Ok(())
     }
 
-    /// Feeds samples until the decoder has emitted frame `target`.
-    fn advance_to(&mut self, target: usize) -> Result<RgbFrame, SourceError> {
+    /// Feeds samples until the decoder has emitted frame `target`, converted as `want`.
+    fn advance_to(&mut self, target: usize, want: Want) -> Result<Picture, SourceError> {
         let mut cur =
             self.cursor.take().ok_or_else(|| self.decode_error(target, "decoder not started"))?;
-        let result = self.advance_cursor(&mut cur, target);
+        let result = self.advance_cursor(&mut cur, target, want);
         if result.is_ok() {
             self.cursor = Some(cur);
         }
         result
     }
 
-    fn advance_cursor(&mut self, cur: &mut Cursor, target: usize) -> Result<RgbFrame, SourceError> {
+    fn advance_cursor(
+        &mut self,
+        cur: &mut Cursor,
+        target: usize,
+        want: Want,
+    ) -> Result<Picture, SourceError> {
         let n = self.index.samples.len();
         loop {
             while cur.pending.front().is_some_and(|(p, _)| *p < target) {
@@ -216,7 +250,7 @@ impl H264Source {
                     self.decode_error(target, "the stream ended before this frame was decoded")
                 );
             }
-            let emitted: Vec<RgbFrame> =
+            let emitted: Vec<Picture> =
                 if cur.next_sample >= n {
                     // End of stream: drain what the decoder still holds.
                     cur.drained = true;
@@ -225,7 +259,7 @@ impl H264Source {
                     let colour = self.index.colour;
                     frames
                         .iter()
-                        .map(|f| to_rgb(f, colour, self.spare.pop().unwrap_or_default()))
+                        .map(|f| convert(f, colour, want, self.spare.pop().unwrap_or_default()))
                         .collect::<Result<_, _>>()
                         .map_err(|e| self.decode_error(target, e))?
                 } else {
@@ -247,12 +281,15 @@ impl H264Source {
                     }
                     match decoded {
                         // Pictures before the target need no colour conversion.
-                        Ok(Some(_)) if cur.next_pres < target => {
-                            vec![RgbFrame { width: 0, height: 0, data: Vec::new() }]
-                        }
+                        Ok(Some(_)) if cur.next_pres < target => vec![Picture::Skipped],
                         Ok(Some(yuv)) => vec![
-                            to_rgb(&yuv, self.index.colour, self.spare.pop().unwrap_or_default())
-                                .map_err(|e| self.decode_error(target, e))?,
+                            convert(
+                                &yuv,
+                                self.index.colour,
+                                want,
+                                self.spare.pop().unwrap_or_default(),
+                            )
+                            .map_err(|e| self.decode_error(target, e))?,
                         ],
                         Ok(None) => Vec::new(),
                         Err(e) => return Err(self.decode_error(target, e)),
@@ -356,25 +393,83 @@ fn starts_with_idr(au: &[u8]) -> bool {
     false
 }
 
-/// A decoded picture in RGB, converted as the ffmpeg CLI converts it ([`yuv`]).
-fn to_rgb(
+/// A decoded picture in RGB, converted as the ffmpeg CLI converts it
+/// ([`yuv`]), or in the gray of that RGB, into the buffer `data`.
+fn convert(
     pic: &openh264::decoder::DecodedYUV<'_>,
     colour: Colour,
+    want: Want,
     mut data: Vec<u8>,
-) -> Result<RgbFrame, yuv::YuvError> {
+) -> Result<Picture, yuv::YuvError> {
     let (width, height) = pic.dimensions();
     let (y_stride, uv_stride, _) = pic.strides();
     let planes = Yuv420 { y: pic.y(), u: pic.u(), v: pic.v(), y_stride, uv_stride, width, height };
+    let channels = if want == Want::Rgb { 3 } else { 1 };
     // Every byte is written below: a recycled buffer of the right size is not cleared first.
-    if data.len() != width * height * 3 {
+    if data.len() != width * height * channels {
         data.clear();
-        data.resize(width * height * 3, 0);
+        data.resize(width * height * channels, 0);
     }
-    yuv420_to_rgb24(&planes, colour, &mut data)?;
-    Ok(RgbFrame { width, height, data })
+    Ok(match want {
+        Want::Rgb => {
+            yuv420_to_rgb24(&planes, colour, &mut data)?;
+            Picture::Rgb(RgbFrame { width, height, data })
+        }
+        Want::Gray => {
+            yuv420_to_gray(&planes, colour, &mut data)?;
+            Picture::Gray(GrayPlane { width, height, data })
+        }
+    })
 }
 
 impl H264Source {
+    /// Frame `shown` of the edit, converted as `want` (a picture already
+    /// converted otherwise may come back as it is), its size checked.
+    fn picture(&mut self, shown: usize, want: Want) -> Result<Picture, SourceError> {
+        self.check_index(shown)?;
+        // Presentation frame `index` of the media is frame `shown` of the edit.
+        let index = shown + self.index.first_shown;
+        let d = self.index.decode_of_pres[index];
+        let reuse = self.cursor.as_ref().is_some_and(|c| {
+            // A gray picture cannot give RGB back.
+            let pending = c.pending.iter().any(|(p, pic)| {
+                *p == index && !(want == Want::Rgb && matches!(pic, Picture::Gray(_)))
+            });
+            let ahead = index >= c.next_pres;
+            // Within the GOP being decoded, or the very next frame: keep decoding.
+            let fed_gop = self.index.gop_of(c.next_sample.saturating_sub(1));
+            pending || (ahead && (index == c.next_pres || self.index.gop_of(d) <= fed_gop))
+        });
+        if !reuse {
+            self.seek_to(index)?;
+        }
+        let picture = self.advance_to(index, want)?;
+        let (width, height) = match &picture {
+            Picture::Rgb(f) => (f.width, f.height),
+            Picture::Gray(g) => (g.width, g.height),
+            Picture::Skipped => return Err(self.decode_error(index, "no picture")),
+        };
+        // The size is the picture's before any turn, as `info` holds it after.
+        let (want_w, want_h) = if self.index.quarter_turns % 2 == 1 {
+            (self.info.height, self.info.width)
+        } else {
+            (self.info.width, self.info.height)
+        };
+        if want_w != 0 && (width != want_w || height != want_h) {
+            return Err(
+                self.decode_error(index, format!("picture size changed to {width}x{height}"))
+            );
+        }
+        Ok(picture)
+    }
+
+    /// Keeps a buffer handed back for the next conversion.
+    fn recycle(&mut self, data: Vec<u8>) {
+        if data.capacity() > 0 && self.spare.len() < 4 {
+            self.spare.push(data);
+        }
+    }
+
     /// Whether the stream has B-pictures. openh264's YUV equals ffmpeg's on
     /// streams without them; with them, its deblocking of some direct-predicted
     /// macroblocks in B-pictures differs by a few levels (measured on x264
@@ -398,44 +493,36 @@ impl FrameSource for H264Source {
     }
 
     fn frame(&mut self, shown: usize) -> Result<RgbFrame, SourceError> {
-        self.check_index(shown)?;
-        // Presentation frame `index` of the media is frame `shown` of the edit.
-        let index = shown + self.index.first_shown;
-        let d = self.index.decode_of_pres[index];
-        let reuse = self.cursor.as_ref().is_some_and(|c| {
-            let pending = c.pending.iter().any(|(p, _)| *p == index);
-            let ahead = index >= c.next_pres;
-            // Within the GOP being decoded, or the very next frame: keep decoding.
-            let fed_gop = self.index.gop_of(c.next_sample.saturating_sub(1));
-            pending || (ahead && (index == c.next_pres || self.index.gop_of(d) <= fed_gop))
-        });
-        if !reuse {
-            self.seek_to(index)?;
+        match self.picture(shown, Want::Rgb)? {
+            Picture::Rgb(frame) if self.index.quarter_turns != 0 => {
+                Ok(frame.rotated_cw(self.index.quarter_turns))
+            }
+            Picture::Rgb(frame) => Ok(frame),
+            _ => Err(self.decode_error(shown + self.index.first_shown, "no picture")),
         }
-        let mut frame = self.advance_to(index)?;
-        if frame.data.is_empty() {
-            return Err(self.decode_error(index, "no picture"));
-        }
-        if self.index.quarter_turns != 0 {
-            frame = frame.rotated_cw(self.index.quarter_turns);
-        }
-        if self.info.width != 0
-            && (frame.width != self.info.width || frame.height != self.info.height)
-        {
-            return Err(self.decode_error(
-                index,
-                format!("picture size changed to {}x{}", frame.width, frame.height),
-            ));
-        }
-        Ok(frame)
     }
 
     fn frame_into(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
-        let old = std::mem::take(&mut dst.data);
-        if old.capacity() > 0 && self.spare.len() < 4 {
-            self.spare.push(old);
-        }
+        self.recycle(std::mem::take(&mut dst.data));
         *dst = self.frame(index)?;
+        Ok(())
+    }
+
+    fn gray_into(&mut self, index: usize, dst: &mut GrayPlane) -> Result<(), SourceError> {
+        // A turned track turns its RGB frames; its gray comes from those.
+        if self.index.quarter_turns != 0 {
+            crate::pipeline::segment::gray_into(&self.frame(index)?, dst);
+            return Ok(());
+        }
+        self.recycle(std::mem::take(&mut dst.data));
+        match self.picture(index, Want::Gray)? {
+            Picture::Gray(gray) => *dst = gray,
+            // A picture the end-of-stream flush converted for an RGB request.
+            Picture::Rgb(frame) => crate::pipeline::segment::gray_into(&frame, dst),
+            Picture::Skipped => {
+                return Err(self.decode_error(index + self.index.first_shown, "no picture"));
+            }
+        }
         Ok(())
     }
 

@@ -39,6 +39,12 @@
 //! conversion (its rgb24 output against its null output, one thread). The
 //! same arithmetic in 32-bit lanes took 3.6 ms, pixel pairs in one loop 2.4 ms.
 //!
+//! Step 1 reads only gray: [`yuv420_to_gray`] keeps R, G and B in registers
+//! and sums them with pairwise multiply-adds, half the time of the RGB
+//! picture and its gray (criterion, 1280×1024: 0.72 against 1.58 ms on a
+//! noisy 2-core host). Its row loops are written with AVX2 intrinsics: the
+//! compiler kept the chroma widening and the weighted sum scalar there.
+//!
 //! # Which matrix and range (ffmpeg 5.1's choice, measured)
 //! The stream's VUI wins over the MP4 `colr` box, field by field: the range of
 //! video_full_range_flag when video_signal_type is present, else the `colr`
@@ -61,6 +67,7 @@
 //!   in band (`avc3` with no SPS in `avcC`): the first SPS's is used.
 
 use super::bits::VuiColour;
+use crate::pipeline::segment::gray_pixel;
 
 /// Size mismatches between the planes, the picture size and the output.
 #[derive(Debug, thiserror::Error, PartialEq, Eq)]
@@ -71,8 +78,8 @@ pub enum YuvError {
     /// A stride is narrower than the plane's row.
     #[error("the {plane} plane's stride {stride} is narrower than its row of {row} samples")]
     Stride { plane: &'static str, stride: usize, row: usize },
-    /// The output is not `width·height·3` bytes.
-    #[error("the RGB output holds {got} bytes, a {width}×{height} picture needs {needed}")]
+    /// The output is not `width·height` bytes a channel.
+    #[error("the output holds {got} bytes, a {width}×{height} picture needs {needed}")]
     Output { width: usize, height: usize, needed: usize, got: usize },
 }
 
@@ -196,11 +203,52 @@ fn mulhi(a: i16, k: i16) -> i16 {
 /// [`YuvError`] when a plane or `dst` is too small for the picture size, checked
 /// before any pixel is written.
 pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Result<(), YuvError> {
+    check(src, RgbRows::CHANNELS, dst.len())?;
+    let k = coefficients(colour);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, as checked just above.
+        unsafe { rgb_avx2(src, k, dst) };
+        return Ok(());
+    }
+    rgb(src, k, dst, false);
+    Ok(())
+}
+
+/// Converts one 8-bit 4:2:0 picture straight to OpenCV gray: byte for byte
+/// [`gray_pixel`] of the RGB24 picture that
+/// [`yuv420_to_rgb24`] gives, without writing the RGB picture (step 1 needs
+/// only the gray plane; half the time of the two passes).
+///
+/// # Arguments
+/// * `src` – the three planes, their strides and the picture size.
+/// * `colour` – the matrix and range, e.g. from [`Colour::resolve`].
+/// * `dst` – `width·height` bytes, rows top to bottom.
+///
+/// # Errors
+/// [`YuvError`] when a plane or `dst` is too small for the picture size, checked
+/// before any pixel is written.
+pub fn yuv420_to_gray(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Result<(), YuvError> {
+    check(src, GrayRows::CHANNELS, dst.len())?;
+    let k = coefficients(colour);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2, as checked just above.
+        unsafe { gray_avx2(src, k, dst) };
+        return Ok(());
+    }
+    gray(src, k, dst);
+    Ok(())
+}
+
+/// Checks the planes against the picture size and `got`, the output's length
+/// for `channels` bytes a pixel.
+fn check(src: &Yuv420<'_>, channels: usize, got: usize) -> Result<(), YuvError> {
     let (w, h) = (src.width, src.height);
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-    let needed = w * h * 3;
-    if dst.len() != needed {
-        return Err(YuvError::Output { width: w, height: h, needed, got: dst.len() });
+    let needed = w * h * channels;
+    if got != needed {
+        return Err(YuvError::Output { width: w, height: h, needed, got });
     }
     if w == 0 || h == 0 {
         return Ok(());
@@ -224,64 +272,238 @@ pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Resu
             });
         }
     }
-    let k = coefficients(colour);
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, as checked just above.
-        unsafe { convert_avx2(src, k, dst) };
-        return Ok(());
-    }
-    convert(src, k, dst);
     Ok(())
 }
 
-/// [`convert`] compiled for AVX2: twice the lanes for every loop.
+/// [`rgb`] compiled for AVX2: twice the lanes for every loop.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn convert_avx2(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
-    convert(src, k, dst);
+fn rgb_avx2(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
+    rgb(src, k, dst, true);
 }
 
-/// The conversion of planes whose sizes [`yuv420_to_rgb24`] has checked.
+/// [`gray`] compiled for AVX2, its rows sixteen pixels at a time
+/// ([`gray_row_avx2`]).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gray_avx2(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
+    rows(src, k, dst, &mut GrayRows { avx2: true });
+}
+
+/// The RGB conversion of planes whose sizes [`check`] has passed: per row,
+/// planar R, G, B, then packed.
 #[inline(always)]
-fn convert(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
+fn rgb(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8], avx2: bool) {
+    let w = src.width;
+    rows(src, k, dst, &mut RgbRows([vec![0u8; w], vec![0u8; w], vec![0u8; w]], avx2));
+}
+
+/// The gray conversion of planes whose sizes [`check`] has passed.
+fn gray(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
+    rows(src, k, dst, &mut GrayRows { avx2: false });
+}
+
+/// What becomes of a row's luma and chroma terms. A trait, not a closure: a
+/// closure's body is a function of its own, which need not be inlined into
+/// the AVX2 copies and would then be compiled without AVX2.
+trait Rows {
+    /// Output bytes a pixel.
+    const CHANNELS: usize;
+    /// Writes one row of `out` from its luma terms and the chroma terms.
+    fn row(&mut self, luma: &[i16], terms: &[Vec<i16>; 3], out: &mut [u8]);
+    /// The CPU has AVX2: set only where that was checked.
+    fn avx2(&self) -> bool;
+}
+
+/// Packed RGB24, through planar rows (the scratch); whether the CPU has AVX2.
+struct RgbRows([Vec<u8>; 3], bool);
+
+impl Rows for RgbRows {
+    const CHANNELS: usize = 3;
+
+    fn avx2(&self) -> bool {
+        self.1
+    }
+
+    #[inline(always)]
+    fn row(&mut self, luma: &[i16], terms: &[Vec<i16>; 3], out: &mut [u8]) {
+        let w = luma.len();
+        for (plane, t) in self.0.iter_mut().zip(terms) {
+            add_clamped(luma, &t[..w], plane);
+        }
+        pack(&self.0, out);
+    }
+}
+
+/// OpenCV gray of the RGB: R, G and B of a pixel stay in registers.
+struct GrayRows {
+    /// The CPU has AVX2 (set only where that was checked).
+    avx2: bool,
+}
+
+impl Rows for GrayRows {
+    const CHANNELS: usize = 1;
+
+    fn avx2(&self) -> bool {
+        self.avx2
+    }
+
+    #[inline(always)]
+    fn row(&mut self, luma: &[i16], [r, g, b]: &[Vec<i16>; 3], out: &mut [u8]) {
+        let w = luma.len();
+        let (out, r, g, b) = (&mut out[..w], &r[..w], &g[..w], &b[..w]);
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is true only in `gray_avx2`, called after the check.
+            done = unsafe { gray_row_avx2(luma, r, g, b, out) };
+        }
+        // The rest (or all, without AVX2): the compiler's loop here stays
+        // scalar, and ran slower than the RGB conversion and gray together.
+        for i in done..w {
+            let l = luma[i];
+            out[i] = gray_pixel(clamped(l, r[i]), clamped(l, g[i]), clamped(l, b[i]));
+        }
+    }
+}
+
+/// [`GrayRows`] sixteen pixels at a time: R, G and B clamped in 16-bit lanes,
+/// then [`gray_pixel`]'s sum as two pairwise multiply-adds, (R, G)·(4899, 9617)
+/// and (B, 1)·(1868, 8192), in 32-bit lanes (exact: the sum stays below 2²³).
+/// Returns how many pixels it wrote: all but the last `w mod 16`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn gray_row_avx2(luma: &[i16], r: &[i16], g: &[i16], b: &[i16], out: &mut [u8]) -> usize {
+    use std::arch::x86_64::{
+        __m128i, __m256i, _mm_storeu_si128, _mm256_add_epi16, _mm256_add_epi32,
+        _mm256_castsi256_si128, _mm256_loadu_si256, _mm256_madd_epi16, _mm256_max_epi16,
+        _mm256_min_epi16, _mm256_packs_epi32, _mm256_packus_epi16, _mm256_permute4x64_epi64,
+        _mm256_set1_epi16, _mm256_set1_epi32, _mm256_setzero_si256, _mm256_srai_epi32,
+        _mm256_unpackhi_epi16, _mm256_unpacklo_epi16,
+    };
+    let w = [luma.len(), r.len(), g.len(), b.len(), out.len()].into_iter().min().unwrap_or(0);
+    let (zero, top, one) = (_mm256_setzero_si256(), _mm256_set1_epi16(255), _mm256_set1_epi16(1));
+    // Each 32-bit lane holds a pair of 16-bit weights, the first in the low half.
+    let w_rg = _mm256_set1_epi32((9617 << 16) | 4899);
+    let w_b1 = _mm256_set1_epi32((8192 << 16) | 1868);
+    let mut i = 0;
+    while i + 16 <= w {
+        // SAFETY: i + 16 ≤ the length of every slice, so the 32-byte loads
+        // and the 16-byte store stay inside them.
+        let load = |s: &[i16]| unsafe { _mm256_loadu_si256(s.as_ptr().add(i).cast::<__m256i>()) };
+        let l = load(luma);
+        let [cr, cg, cb] = [r, g, b]
+            .map(|t| _mm256_min_epi16(_mm256_max_epi16(_mm256_add_epi16(l, load(t)), zero), top));
+        // The pairs interleave within each 128-bit half, and packing undoes it.
+        let sum = |rg: __m256i, b1: __m256i| {
+            let s = _mm256_add_epi32(_mm256_madd_epi16(rg, w_rg), _mm256_madd_epi16(b1, w_b1));
+            _mm256_srai_epi32::<14>(s)
+        };
+        let lo = sum(_mm256_unpacklo_epi16(cr, cg), _mm256_unpacklo_epi16(cb, one));
+        let hi = sum(_mm256_unpackhi_epi16(cr, cg), _mm256_unpackhi_epi16(cb, one));
+        let words = _mm256_packs_epi32(lo, hi);
+        // Bytes 0–7 in the low quadword of each half: gather quadwords 0 and 2.
+        let bytes = _mm256_permute4x64_epi64::<0b10_00>(_mm256_packus_epi16(words, words));
+        // SAFETY: as above.
+        unsafe {
+            _mm_storeu_si128(
+                out.as_mut_ptr().add(i).cast::<__m128i>(),
+                _mm256_castsi256_si128(bytes),
+            )
+        };
+        i += 16;
+    }
+    i
+}
+
+/// The row loop shared by both outputs: each chroma row's R, G and B terms
+/// (shared by 2×2 pixels, widened to one per pixel) and each row's luma
+/// terms, handed to `out` with the row's output bytes. Every loop is over
+/// plain slices of one length, which the compiler vectorises.
+#[inline(always)]
+fn rows<R: Rows>(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8], out: &mut R) {
     let (w, cw) = (src.width, src.width.div_ceil(2));
-    // Per chroma row: each chroma sample's R, G and B terms, shared by 2×2
-    // pixels, widened to one per pixel; per row, planar R, G, B, then packed.
-    // Every loop is over plain slices of one length, which the compiler vectorises.
+    if w == 0 {
+        return;
+    }
     let mut terms = [vec![0i16; w + 1], vec![0i16; w + 1], vec![0i16; w + 1]];
-    let mut planar = [vec![0u8; w], vec![0u8; w], vec![0u8; w]];
+    let mut half = [vec![0i16; cw], vec![0i16; cw], vec![0i16; cw]];
     let mut luma = vec![0i16; w];
-    for (row, out) in dst.chunks_exact_mut(w * 3).enumerate() {
+    for (row, bytes) in dst.chunks_exact_mut(w * R::CHANNELS).enumerate() {
         if row % 2 == 0 {
             let c = row / 2 * src.uv_stride;
-            chroma_terms(&src.u[c..c + cw], &src.v[c..c + cw], k, &mut terms);
+            let uv = (&src.u[c..c + cw], &src.v[c..c + cw]);
+            chroma_terms(uv, k, &mut half, &mut terms, out.avx2());
         }
         let y = &src.y[row * src.y_stride..row * src.y_stride + w];
         luma_terms(y, k, &mut luma);
-        for (plane, t) in planar.iter_mut().zip(&terms) {
-            add_clamped(&luma, &t[..w], plane);
-        }
-        pack(&planar, out);
+        out.row(&luma, &terms, bytes);
     }
 }
 
-/// The chroma terms of one chroma row, each written twice (pixels 2i and 2i+1).
+/// The chroma terms of one chroma row, one per chroma sample in `half`, then
+/// each written twice (pixels 2i and 2i+1) in `terms`. Two loops, each of a
+/// form that vectorises (one loop writing pairs stayed scalar in some builds).
 #[inline(always)]
-fn chroma_terms(u: &[u8], v: &[u8], k: Coefficients, terms: &mut [Vec<i16>; 3]) {
-    let [r, g, b] = terms;
-    let pairs = r.chunks_exact_mut(2).zip(g.chunks_exact_mut(2)).zip(b.chunks_exact_mut(2));
-    for ((&u, &v), ((r, g), b)) in u.iter().zip(v).zip(pairs) {
+fn chroma_terms(
+    (u, v): (&[u8], &[u8]),
+    k: Coefficients,
+    half: &mut [Vec<i16>; 3],
+    terms: &mut [Vec<i16>; 3],
+    avx2: bool,
+) {
+    let n = u.len().min(v.len()).min(half[0].len());
+    let (u, v) = (&u[..n], &v[..n]);
+    let [hr, hg, hb] = half;
+    let (hr, hg, hb) = (&mut hr[..n], &mut hg[..n], &mut hb[..n]);
+    for i in 0..n {
         // 8·(C − 128) fits 16 bits, and so do the terms (|t| ≤ 2¹⁰·2¹⁵ / 2¹⁶ each).
-        let (u, v) = ((i16::from(u) - 128) * 8, (i16::from(v) - 128) * 8);
-        let (tr, tg, tb) = (mulhi(v, k.v_r), mulhi(u, k.u_g) + mulhi(v, k.v_g), mulhi(u, k.u_b));
-        r[0] = tr;
-        r[1] = tr;
-        g[0] = tg;
-        g[1] = tg;
-        b[0] = tb;
-        b[1] = tb;
+        let (u, v) = ((i16::from(u[i]) - 128) * 8, (i16::from(v[i]) - 128) * 8);
+        hr[i] = mulhi(v, k.v_r);
+        hg[i] = mulhi(u, k.u_g) + mulhi(v, k.v_g);
+        hb[i] = mulhi(u, k.u_b);
     }
+    for (t, h) in terms.iter_mut().zip(half.iter()) {
+        let h = &h[..n];
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if avx2 {
+            // SAFETY: `avx2` is true only under the AVX2 entry points, called after the check.
+            done = unsafe { widen_avx2(h, t) };
+        }
+        for (i, &c) in h.iter().enumerate().skip(done) {
+            if let Some(pair) = t.get_mut(2 * i..2 * i + 2) {
+                pair.fill(c);
+            }
+        }
+    }
+}
+
+/// Writes `h[i]` to `t[2i]` and `t[2i + 1]`, sixteen samples at a time;
+/// returns how many samples it did (all but the last `len mod 16`, and none
+/// past where `t` ends).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn widen_avx2(h: &[i16], t: &mut [i16]) -> usize {
+    use std::arch::x86_64::{
+        __m256i, _mm256_loadu_si256, _mm256_permute4x64_epi64, _mm256_storeu_si256,
+        _mm256_unpackhi_epi16, _mm256_unpacklo_epi16,
+    };
+    let n = h.len().min(t.len() / 2);
+    let mut i = 0;
+    while i + 16 <= n {
+        // SAFETY: i + 16 ≤ h.len() and 2i + 32 ≤ t.len().
+        unsafe {
+            let x = _mm256_loadu_si256(h.as_ptr().add(i).cast::<__m256i>());
+            // Quadwords 0, 2 | 1, 3: each unpack then doubles one quadword per half.
+            let x = _mm256_permute4x64_epi64::<0b11_01_10_00>(x);
+            let out = t.as_mut_ptr().add(2 * i).cast::<__m256i>();
+            _mm256_storeu_si256(out, _mm256_unpacklo_epi16(x, x));
+            _mm256_storeu_si256(out.add(1), _mm256_unpackhi_epi16(x, x));
+        }
+        i += 16;
+    }
+    i
 }
 
 /// `mulhi(8·(Y − y_off), k_y)` for one row.
@@ -292,11 +514,17 @@ fn luma_terms(y: &[u8], k: Coefficients, out: &mut [i16]) {
     }
 }
 
-/// `clamp(luma + term)` to 0…255 for one channel of one row.
+/// `clamp(luma + term)` to 0…255.
+#[inline(always)]
+fn clamped(luma: i16, term: i16) -> u8 {
+    (luma + term).clamp(0, 255) as u8
+}
+
+/// [`clamped`] for one channel of one row.
 #[inline(always)]
 fn add_clamped(luma: &[i16], term: &[i16], out: &mut [u8]) {
     for ((o, &l), &t) in out.iter_mut().zip(luma).zip(term) {
-        *o = (l + t).clamp(0, 255) as u8;
+        *o = clamped(l, t);
     }
 }
 
@@ -353,7 +581,9 @@ mod tests {
                 .into_iter()
                 .flat_map(|matrix| [false, true].map(|full_range| Colour { matrix, full_range }));
         for (i, colour) in colours.enumerate() {
-            for (w, h) in [(1, 1), (2, 2), (3, 2), (16, 8), (17, 5), (33, 32), (160, 128)] {
+            for (w, h) in
+                [(1, 1), (2, 2), (3, 2), (16, 8), (17, 5), (33, 32), (47, 6), (64, 4), (160, 128)]
+            {
                 let pad = i % 3 * 7;
                 let (y, u, v) = planes(w, h, pad, i as u64 * 100 + w as u64);
                 let p = Yuv420 {
@@ -367,7 +597,23 @@ mod tests {
                 };
                 let mut out = vec![0; w * h * 3];
                 yuv420_to_rgb24(&p, colour, &mut out).unwrap();
-                assert!(out == reference(&p, colour), "{w}×{h} {colour:?}");
+                let rgb_want = reference(&p, colour);
+                assert!(out == rgb_want, "{w}×{h} {colour:?}");
+                // The fused gray is the gray of those RGB bytes.
+                let mut gray = vec![0; w * h];
+                yuv420_to_gray(&p, colour, &mut gray).unwrap();
+                let want: Vec<u8> = rgb_want
+                    .as_chunks::<3>()
+                    .0
+                    .iter()
+                    .map(|&[r, g, b]| gray_pixel(r, g, b))
+                    .collect();
+                assert!(gray == want, "gray {w}×{h} {colour:?}");
+                // The paths without AVX2 give the same bytes.
+                rgb(&p, coefficients(colour), &mut out, false);
+                assert!(out == rgb_want, "scalar {w}×{h} {colour:?}");
+                self::gray(&p, coefficients(colour), &mut gray);
+                assert!(gray == want, "scalar gray {w}×{h} {colour:?}");
             }
         }
     }
@@ -391,6 +637,8 @@ mod tests {
         assert!(out.iter().all(|&b| b == 7));
         let e = yuv420_to_rgb24(&p, Colour::default(), &mut out[..47]).unwrap_err();
         assert!(matches!(e, YuvError::Output { needed: 48, .. }), "{e}");
+        let e = yuv420_to_gray(&p, Colour::default(), &mut out[..17]).unwrap_err();
+        assert!(matches!(e, YuvError::Output { needed: 16, .. }), "{e}");
         let narrow = Yuv420 { y_stride: 3, ..p };
         assert!(matches!(
             yuv420_to_rgb24(&narrow, Colour::default(), &mut out),

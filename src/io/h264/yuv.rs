@@ -203,16 +203,7 @@ fn mulhi(a: i16, k: i16) -> i16 {
 /// [`YuvError`] when a plane or `dst` is too small for the picture size, checked
 /// before any pixel is written.
 pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Result<(), YuvError> {
-    check(src, RgbRows::CHANNELS, dst.len())?;
-    let k = coefficients(colour);
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU has AVX2, as checked just above.
-        unsafe { rgb_avx2(src, k, dst) };
-        return Ok(());
-    }
-    rgb(src, k, dst, false);
-    Ok(())
+    convert::<RgbRows>(src, colour, dst)
 }
 
 /// Converts one 8-bit 4:2:0 picture straight to OpenCV gray: byte for byte
@@ -229,15 +220,20 @@ pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Resu
 /// [`YuvError`] when a plane or `dst` is too small for the picture size, checked
 /// before any pixel is written.
 pub fn yuv420_to_gray(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Result<(), YuvError> {
-    check(src, GrayRows::CHANNELS, dst.len())?;
+    convert::<GrayRows>(src, colour, dst)
+}
+
+/// Either conversion: the sizes checked, then the rows, with AVX2 where the CPU has it.
+fn convert<R: Rows>(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Result<(), YuvError> {
+    check(src, R::CHANNELS, dst.len())?;
     let k = coefficients(colour);
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2, as checked just above.
-        unsafe { gray_avx2(src, k, dst) };
+        unsafe { rows_avx2::<R>(src, k, dst) };
         return Ok(());
     }
-    gray(src, k, dst);
+    rows(src, k, dst, &mut R::new(src.width, false));
     Ok(())
 }
 
@@ -275,32 +271,12 @@ fn check(src: &Yuv420<'_>, channels: usize, got: usize) -> Result<(), YuvError> 
     Ok(())
 }
 
-/// [`rgb`] compiled for AVX2: twice the lanes for every loop.
+/// [`rows`] compiled for AVX2: twice the lanes for every loop the compiler
+/// vectorises, and the intrinsics of the widening and of the gray sum.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn rgb_avx2(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
-    rgb(src, k, dst, true);
-}
-
-/// [`gray`] compiled for AVX2, its rows sixteen pixels at a time
-/// ([`gray_row_avx2`]).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn gray_avx2(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
-    rows(src, k, dst, &mut GrayRows { avx2: true });
-}
-
-/// The RGB conversion of planes whose sizes [`check`] has passed: per row,
-/// planar R, G, B, then packed.
-#[inline(always)]
-fn rgb(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8], avx2: bool) {
-    let w = src.width;
-    rows(src, k, dst, &mut RgbRows([vec![0u8; w], vec![0u8; w], vec![0u8; w]], avx2));
-}
-
-/// The gray conversion of planes whose sizes [`check`] has passed.
-fn gray(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
-    rows(src, k, dst, &mut GrayRows { avx2: false });
+fn rows_avx2<R: Rows>(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
+    rows(src, k, dst, &mut R::new(src.width, true));
 }
 
 /// What becomes of a row's luma and chroma terms. A trait, not a closure: a
@@ -309,6 +285,8 @@ fn gray(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
 trait Rows {
     /// Output bytes a pixel.
     const CHANNELS: usize;
+    /// The writer of rows `width` pixels wide; `avx2` only where the CPU was checked.
+    fn new(width: usize, avx2: bool) -> Self;
     /// Writes one row of `out` from its luma terms and the chroma terms.
     fn row(&mut self, luma: &[i16], terms: &[Vec<i16>; 3], out: &mut [u8]);
     /// The CPU has AVX2: set only where that was checked.
@@ -320,6 +298,10 @@ struct RgbRows([Vec<u8>; 3], bool);
 
 impl Rows for RgbRows {
     const CHANNELS: usize = 3;
+
+    fn new(width: usize, avx2: bool) -> Self {
+        Self([vec![0u8; width], vec![0u8; width], vec![0u8; width]], avx2)
+    }
 
     fn avx2(&self) -> bool {
         self.1
@@ -344,6 +326,10 @@ struct GrayRows {
 impl Rows for GrayRows {
     const CHANNELS: usize = 1;
 
+    fn new(_: usize, avx2: bool) -> Self {
+        Self { avx2 }
+    }
+
     fn avx2(&self) -> bool {
         self.avx2
     }
@@ -355,7 +341,7 @@ impl Rows for GrayRows {
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
-            // SAFETY: `avx2` is true only in `gray_avx2`, called after the check.
+            // SAFETY: `avx2` is true only under `rows_avx2`, called after the check.
             done = unsafe { gray_row_avx2(luma, r, g, b, out) };
         }
         // The rest (or all, without AVX2): the compiler's loop here stays
@@ -610,9 +596,9 @@ mod tests {
                     .collect();
                 assert!(gray == want, "gray {w}×{h} {colour:?}");
                 // The paths without AVX2 give the same bytes.
-                rgb(&p, coefficients(colour), &mut out, false);
+                rows(&p, coefficients(colour), &mut out, &mut RgbRows::new(w, false));
                 assert!(out == rgb_want, "scalar {w}×{h} {colour:?}");
-                self::gray(&p, coefficients(colour), &mut gray);
+                rows(&p, coefficients(colour), &mut gray, &mut GrayRows::new(w, false));
                 assert!(gray == want, "scalar gray {w}×{h} {colour:?}");
             }
         }

@@ -41,7 +41,7 @@
 //!
 //! Step 1 reads only gray: [`yuv420_to_gray`] keeps R, G and B in registers
 //! and sums them with pairwise multiply-adds, half the time of the RGB
-//! picture and its gray (criterion, 1280×1024: 0.72 against 1.58 ms on a
+//! picture and its gray (criterion, 1280×1024: 0.66 against 1.74 ms on a
 //! noisy 2-core host). Its row loops are written with AVX2 intrinsics: the
 //! compiler kept the chroma widening and the weighted sum scalar there.
 //!
@@ -233,7 +233,7 @@ fn convert<R: Rows>(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Result<
         unsafe { rows_avx2::<R>(src, k, dst) };
         return Ok(());
     }
-    rows(src, k, dst, &mut R::new(src.width, false));
+    rows(src, k, dst, &mut R::new(src.width), false);
     Ok(())
 }
 
@@ -276,7 +276,7 @@ fn check(src: &Yuv420<'_>, channels: usize, got: usize) -> Result<(), YuvError> 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn rows_avx2<R: Rows>(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
-    rows(src, k, dst, &mut R::new(src.width, true));
+    rows(src, k, dst, &mut R::new(src.width), true);
 }
 
 /// What becomes of a row's luma and chroma terms. A trait, not a closure: a
@@ -285,30 +285,25 @@ fn rows_avx2<R: Rows>(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8]) {
 trait Rows {
     /// Output bytes a pixel.
     const CHANNELS: usize;
-    /// The writer of rows `width` pixels wide; `avx2` only where the CPU was checked.
-    fn new(width: usize, avx2: bool) -> Self;
-    /// Writes one row of `out` from its luma terms and the chroma terms.
-    fn row(&mut self, luma: &[i16], terms: &[Vec<i16>; 3], out: &mut [u8]);
-    /// The CPU has AVX2: set only where that was checked.
-    fn avx2(&self) -> bool;
+    /// The writer of rows `width` pixels wide.
+    fn new(width: usize) -> Self;
+    /// Writes one row of `out` from its luma terms and the chroma terms;
+    /// `avx2` is true only under [`rows_avx2`], called after the CPU check.
+    fn row(&mut self, luma: &[i16], terms: &[Vec<i16>; 3], out: &mut [u8], avx2: bool);
 }
 
-/// Packed RGB24, through planar rows (the scratch); whether the CPU has AVX2.
-struct RgbRows([Vec<u8>; 3], bool);
+/// Packed RGB24, through planar rows (the scratch).
+struct RgbRows([Vec<u8>; 3]);
 
 impl Rows for RgbRows {
     const CHANNELS: usize = 3;
 
-    fn new(width: usize, avx2: bool) -> Self {
-        Self([vec![0u8; width], vec![0u8; width], vec![0u8; width]], avx2)
-    }
-
-    fn avx2(&self) -> bool {
-        self.1
+    fn new(width: usize) -> Self {
+        Self([vec![0u8; width], vec![0u8; width], vec![0u8; width]])
     }
 
     #[inline(always)]
-    fn row(&mut self, luma: &[i16], terms: &[Vec<i16>; 3], out: &mut [u8]) {
+    fn row(&mut self, luma: &[i16], terms: &[Vec<i16>; 3], out: &mut [u8], _: bool) {
         let w = luma.len();
         for (plane, t) in self.0.iter_mut().zip(terms) {
             add_clamped(luma, &t[..w], plane);
@@ -318,29 +313,22 @@ impl Rows for RgbRows {
 }
 
 /// OpenCV gray of the RGB: R, G and B of a pixel stay in registers.
-struct GrayRows {
-    /// The CPU has AVX2 (set only where that was checked).
-    avx2: bool,
-}
+struct GrayRows;
 
 impl Rows for GrayRows {
     const CHANNELS: usize = 1;
 
-    fn new(_: usize, avx2: bool) -> Self {
-        Self { avx2 }
-    }
-
-    fn avx2(&self) -> bool {
-        self.avx2
+    fn new(_: usize) -> Self {
+        Self
     }
 
     #[inline(always)]
-    fn row(&mut self, luma: &[i16], [r, g, b]: &[Vec<i16>; 3], out: &mut [u8]) {
+    fn row(&mut self, luma: &[i16], [r, g, b]: &[Vec<i16>; 3], out: &mut [u8], avx2: bool) {
         let w = luma.len();
         let (out, r, g, b) = (&mut out[..w], &r[..w], &g[..w], &b[..w]);
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
+        if avx2 {
             // SAFETY: `avx2` is true only under `rows_avx2`, called after the check.
             done = unsafe { gray_row_avx2(luma, r, g, b, out) };
         }
@@ -404,10 +392,10 @@ fn gray_row_avx2(luma: &[i16], r: &[i16], g: &[i16], b: &[i16], out: &mut [u8]) 
 
 /// The row loop shared by both outputs: each chroma row's R, G and B terms
 /// (shared by 2×2 pixels, widened to one per pixel) and each row's luma
-/// terms, handed to `out` with the row's output bytes. Every loop is over
-/// plain slices of one length, which the compiler vectorises.
+/// terms, handed to `out` with the row's output bytes. The loops the
+/// compiler is left to vectorise are over plain slices of one length.
 #[inline(always)]
-fn rows<R: Rows>(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8], out: &mut R) {
+fn rows<R: Rows>(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8], out: &mut R, avx2: bool) {
     let (w, cw) = (src.width, src.width.div_ceil(2));
     if w == 0 {
         return;
@@ -419,11 +407,11 @@ fn rows<R: Rows>(src: &Yuv420<'_>, k: Coefficients, dst: &mut [u8], out: &mut R)
         if row % 2 == 0 {
             let c = row / 2 * src.uv_stride;
             let uv = (&src.u[c..c + cw], &src.v[c..c + cw]);
-            chroma_terms(uv, k, &mut half, &mut terms, out.avx2());
+            chroma_terms(uv, k, &mut half, &mut terms, avx2);
         }
         let y = &src.y[row * src.y_stride..row * src.y_stride + w];
         luma_terms(y, k, &mut luma);
-        out.row(&luma, &terms, bytes);
+        out.row(&luma, &terms, bytes, avx2);
     }
 }
 
@@ -454,7 +442,7 @@ fn chroma_terms(
         let mut done = 0;
         #[cfg(target_arch = "x86_64")]
         if avx2 {
-            // SAFETY: `avx2` is true only under the AVX2 entry points, called after the check.
+            // SAFETY: `avx2` is true only under `rows_avx2`, called after the check.
             done = unsafe { widen_avx2(h, t) };
         }
         for (i, &c) in h.iter().enumerate().skip(done) {
@@ -596,9 +584,9 @@ mod tests {
                     .collect();
                 assert!(gray == want, "gray {w}×{h} {colour:?}");
                 // The paths without AVX2 give the same bytes.
-                rows(&p, coefficients(colour), &mut out, &mut RgbRows::new(w, false));
+                rows(&p, coefficients(colour), &mut out, &mut RgbRows::new(w), false);
                 assert!(out == rgb_want, "scalar {w}×{h} {colour:?}");
-                rows(&p, coefficients(colour), &mut gray, &mut GrayRows::new(w, false));
+                rows(&p, coefficients(colour), &mut gray, &mut GrayRows::new(w), false);
                 assert!(gray == want, "scalar gray {w}×{h} {colour:?}");
             }
         }

@@ -49,19 +49,64 @@ pub fn median5(w: usize, h: usize, v: &mut [f32]) {
         unsafe { median5_avx2(w, h, &src, v) };
         return;
     }
-    median5_rows(w, h, &src, v);
+    median5_rows(w, h, &src, v, sort_lanes);
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn median5_avx2(w: usize, h: usize, src: &[f32], dst: &mut [f32]) {
-    median5_rows(w, h, src, dst);
+    median5_rows(w, h, src, dst, |win| {
+        // SAFETY: this function runs only where AVX2 is present.
+        unsafe { sort_avx2(win) }
+    });
+}
+
+/// The network on eight windows side by side, lane by lane.
+fn sort_lanes(win: &mut [[f32; LANES]; WINDOW]) {
+    let (pairs, len) = NETWORK;
+    for &(a, b) in &pairs[..len] {
+        let (p, q) = (win[usize::from(a)], win[usize::from(b)]);
+        for l in 0..LANES {
+            // No NaN here (holes are +∞), so these are min and max.
+            win[usize::from(a)][l] = if p[l] < q[l] { p[l] } else { q[l] };
+            win[usize::from(b)][l] = if p[l] < q[l] { q[l] } else { p[l] };
+        }
+    }
+}
+
+/// The network with one min and one max instruction per comparator. Written
+/// with intrinsics: left to itself the compiler turns the lane loop into
+/// masked stores, which the next comparator's loads cannot forward from
+/// (that stall was a third of a measurement).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn sort_avx2(win: &mut [[f32; LANES]; WINDOW]) {
+    use std::arch::x86_64::{
+        __m256, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps, _mm256_storeu_ps,
+    };
+    let (pairs, len) = NETWORK;
+    // SAFETY: every pointer is to one whole row of eight f32 of `win` or `r`.
+    unsafe {
+        let mut r: [__m256; WINDOW] = std::array::from_fn(|i| _mm256_loadu_ps(win[i].as_ptr()));
+        for &(a, b) in &pairs[..len] {
+            let (p, q) = (r[usize::from(a)], r[usize::from(b)]);
+            r[usize::from(a)] = _mm256_min_ps(p, q);
+            r[usize::from(b)] = _mm256_max_ps(p, q);
+        }
+        for (row, v) in win.iter_mut().zip(&r) {
+            _mm256_storeu_ps(row.as_mut_ptr(), *v);
+        }
+    }
 }
 
 #[inline(always)]
-fn median5_rows(w: usize, h: usize, src: &[f32], dst: &mut [f32]) {
-    let (pairs, len) = NETWORK;
-    let pairs = &pairs[..len];
+fn median5_rows(
+    w: usize,
+    h: usize,
+    src: &[f32],
+    dst: &mut [f32],
+    sort: impl Fn(&mut [[f32; LANES]; WINDOW]),
+) {
     // The map with holes as +∞, inside a margin of +∞ two pixels deep (and wide
     // enough for the last block of lanes): every window is then eight
     // contiguous loads, one per row of it and offset.
@@ -88,18 +133,7 @@ fn median5_rows(w: usize, h: usize, src: &[f32], dst: &mut [f32]) {
                     *c += u32::from(v < f32::INFINITY);
                 }
             }
-            for &(a, b) in pairs {
-                let (p, q) = (win[usize::from(a)], win[usize::from(b)]);
-                let mut lo = [0f32; LANES];
-                let mut hi = [0f32; LANES];
-                for l in 0..LANES {
-                    // No NaN here (holes are +∞), so these are min and max.
-                    lo[l] = if p[l] < q[l] { p[l] } else { q[l] };
-                    hi[l] = if p[l] < q[l] { q[l] } else { p[l] };
-                }
-                win[usize::from(a)] = lo;
-                win[usize::from(b)] = hi;
-            }
+            sort(&mut win);
             for l in 0..lanes {
                 let i = y * w + x0 + l;
                 if src[i].is_finite() {
@@ -179,9 +213,17 @@ mod tests {
                 .collect();
             let mut want = v.clone();
             reference(w, h, &mut want);
+            // The plain network as well as the dispatched (AVX2) one.
+            let mut plain = v.clone();
+            median5_rows(w, h, &v.clone(), &mut plain, sort_lanes);
             median5(w, h, &mut v);
-            for (i, (a, b)) in v.iter().zip(&want).enumerate() {
-                assert!(a.to_bits() == b.to_bits() || (a == b), "pixel {i} of {w}x{h}: {a} vs {b}");
+            for got in [&v, &plain] {
+                for (i, (a, b)) in got.iter().zip(&want).enumerate() {
+                    assert!(
+                        a.to_bits() == b.to_bits() || (a == b),
+                        "pixel {i} of {w}x{h}: {a} vs {b}"
+                    );
+                }
             }
         }
     }

@@ -233,9 +233,11 @@ fn correct_albedo(frame: &RgbFrame, fov: &FovMask, linear: &[f64; 256], k: f64, 
     let mid = sorted.len() / 2;
     let (_, median, _) = sorted.select_nth_unstable_by(mid, f32::total_cmp);
     let median = *median;
+    // In f32: q is f32, and the power of a blurred chromaticity needs no more.
+    let k = k as f32;
     for (qi, &c) in q.iter_mut().zip(&ratio) {
         if qi.is_finite() && c.is_finite() {
-            *qi /= (f64::from(c / median).powf(k)) as f32;
+            *qi /= (c / median).powf(k);
         }
     }
 }

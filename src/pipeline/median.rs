@@ -55,10 +55,7 @@ pub fn median5(w: usize, h: usize, v: &mut [f32]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn median5_avx2(w: usize, h: usize, src: &[f32], dst: &mut [f32]) {
-    median5_rows(w, h, src, dst, |win| {
-        // SAFETY: this function runs only where AVX2 is present.
-        unsafe { sort_avx2(win) }
-    });
+    median5_rows(w, h, src, dst, |win| sort_avx2(win));
 }
 
 /// The network on eight windows side by side, lane by lane.

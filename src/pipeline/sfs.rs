@@ -84,22 +84,33 @@ impl Grid {
 
 /// Solves Σ ((w − a_i)⁺ g_i)² = e^{−4w − 2 ln q} − 1 for w (g_i = 1/h_i, the
 /// upwind pairs are (a_i, g_i)), the left side rising and the right side
-/// falling in w: Halley's method kept in a bracket.
+/// falling in w.
 ///
-/// The start is the root with the right side replaced by its tangent at
-/// a₀ = min a_i, a quadratic solved exactly; a pixel's step u = w − a₀ is small,
-/// so the start is off by the tangent's error, about 8e·u² (e the right side
-/// plus one), divided by the slope of both sides: around 1e−6 for a step of
-/// 0.006 rad. Halley's error then falls as C·err³ with C = (f″/2f′)² of the
-/// order of 1e4, so a step below 3e−6 leaves under 1e−12 and is the answer;
-/// a larger step goes on until two iterates agree to 1e−7.
+/// With u = w − a₀ (a₀ = min a_i) and e the right side plus one at a₀, the
+/// right side is (e − 1) − 4e·u + 8e·u² − R(u), R ≤ (32/3)·e·u³ (the
+/// exponential's series). Without R the equation is a quadratic in u, solved
+/// exactly ([`start`]); leaving R out moves the root by R divided by the
+/// slope of both sides, at least 2·g₀²·u + 4e·(1 − 4u). A pixel's step is
+/// small (about 0.006 rad at 640×512), so that bound is about 3e−8: below
+/// 1e−7 the quadratic's root is the answer, one exponential a pixel. A larger
+/// step goes on by Halley's method kept in a bracket until two iterates agree
+/// to 1e−7. Over the few hundred steps from the rim to the lumen the errors
+/// add up to under 1e−4 in ln d.
 fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
+    const TOL: f64 = 1e-7;
     let w_cf = -0.5 * log_q;
     let lo0 = upwind.iter().map(|u| u.0).fold(f64::INFINITY, f64::min);
     if lo0 >= w_cf {
         return lo0;
     }
     let rhs = |w: f64| (-4.0 * w - 2.0 * log_q).exp();
+    let e0 = rhs(lo0);
+    if let Some((w, slope)) = start(upwind, e0) {
+        let u = w - lo0;
+        if u >= 0.0 && w <= w_cf && 32.0 / 3.0 * e0 * u * u * u <= TOL * slope {
+            return w;
+        }
+    }
     // f(w) = Σ ((w − a_i)⁺ g_i)² − e + 1, with f′ and f″.
     let f = |w: f64| -> (f64, f64, f64) {
         let (mut v, mut dv, mut ddv) = (0.0, 0.0, 0.0);
@@ -115,7 +126,7 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
         (v - (e - 1.0), dv + 4.0 * e, ddv - 16.0 * e)
     };
     let (mut lo, mut hi) = (lo0, w_cf);
-    let mut w = start(upwind, rhs(lo0)).clamp(lo0, w_cf);
+    let mut w = start(upwind, e0).map_or(0.5 * (lo0 + w_cf), |s| s.0).clamp(lo0, w_cf);
     for _ in 0..40 {
         let (v, dv, ddv) = f(w);
         if v > 0.0 {
@@ -126,13 +137,13 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
         let denom = 2.0 * dv * dv - v * ddv;
         let halley = w - 2.0 * v * dv / denom;
         if dv > 0.0 && denom > 0.0 && halley > lo && halley < hi {
-            if (halley - w).abs() < 3e-6 {
+            if (halley - w).abs() < TOL {
                 return halley;
             }
             w = halley;
         } else {
             let next = 0.5 * (lo + hi);
-            if (next - w).abs() < 1e-7 {
+            if (next - w).abs() < TOL {
                 return next;
             }
             w = next;
@@ -141,11 +152,14 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
     w
 }
 
-/// The root of Σ ((w − a_i)⁺ g_i)² = (e − 1) − 4e·(w − a₀), a₀ = min a_i: the
-/// right side's tangent at a₀ (e its value there plus one). With u = w − a₀
-/// it is a quadratic in u, taking the upwind values from the smallest while
-/// they lie below the root.
-fn start(upwind: &[(f64, f64)], e: f64) -> f64 {
+/// The root of Σ ((w − a_i)⁺ g_i)² = (e − 1) − 4e·u + 8e·u², u = w − a₀,
+/// a₀ = min a_i: the right side's second-order series at a₀ (e its value
+/// there plus one), a quadratic in u, taking the upwind values from the
+/// smallest while they lie below the root. Also the lower bound on the slope
+/// of both sides at the root that [`solve`] divides the series' remainder by.
+/// `None` where the quadratic has no root above a₀ (a step so steep that the
+/// series no longer describes it).
+fn start(upwind: &[(f64, f64)], e: f64) -> Option<(f64, f64)> {
     let mut sorted = [(0.0, 1.0); 2];
     let n = upwind.len().min(2);
     sorted[..n].copy_from_slice(&upwind[..n]);
@@ -154,48 +168,76 @@ fn start(upwind: &[(f64, f64)], e: f64) -> f64 {
     }
     let r = (e - 1.0).max(0.0);
     let (a0, g0) = sorted[0];
-    // g0² u² + 4e u − r = 0, in the form without cancellation.
     let p = g0 * g0;
-    let u = 2.0 * r / (4.0 * e + (16.0 * e * e + 4.0 * p * r).sqrt());
-    if n < 2 || a0 + u <= sorted[1].0 {
-        return a0 + u;
+    let curve = 8.0 * e;
+    // (p − 8e) u² + 4e u − r = 0, in the form without cancellation.
+    let disc = 16.0 * e * e + 4.0 * (p - curve) * r;
+    if disc < 0.0 {
+        return None;
     }
-    // Both: p u² + q (u − d)² + 4e u − r = 0, d = a1 − a0.
+    let u = 2.0 * r / (4.0 * e + disc.sqrt());
+    if n < 2 || a0 + u <= sorted[1].0 {
+        return Some((a0 + u, 2.0 * p * u + 4.0 * e * (1.0 - 4.0 * u)));
+    }
+    // Both: p u² + q (u − d)² − 8e u² + 4e u − r = 0, d = a1 − a0.
     let (a1, g1) = sorted[1];
     let (q, d) = (g1 * g1, a1 - a0);
-    let (sa, sb, sc) = (p + q, 4.0 * e - 2.0 * q * d, q * d * d - r);
-    let root = (sb * sb - 4.0 * sa * sc).max(0.0).sqrt();
+    let (sa, sb, sc) = (p + q - curve, 4.0 * e - 2.0 * q * d, q * d * d - r);
+    let disc = sb * sb - 4.0 * sa * sc;
+    if disc < 0.0 || sa <= 0.0 {
+        return None;
+    }
+    let root = disc.sqrt();
     // The larger root, in the form that does not cancel.
-    a0 + if sb > 0.0 { -2.0 * sc / (sb + root) } else { (root - sb) / (2.0 * sa) }
+    let u = if sb > 0.0 { -2.0 * sc / (sb + root) } else { (root - sb) / (2.0 * sa) };
+    Some((a0 + u, 2.0 * p * u + 2.0 * q * (u - d) + 4.0 * e * (1.0 - 4.0 * u)))
 }
 
 /// Propagates w = ln d − ½ ln k over the pixels where `log_q` is finite, from
 /// the `seeds` (pixel, w) inwards. Pixels the front cannot reach stay NaN.
+///
+/// The maps are copied inside a border one pixel wide that is never reached
+/// (log q NaN, w +∞), so that every pixel has its four neighbours at fixed
+/// offsets: no division to find a pixel's row, no test of the image's edges.
 pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32> {
     let (width, height) = (grid.width, grid.height);
     let n = (width * height).min(log_q.len()).min(grid.gx.len());
-    let (gx, gy) = (&grid.gx, &grid.gy);
-    let mut w = vec![f32::INFINITY; n];
+    let pw = width + 2;
+    let padded = |i: usize| (i / width + 1) * pw + i % width + 1;
+    let len = pw * (height + 2);
+    // log q, and the inverse angles to the right and lower neighbours, with 0
+    // (no neighbour) on every link to the border.
+    let mut lq = vec![f32::NAN; len];
+    let (mut gx, mut gy) = (vec![0.0f64; len], vec![0.0f64; len]);
+    for i in 0..n {
+        let p = padded(i);
+        lq[p] = log_q[i];
+        gx[p] = grid.gx[i];
+        gy[p] = grid.gy[i];
+    }
     // The w of accepted pixels, +∞ for the others: an axis's upwind value is
     // the smaller of its two, with no test of which are accepted.
-    let mut acc = vec![f32::INFINITY; n];
+    let mut acc = vec![f32::INFINITY; len];
+    let mut w = vec![f32::INFINITY; len];
     let mut heap = BinaryHeap::new();
     for &(i, v) in seeds {
-        if i < n && log_q[i].is_finite() && v < w[i] {
-            w[i] = v;
-            heap.push(key(v, i));
+        if i >= n {
+            continue;
+        }
+        let p = padded(i);
+        if lq[p].is_finite() && v < w[p] {
+            w[p] = v;
+            heap.push(key(v, p));
         }
     }
-    // The upwind (w, 1/h) along one axis of pixel j from its two neighbours
-    // (index, inverse angle), absent ones as None; the first wins a tie.
-    let upwind_of = |acc: &[f32], a: Option<(usize, f64)>, b: Option<(usize, f64)>| {
-        let value = |s: Option<(usize, f64)>| match s {
-            Some((k, g)) if g > 0.0 => (acc[k], g),
-            _ => (f32::INFINITY, 0.0),
-        };
-        let (va, vb) = (value(a), value(b));
-        let best = if vb.0 < va.0 { vb } else { va };
-        best.0.is_finite().then(|| (f64::from(best.0), best.1))
+    // The upwind (w, 1/h) along one axis from the two neighbours' accepted w
+    // and inverse angles, a link of angle 0 counting as no neighbour; the
+    // first wins a tie.
+    let upwind_of = |(va, ga): (f32, f64), (vb, gb): (f32, f64)| {
+        let va = if ga > 0.0 { va } else { f32::INFINITY };
+        let vb = if gb > 0.0 { vb } else { f32::INFINITY };
+        let (v, g) = if vb < va { (vb, gb) } else { (va, ga) };
+        v.is_finite().then(|| (f64::from(v), g))
     };
     while let Some(Reverse(k)) = heap.pop() {
         let i = (k & 0xffff_ffff) as usize;
@@ -203,40 +245,32 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
             continue;
         }
         acc[i] = w[i];
-        let (x, y) = (i % width, i / width);
-        let neighbours = [
-            (x > 0).then(|| (i - 1, x - 1, y)),
-            (x + 1 < width).then(|| (i + 1, x + 1, y)),
-            (y > 0).then(|| (i - width, x, y - 1)),
-            (y + 1 < height && i + width < n).then(|| (i + width, x, y + 1)),
-        ];
-        for (j, xj, yj) in neighbours.into_iter().flatten() {
-            if acc[j].is_finite() || !log_q[j].is_finite() {
+        for j in [i - 1, i + 1, i - pw, i + pw] {
+            if acc[j].is_finite() || !lq[j].is_finite() {
                 continue;
             }
-            let along_x = upwind_of(
-                &acc,
-                (xj > 0).then(|| (j - 1, gx[j - 1])),
-                (xj + 1 < width).then(|| (j + 1, gx[j])),
-            );
-            let along_y = upwind_of(
-                &acc,
-                (yj > 0).then(|| (j - width, gy[j - width])),
-                (yj + 1 < height && j + width < n).then(|| (j + width, gy[j])),
-            );
+            let along_x = upwind_of((acc[j - 1], gx[j - 1]), (acc[j + 1], gx[j]));
+            let along_y = upwind_of((acc[j - pw], gy[j - pw]), (acc[j + pw], gy[j]));
             let (upwind, len) = match (along_x, along_y) {
                 (Some(a), Some(b)) => ([a, b], 2),
                 (Some(a), None) | (None, Some(a)) => ([a, a], 1),
                 (None, None) => continue,
             };
-            let cand = solve(&upwind[..len], f64::from(log_q[j])) as f32;
+            let cand = solve(&upwind[..len], f64::from(lq[j])) as f32;
             if cand < w[j] {
                 w[j] = cand;
                 heap.push(key(cand, j));
             }
         }
     }
-    acc.into_iter().map(|v| if v.is_finite() { v } else { f32::NAN }).collect()
+    let mut out = vec![f32::NAN; n];
+    for (i, o) in out.iter_mut().enumerate() {
+        let v = acc[padded(i)];
+        if v.is_finite() {
+            *o = v;
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -316,5 +350,43 @@ mod tests {
         // Otherwise the root lies between the neighbour and the closed form.
         let w = solve(&[(0.0, 100.0)], -0.5);
         assert!(w > 0.0 && w < 0.25, "{w}");
+    }
+
+    /// Against the root found by bisection to 1e−14, over steps from a pixel's
+    /// typical 0.006 rad to the steep ones the series does not describe, with
+    /// one and two upwind values.
+    #[test]
+    fn the_root_is_within_the_tolerance() {
+        let exact = |up: &[(f64, f64)], log_q: f64| {
+            let f = |w: f64| {
+                let lhs: f64 = up.iter().map(|&(a, g)| ((w - a).max(0.0) * g).powi(2)).sum();
+                lhs - ((-4.0 * w - 2.0 * log_q).exp() - 1.0)
+            };
+            let (mut lo, mut hi) =
+                (up.iter().map(|u| u.0).fold(f64::INFINITY, f64::min), -0.5 * log_q);
+            for _ in 0..200 {
+                let mid = 0.5 * (lo + hi);
+                if f(mid) > 0.0 { hi = mid } else { lo = mid }
+            }
+            0.5 * (lo + hi)
+        };
+        for &g in &[250.0, 80.0, 20.0, 3.0] {
+            for &a0 in &[-1.0, 0.4, 2.5] {
+                // cos θ from grazing to facing: e^{−4a₀}/q² = 1/cos²θ at the upwind depth.
+                for &cos in &[0.05, 0.2, 0.5, 0.9, 0.999] {
+                    let log_q = -2.0 * a0 + (cos as f64).ln();
+                    for &d in &[0.0, 0.001, 0.004, 0.02] {
+                        for up in [vec![(a0, g)], vec![(a0, g), (a0 + d, 0.8 * g)]] {
+                            let got = solve(&up, log_q);
+                            let want = exact(&up, log_q);
+                            assert!(
+                                (got - want).abs() < 2e-7,
+                                "g {g} a0 {a0} cos {cos} d {d}: {got} vs {want}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 }

@@ -209,11 +209,11 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
     // (no neighbour) on every link to the border.
     let mut lq = vec![f32::NAN; len];
     let (mut gx, mut gy) = (vec![0.0f64; len], vec![0.0f64; len]);
-    for i in 0..n {
+    for (i, ((&l, &x), &y)) in log_q.iter().zip(&grid.gx).zip(&grid.gy).take(n).enumerate() {
         let p = padded(i);
-        lq[p] = log_q[i];
-        gx[p] = grid.gx[i];
-        gy[p] = grid.gy[i];
+        lq[p] = l;
+        gx[p] = x;
+        gy[p] = y;
     }
     // The w of accepted pixels, +∞ for the others: an axis's upwind value is
     // the smaller of its two, with no test of which are accepted.
@@ -374,7 +374,7 @@ mod tests {
             for &a0 in &[-1.0, 0.4, 2.5] {
                 // cos θ from grazing to facing: e^{−4a₀}/q² = 1/cos²θ at the upwind depth.
                 for &cos in &[0.05, 0.2, 0.5, 0.9, 0.999] {
-                    let log_q = -2.0 * a0 + (cos as f64).ln();
+                    let log_q = -2.0 * a0 + f64::ln(cos);
                     for &d in &[0.0, 0.001, 0.004, 0.02] {
                         for up in [vec![(a0, g)], vec![(a0, g), (a0 + d, 0.8 * g)]] {
                             let got = solve(&up, log_q);

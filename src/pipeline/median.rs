@@ -71,25 +71,40 @@ fn sort_lanes(win: &mut [[f32; LANES]; WINDOW]) {
     }
 }
 
-/// The network with one min and one max instruction per comparator. Written
-/// with intrinsics: left to itself the compiler turns the lane loop into
-/// masked stores, which the next comparator's loads cannot forward from
-/// (that stall was a third of a measurement).
+/// The network with one min and one max instruction per comparator, written
+/// out comparator by comparator so that the 25 vectors live in registers (and
+/// the compiler's spills) rather than in an array indexed at run time. With
+/// intrinsics because, left to itself, the compiler turns the lane loop into
+/// masked stores, which the next comparator's loads cannot forward from (that
+/// stall was a third of a measurement).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn sort_avx2(win: &mut [[f32; LANES]; WINDOW]) {
     use std::arch::x86_64::{
         __m256, _mm256_loadu_ps, _mm256_max_ps, _mm256_min_ps, _mm256_storeu_ps,
     };
-    let (pairs, len) = NETWORK;
-    // SAFETY: every pointer is to one whole row of eight f32 of `win` or `r`.
+    const _: () = assert!(NETWORK.1 == 140, "the list below names every comparator");
+    macro_rules! comparators {
+        ($r:ident; $($k:literal)*) => {$({
+            const A: usize = NETWORK.0[$k].0 as usize;
+            const B: usize = NETWORK.0[$k].1 as usize;
+            let (p, q) = ($r[A], $r[B]);
+            $r[A] = _mm256_min_ps(p, q);
+            $r[B] = _mm256_max_ps(p, q);
+        })*};
+    }
+    // SAFETY: every pointer is to one whole row of eight f32 of `win`.
     unsafe {
         let mut r: [__m256; WINDOW] = std::array::from_fn(|i| _mm256_loadu_ps(win[i].as_ptr()));
-        for &(a, b) in &pairs[..len] {
-            let (p, q) = (r[usize::from(a)], r[usize::from(b)]);
-            r[usize::from(a)] = _mm256_min_ps(p, q);
-            r[usize::from(b)] = _mm256_max_ps(p, q);
-        }
+        comparators!(r;
+            0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19
+            20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39
+            40 41 42 43 44 45 46 47 48 49 50 51 52 53 54 55 56 57 58 59
+            60 61 62 63 64 65 66 67 68 69 70 71 72 73 74 75 76 77 78 79
+            80 81 82 83 84 85 86 87 88 89 90 91 92 93 94 95 96 97 98 99
+            100 101 102 103 104 105 106 107 108 109 110 111 112 113 114 115 116 117 118 119
+            120 121 122 123 124 125 126 127 128 129 130 131 132 133 134 135 136 137 138 139
+        );
         for (row, v) in win.iter_mut().zip(&r) {
             _mm256_storeu_ps(row.as_mut_ptr(), *v);
         }

@@ -88,7 +88,7 @@ pub fn cut(cloud: &Cloud, plane: &Plane) -> Vec<[f64; 3]> {
     out
 }
 
-/// Cut points (x, y) of the mesh with many planes z = depths[k] at once (depths ascending).
+/// Cut points (x, y) of the mesh with many planes `z = depths[k]` at once (depths ascending).
 pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
     let mut out = vec![Vec::new(); depths.len()];
     // The first plane at or beyond an edge's near end: guessed from the mean

@@ -88,8 +88,9 @@ struct Cursor {
     next_sample: usize,
     /// Presentation index of the next picture the decoder will emit.
     next_pres: usize,
-    /// Pictures already emitted but not yet asked for.
-    pending: std::collections::VecDeque<(usize, Picture)>,
+    /// Pictures already emitted but not yet asked for; `None` for one before
+    /// the frame asked for, which was not converted.
+    pending: std::collections::VecDeque<(usize, Option<Picture>)>,
     /// The decoder has been flushed at the end of the stream.
     drained: bool,
     /// Pictures fed and not yet emitted: a decoder with an output delay (a VUI
@@ -119,8 +120,6 @@ enum Want {
 enum Picture {
     Rgb(RgbFrame),
     Gray(GrayPlane),
-    /// A picture before the one asked for, not converted.
-    Skipped,
 }
 
 /// H.264 frames with frame-exact random access, decoded by openh264.
@@ -136,6 +135,9 @@ pub struct H264Source {
     /// [`FrameSource::gray_into`], converted into again: a fresh frame-sized
     /// buffer costs a page fault per 4 KiB.
     spare: Vec<Vec<u8>>,
+    /// Per GOP, whether its sync sample starts with an IDR picture (a decoder
+    /// may be kept across a seek only to one), once read.
+    idr: Vec<Option<bool>>,
 }
 
 impl H264Source {
@@ -156,11 +158,12 @@ impl H264Source {
             cursor: None,
             buf: Vec::new(),
             spare: Vec::new(),
+            idr: Vec::new(),
         };
         let first = source.picture(0, Want::Rgb)?;
         let (width, height) = match &first {
             Picture::Rgb(f) => (f.width, f.height),
-            _ => (0, 0),
+            Picture::Gray(g) => (g.width, g.height),
         };
         // The size a player shows, after the track's quarter turns.
         (source.info.width, source.info.height) =
@@ -169,7 +172,7 @@ impl H264Source {
         // does not decode it again.
         let index = source.index.first_shown;
         if let Some(cursor) = source.cursor.as_mut() {
-            cursor.pending.push_front((index, first));
+            cursor.pending.push_front((index, Some(first)));
         }
         Ok(source)
     }
@@ -192,11 +195,11 @@ impl H264Source {
     /// (`tests/sources.rs`).
     fn seek_to(&mut self, pres: usize) -> Result<(), SourceError> {
         let d = self.index.decode_of_pres[pres];
-        let g = self.index.syncs[self.index.gop_of(d)];
+        let gop = self.index.gop_of(d);
+        let g = self.index.syncs[gop];
         let reusable = !self.index.b_frames
             && self.cursor.as_ref().is_some_and(|c| !c.drained && c.held == 0)
-            && read_packet(&mut self.reader, &mut self.buf, &self.index, g)
-                .is_ok_and(|au| starts_with_idr(&au));
+            && self.sync_is_idr(gop);
         let decoder = match self.cursor.take() {
             Some(c) if reusable => c.decoder,
             _ => {
@@ -218,8 +221,24 @@ impl H264Source {
         Ok(())
     }
 
+    /// Whether GOP `gop`'s sync sample starts with an IDR picture, read once
+    /// (the seek then feeds the same sample again, to the decoder). An
+    /// unreadable sample counts as not IDR: the seek takes a fresh decoder.
+    fn sync_is_idr(&mut self, gop: usize) -> bool {
+        if self.idr.len() != self.index.syncs.len() {
+            self.idr = vec![None; self.index.syncs.len()];
+        }
+        if let Some(known) = self.idr[gop] {
+            return known;
+        }
+        let idr = read_packet(&mut self.reader, &mut self.buf, &self.index, self.index.syncs[gop])
+            .is_ok_and(|au| starts_with_idr(&au));
+        self.idr[gop] = Some(idr);
+        idr
+    }
+
     /// Feeds samples until the decoder has emitted frame `target`, converted as `want`.
-    fn advance_to(&mut self, target: usize, want: Want) -> Result<Picture, SourceError> {
+    fn advance_to(&mut self, target: usize, want: Want) -> Result<Option<Picture>, SourceError> {
         let mut cur =
             self.cursor.take().ok_or_else(|| self.decode_error(target, "decoder not started"))?;
         let result = self.advance_cursor(&mut cur, target, want);
@@ -234,7 +253,7 @@ impl H264Source {
         cur: &mut Cursor,
         target: usize,
         want: Want,
-    ) -> Result<Picture, SourceError> {
+    ) -> Result<Option<Picture>, SourceError> {
         let n = self.index.samples.len();
         loop {
             while cur.pending.front().is_some_and(|(p, _)| *p < target) {
@@ -250,7 +269,7 @@ impl H264Source {
                     self.decode_error(target, "the stream ended before this frame was decoded")
                 );
             }
-            let emitted: Vec<Picture> =
+            let emitted: Vec<Option<Picture>> =
                 if cur.next_sample >= n {
                     // End of stream: drain what the decoder still holds.
                     cur.drained = true;
@@ -259,7 +278,9 @@ impl H264Source {
                     let colour = self.index.colour;
                     frames
                         .iter()
-                        .map(|f| convert(f, colour, want, self.spare.pop().unwrap_or_default()))
+                        .map(|f| {
+                            convert(f, colour, want, self.spare.pop().unwrap_or_default()).map(Some)
+                        })
                         .collect::<Result<_, _>>()
                         .map_err(|e| self.decode_error(target, e))?
                 } else {
@@ -281,8 +302,8 @@ impl H264Source {
                     }
                     match decoded {
                         // Pictures before the target need no colour conversion.
-                        Ok(Some(_)) if cur.next_pres < target => vec![Picture::Skipped],
-                        Ok(Some(yuv)) => vec![
+                        Ok(Some(_)) if cur.next_pres < target => vec![None],
+                        Ok(Some(yuv)) => vec![Some(
                             convert(
                                 &yuv,
                                 self.index.colour,
@@ -290,7 +311,7 @@ impl H264Source {
                                 self.spare.pop().unwrap_or_default(),
                             )
                             .map_err(|e| self.decode_error(target, e))?,
-                        ],
+                        )],
                         Ok(None) => Vec::new(),
                         Err(e) => return Err(self.decode_error(target, e)),
                     }
@@ -433,7 +454,12 @@ impl H264Source {
         let reuse = self.cursor.as_ref().is_some_and(|c| {
             // A gray picture cannot give RGB back.
             let pending = c.pending.iter().any(|(p, pic)| {
-                *p == index && !(want == Want::Rgb && matches!(pic, Picture::Gray(_)))
+                *p == index
+                    && match pic {
+                        Some(Picture::Rgb(_)) => true,
+                        Some(Picture::Gray(_)) => want == Want::Gray,
+                        None => false,
+                    }
             });
             let ahead = index >= c.next_pres;
             // Within the GOP being decoded, or the very next frame: keep decoding.
@@ -443,11 +469,12 @@ impl H264Source {
         if !reuse {
             self.seek_to(index)?;
         }
-        let picture = self.advance_to(index, want)?;
+        let Some(picture) = self.advance_to(index, want)? else {
+            return Err(self.decode_error(index, "no picture"));
+        };
         let (width, height) = match &picture {
             Picture::Rgb(f) => (f.width, f.height),
             Picture::Gray(g) => (g.width, g.height),
-            Picture::Skipped => return Err(self.decode_error(index, "no picture")),
         };
         // The size is the picture's before any turn, as `info` holds it after.
         let (want_w, want_h) = if self.index.quarter_turns % 2 == 1 {
@@ -498,7 +525,11 @@ impl FrameSource for H264Source {
                 Ok(frame.rotated_cw(self.index.quarter_turns))
             }
             Picture::Rgb(frame) => Ok(frame),
-            _ => Err(self.decode_error(shown + self.index.first_shown, "no picture")),
+            // A gray picture is reused only for a gray request; should one come
+            // back here all the same, it is an error, not a panic.
+            Picture::Gray(_) => {
+                Err(self.decode_error(shown + self.index.first_shown, "no RGB picture"))
+            }
         }
     }
 
@@ -519,9 +550,6 @@ impl FrameSource for H264Source {
             Picture::Gray(gray) => *dst = gray,
             // A picture the end-of-stream flush converted for an RGB request.
             Picture::Rgb(frame) => crate::pipeline::segment::gray_into(&frame, dst),
-            Picture::Skipped => {
-                return Err(self.decode_error(index + self.index.first_shown, "no picture"));
-            }
         }
         Ok(())
     }
@@ -550,6 +578,7 @@ impl FrameSource for H264Source {
             cursor: None,
             buf: Vec::new(),
             spare: Vec::new(),
+            idr: self.idr.clone(),
         }))
     }
 }

@@ -1,4 +1,4 @@
-//! The frame-source trait; [`super::open`] picks a source for a path.
+//! The frame-source trait; [`super::open()`] picks a source for a path.
 //!
 //! Sources stream: no source holds a whole video in memory. Each reports frame
 //! count, fps and size, and gives frame-exact random access by 0-based index.

@@ -1,7 +1,7 @@
 //! The frame server behind the timeline: seeking that feels instant.
 //!
 //! Three parts, each off the UI thread:
-//! - a worker thread ([`worker`]) owns the procedure's decoder and answers the
+//! - a worker thread (`worker`) owns the procedure's decoder and answers the
 //!   newest request; requests overtaken before it reached them are skipped,
 //!   and a seek notices a newer request within a few frames. While playing it
 //!   decodes ahead of the playhead into a bounded [`cache`] of full frames;

@@ -196,7 +196,7 @@ fn mulhi(a: i16, k: i16) -> i16 {
 ///
 /// # Arguments
 /// * `src` – the three planes, their strides and the picture size.
-/// * `colour` – the matrix and range, e.g. from [`Colour::resolve`].
+/// * `colour` – the matrix and range, e.g. from `Colour::resolve`.
 /// * `dst` – `width·height·3` bytes, rows top to bottom, R, G, B per pixel.
 ///
 /// # Errors
@@ -213,7 +213,7 @@ pub fn yuv420_to_rgb24(src: &Yuv420<'_>, colour: Colour, dst: &mut [u8]) -> Resu
 ///
 /// # Arguments
 /// * `src` – the three planes, their strides and the picture size.
-/// * `colour` – the matrix and range, e.g. from [`Colour::resolve`].
+/// * `colour` – the matrix and range, e.g. from `Colour::resolve`.
 /// * `dst` – `width·height` bytes, rows top to bottom.
 ///
 /// # Errors

@@ -24,7 +24,7 @@
 //! * a stronger albedo texture;
 //! * low-bitrate H.264.
 //!
-//! [`suite`] is the committed grid of cases; its two [`SeedSet`]s differ only in
+//! [`suite()`] is the committed grid of cases; its two [`SeedSet`]s differ only in
 //! the seeds (noise, tremor, texture).
 
 pub mod bounce;

@@ -140,8 +140,9 @@ pub struct Photometric {
 struct View {
     camera: Camera,
     light: LightParams,
-    /// Rays and their neighbour angles.
-    grid: sfs::Grid,
+    /// Rays and their neighbour angles (the camera's alone: shared by the
+    /// views of one camera under other lights).
+    grid: Arc<sfs::Grid>,
     /// I^γ of every 8-bit level.
     linear: [f64; 256],
     /// spot(ψ)·V(ψ) of every pixel.
@@ -149,16 +150,25 @@ struct View {
 }
 
 impl View {
-    fn new(camera: &Camera, light: LightParams) -> Self {
-        let rays: Vec<[f32; 3]> = camera
-            .rays()
-            .iter()
-            .map(|r| {
-                let r = r.unwrap_or([0.0, 0.0, 1.0]);
-                [r[0] as f32, r[1] as f32, r[2] as f32]
-            })
-            .collect();
-        let falloff = rays
+    /// The view of `camera` under `light`, with the grid of `same_camera` when
+    /// that view is of this camera too.
+    fn new(camera: &Camera, light: LightParams, same_camera: Option<&View>) -> Self {
+        let grid = match same_camera {
+            Some(v) if v.camera == *camera => Arc::clone(&v.grid),
+            _ => {
+                let rays: Vec<[f32; 3]> = camera
+                    .rays()
+                    .iter()
+                    .map(|r| {
+                        let r = r.unwrap_or([0.0, 0.0, 1.0]);
+                        [r[0] as f32, r[1] as f32, r[2] as f32]
+                    })
+                    .collect();
+                Arc::new(sfs::Grid::new(camera.width, camera.height, rays))
+            }
+        };
+        let falloff = grid
+            .rays
             .iter()
             .map(|r| {
                 let cos_psi = f64::from(r[2]);
@@ -166,13 +176,7 @@ impl View {
             })
             .collect();
         let linear = std::array::from_fn(|v| light.inverse_response(v as f64 / 255.0));
-        Self {
-            camera: *camera,
-            light,
-            grid: sfs::Grid::new(camera.width, camera.height, rays),
-            linear,
-            falloff,
-        }
+        Self { camera: *camera, light, grid, linear, falloff }
     }
 }
 
@@ -193,11 +197,29 @@ impl Photometric {
         Self { cosine: Cosine::One, albedo_exponent: 0.0, ..Self::new(light) }
     }
 
+    /// The estimator with its per-camera terms computed now rather than at the
+    /// first frame, for [`Self::with_light`] to share.
+    #[must_use]
+    pub fn for_camera(light: LightParams, camera: &Camera) -> Self {
+        let mut est = Self::new(light);
+        est.view(camera);
+        est
+    }
+
+    /// The same estimator under another light model. Once this one has seen a
+    /// frame (or was made [`Self::for_camera`]), the other shares the camera's
+    /// rays and their angles instead of computing them again (13 ms at 640×512).
+    #[must_use]
+    pub fn with_light(&self, light: LightParams) -> Self {
+        let view = self.view.as_ref().map(|v| Arc::new(View::new(&v.camera, light, Some(v))));
+        Self { light, view, ..self.clone() }
+    }
+
     fn view(&mut self, camera: &Camera) -> Arc<View> {
         match &self.view {
             Some(v) if v.camera == *camera && v.light == self.light => Arc::clone(v),
             _ => {
-                let v = Arc::new(View::new(camera, self.light));
+                let v = Arc::new(View::new(camera, self.light, self.view.as_deref()));
                 self.view = Some(Arc::clone(&v));
                 v
             }
@@ -550,6 +572,32 @@ mod tests {
         let naive = error(&mut Photometric::closed_form(light));
         assert!(solved < 0.04, "90th-percentile relative error {solved}");
         assert!(naive > 0.15, "the closed form should bend the tube: {naive}");
+    }
+
+    /// Another light through `with_light` shares the camera's grid and gives
+    /// the depth a fresh estimator under that light gives, bit for bit.
+    #[test]
+    fn another_light_shares_the_grid_and_changes_nothing_else() {
+        let (w, h) = (48, 40);
+        let cam = camera(w, h);
+        let fov = FovMask::full(w, h);
+        let mut f = RgbFrame::filled(w, h, [0, 0, 0]);
+        for y in 0..h {
+            for x in 0..w {
+                let v = (40 + (x * 3 + y * 2) % 180) as u8;
+                f.set(x, y, [v, v / 2, v / 3]);
+            }
+        }
+        let light = LightParams { gamma: 1.9, spot_mu: 1.7, ..LightParams::default() };
+        let base = Photometric::for_camera(LightParams::default(), &cam);
+        let mut shared = base.with_light(light);
+        let grid = |e: &Photometric| Arc::clone(&e.view.as_ref().expect("a view").grid);
+        assert!(Arc::ptr_eq(&grid(&base), &grid(&shared)));
+        let a = shared.estimate(&f, &cam, &fov).unwrap();
+        let b = Photometric::new(light).estimate(&f, &cam, &fov).unwrap();
+        assert!(a.z.iter().filter(|v| v.is_finite()).count() > w * h / 2);
+        assert!(a.z.iter().zip(&b.z).all(|(p, q)| p.to_bits() == q.to_bits()));
+        assert!(Arc::ptr_eq(&grid(&base), &grid(&shared)), "estimating kept the shared grid");
     }
 
     #[test]

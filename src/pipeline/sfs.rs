@@ -105,7 +105,8 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
     }
     let rhs = |w: f64| (-4.0 * w - 2.0 * log_q).exp();
     let e0 = rhs(lo0);
-    if let Some((w, slope)) = start(upwind, e0) {
+    let series = start(upwind, e0);
+    if let Some((w, slope)) = series {
         let u = w - lo0;
         if u >= 0.0 && w <= w_cf && 32.0 / 3.0 * e0 * u * u * u <= TOL * slope {
             return w;
@@ -126,7 +127,7 @@ fn solve(upwind: &[(f64, f64)], log_q: f64) -> f64 {
         (v - (e - 1.0), dv + 4.0 * e, ddv - 16.0 * e)
     };
     let (mut lo, mut hi) = (lo0, w_cf);
-    let mut w = start(upwind, e0).map_or(0.5 * (lo0 + w_cf), |s| s.0).clamp(lo0, w_cf);
+    let mut w = series.map_or(0.5 * (lo0 + w_cf), |s| s.0).clamp(lo0, w_cf);
     for _ in 0..40 {
         let (v, dv, ddv) = f(w);
         if v > 0.0 {

@@ -135,8 +135,8 @@ pub struct H264Source {
     /// [`FrameSource::gray_into`], converted into again: a fresh frame-sized
     /// buffer costs a page fault per 4 KiB.
     spare: Vec<Vec<u8>>,
-    /// Per GOP, whether its sync sample starts with an IDR picture (a decoder
-    /// may be kept across a seek only to one), once read.
+    /// Per GOP (one entry a sync sample), whether its sync sample starts with
+    /// an IDR picture (a decoder may be kept across a seek only to one), once read.
     idr: Vec<Option<bool>>,
 }
 
@@ -151,6 +151,7 @@ impl H264Source {
         let file = File::open(&info.path)
             .map_err(|e| SourceError::Io { path: info.path.clone(), source: e })?;
         info.frames = index.shown;
+        let idr = vec![None; index.syncs.len()];
         let mut source = Self {
             info,
             index: std::sync::Arc::new(index),
@@ -158,7 +159,7 @@ impl H264Source {
             cursor: None,
             buf: Vec::new(),
             spare: Vec::new(),
-            idr: Vec::new(),
+            idr,
         };
         let first = source.picture(0, Want::Rgb)?;
         let (width, height) = match &first {
@@ -225,9 +226,6 @@ impl H264Source {
     /// (the seek then feeds the same sample again, to the decoder). An
     /// unreadable sample counts as not IDR: the seek takes a fresh decoder.
     fn sync_is_idr(&mut self, gop: usize) -> bool {
-        if self.idr.len() != self.index.syncs.len() {
-            self.idr = vec![None; self.index.syncs.len()];
-        }
         if let Some(known) = self.idr[gop] {
             return known;
         }

@@ -227,7 +227,7 @@ mod tests {
             reference(w, h, &mut want);
             // The plain network as well as the dispatched (AVX2) one.
             let mut plain = v.clone();
-            median5_rows(w, h, &v.clone(), &mut plain, sort_lanes);
+            median5_rows(w, h, &v, &mut plain, sort_lanes);
             median5(w, h, &mut v);
             for got in [&v, &plain] {
                 for (i, (a, b)) in got.iter().zip(&want).enumerate() {

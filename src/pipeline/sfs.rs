@@ -41,12 +41,95 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-/// A heap key that orders by w (smallest first through `Reverse`), then by pixel:
-/// the f32's bits made monotone (negative values flipped), above the index.
-fn key(w: f32, i: usize) -> Reverse<u64> {
+/// A queue key that orders by w, then by pixel: the f32's bits made monotone
+/// (negative values flipped), above the index.
+fn key(w: f32, i: usize) -> u64 {
     let b = w.to_bits();
     let ordered = if b >> 31 == 1 { !b } else { b | 0x8000_0000 };
-    Reverse((u64::from(ordered) << 32) | i as u64)
+    (u64::from(ordered) << 32) | i as u64
+}
+
+/// The front's priority queue: keys popped smallest first, exactly in the
+/// order of a binary heap, at less cost. The keys' w lie in a range known in
+/// advance (from the smallest seed to the largest closed-form w, which no
+/// solution exceeds), cut into as many buckets as there are pixels, so that a
+/// bucket holds a handful of keys, chained in one array. Buckets are taken in
+/// increasing order: the one taken goes into a small binary heap, with every
+/// key pushed later into it or an earlier bucket. The order is the heap's:
+/// the bucket index never decreases as w grows, so every key in the small heap
+/// is below every key still chained. Many pixels of one w (a shiny wall keeps
+/// its upwind depth) only make the small heap larger.
+struct Buckets {
+    lo: f32,
+    scale: f32,
+    /// First node of each bucket's chain; buckets before `next` are taken.
+    head: Vec<u32>,
+    next: usize,
+    /// (key, next node) of every node; freed nodes are reused.
+    nodes: Vec<(u64, u32)>,
+    free: u32,
+    /// The keys of the buckets taken.
+    taken: BinaryHeap<Reverse<u64>>,
+}
+
+const NONE: u32 = u32::MAX;
+
+impl Buckets {
+    /// A queue for w in [lo, hi] with `count` buckets.
+    fn new(lo: f32, hi: f32, count: usize) -> Self {
+        let count = count.clamp(1, 1 << 22);
+        let span = hi - lo;
+        let scale = if span > 0.0 && span.is_finite() { count as f32 / span } else { 0.0 };
+        Self {
+            lo,
+            scale,
+            head: vec![NONE; count],
+            next: 0,
+            nodes: Vec::new(),
+            free: NONE,
+            taken: BinaryHeap::new(),
+        }
+    }
+
+    fn push(&mut self, w: f32, k: u64) {
+        // NaN and values below lo go to the first bucket, above hi to the last.
+        let b = (((w - self.lo) * self.scale) as usize).min(self.head.len() - 1);
+        if b < self.next {
+            self.taken.push(Reverse(k));
+            return;
+        }
+        let node = (k, self.head[b]);
+        let n = if self.free == NONE {
+            self.nodes.push(node);
+            (self.nodes.len() - 1) as u32
+        } else {
+            let n = self.free;
+            self.free = self.nodes[n as usize].1;
+            self.nodes[n as usize] = node;
+            n
+        };
+        self.head[b] = n;
+    }
+
+    fn pop(&mut self) -> Option<u64> {
+        loop {
+            if let Some(Reverse(k)) = self.taken.pop() {
+                return Some(k);
+            }
+            while *self.head.get(self.next)? == NONE {
+                self.next += 1;
+            }
+            let mut n = std::mem::replace(&mut self.head[self.next], NONE);
+            self.next += 1;
+            while n != NONE {
+                let (k, after) = self.nodes[n as usize];
+                self.taken.push(Reverse(k));
+                self.nodes[n as usize].1 = self.free;
+                self.free = n;
+                n = after;
+            }
+        }
+    }
 }
 
 /// Angle between two unit rays (the chord, accurate at pixel spacing).
@@ -58,6 +141,9 @@ fn angle(a: [f32; 3], b: [f32; 3]) -> f64 {
 /// What the front needs of the camera: the ray of every pixel and the inverse
 /// angles to its right and lower neighbours (0 where there is none). It depends
 /// on the camera only, so one grid serves every frame of a video.
+///
+/// The inverse angles are kept on the padded raster of [`propagate`] (a border
+/// one pixel wide, whose links are all 0), so that no frame copies them.
 #[derive(Clone, Debug)]
 pub struct Grid {
     pub width: usize,
@@ -72,14 +158,29 @@ impl Grid {
     pub fn new(width: usize, height: usize, rays: Vec<[f32; 3]>) -> Self {
         let n = rays.len().min(width * height);
         let inverse = |h: f64| if h > 0.0 { 1.0 / h } else { 0.0 };
-        let gx = (0..n)
-            .map(|i| if i % width + 1 < width { inverse(angle(rays[i], rays[i + 1])) } else { 0.0 })
-            .collect();
-        let gy = (0..n)
-            .map(|i| if i + width < n { inverse(angle(rays[i], rays[i + width])) } else { 0.0 })
-            .collect();
+        let len = (width + 2) * (height + 2);
+        let (mut gx, mut gy) = (vec![0.0; len], vec![0.0; len]);
+        for i in 0..n {
+            let p = padded(width, i);
+            if i % width + 1 < width {
+                gx[p] = inverse(angle(rays[i], rays[i + 1]));
+            }
+            if i + width < n {
+                gy[p] = inverse(angle(rays[i], rays[i + width]));
+            }
+        }
         Self { width, height, rays, gx, gy }
     }
+
+    /// The pixels the grid has rays for.
+    fn pixels(&self) -> usize {
+        self.rays.len().min(self.width * self.height)
+    }
+}
+
+/// Pixel i of a raster `width` wide, on the raster padded by one pixel all round.
+fn padded(width: usize, i: usize) -> usize {
+    (i / width + 1) * (width + 2) + i % width + 1
 }
 
 /// Solves Σ ((w − a_i)⁺ g_i)² = e^{−4w − 2 ln q} − 1 for w (g_i = 1/h_i, the
@@ -202,25 +303,34 @@ fn start(upwind: &[(f64, f64)], e: f64) -> Option<(f64, f64)> {
 /// offsets: no division to find a pixel's row, no test of the image's edges.
 pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32> {
     let (width, height) = (grid.width, grid.height);
-    let n = (width * height).min(log_q.len()).min(grid.gx.len());
+    let n = grid.pixels().min(log_q.len());
     let pw = width + 2;
-    let padded = |i: usize| (i / width + 1) * pw + i % width + 1;
+    let padded = |i: usize| padded(width, i);
     let len = pw * (height + 2);
-    // log q, and the inverse angles to the right and lower neighbours, with 0
-    // (no neighbour) on every link to the border.
+    // log q, NaN on the border; the grid's inverse angles to the right and
+    // lower neighbours are 0 (no neighbour) on every link to it.
     let mut lq = vec![f32::NAN; len];
-    let (mut gx, mut gy) = (vec![0.0f64; len], vec![0.0f64; len]);
-    for (i, ((&l, &x), &y)) in log_q.iter().zip(&grid.gx).zip(&grid.gy).take(n).enumerate() {
-        let p = padded(i);
-        lq[p] = l;
-        gx[p] = x;
-        gy[p] = y;
+    for (i, &l) in log_q.iter().take(n).enumerate() {
+        lq[padded(i)] = l;
     }
+    let (gx, gy) = (&grid.gx, &grid.gy);
     // The w of accepted pixels, +∞ for the others: an axis's upwind value is
     // the smaller of its two, with no test of which are accepted.
     let mut acc = vec![f32::INFINITY; len];
     let mut w = vec![f32::INFINITY; len];
-    let mut heap = BinaryHeap::new();
+    // Every w lies between the smallest seed and the largest of the seeds and
+    // the closed-form w = −½ ln q, which a solution never exceeds.
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for &(_, v) in seeds {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    for &l in &log_q[..n] {
+        if l.is_finite() {
+            hi = hi.max(-0.5 * l);
+        }
+    }
+    let mut queue = Buckets::new(lo, hi, n);
     for &(i, v) in seeds {
         if i >= n {
             continue;
@@ -228,7 +338,7 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
         let p = padded(i);
         if lq[p].is_finite() && v < w[p] {
             w[p] = v;
-            heap.push(key(v, p));
+            queue.push(v, key(v, p));
         }
     }
     // The upwind (w, 1/h) along one axis from the two neighbours' accepted w
@@ -240,7 +350,7 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
         let (v, g) = if vb < va { (vb, gb) } else { (va, ga) };
         v.is_finite().then(|| (f64::from(v), g))
     };
-    while let Some(Reverse(k)) = heap.pop() {
+    while let Some(k) = queue.pop() {
         let i = (k & 0xffff_ffff) as usize;
         if acc[i].is_finite() {
             continue;
@@ -260,7 +370,7 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
             let cand = solve(&upwind[..len], f64::from(lq[j])) as f32;
             if cand < w[j] {
                 w[j] = cand;
-                heap.push(key(cand, j));
+                queue.push(cand, key(cand, j));
             }
         }
     }
@@ -335,12 +445,55 @@ mod tests {
     }
 
     #[test]
-    fn heap_keys_order_by_depth_then_pixel() {
+    fn queue_keys_order_by_depth_then_pixel() {
         let ws = [-3.5f32, -0.0, 0.0, 1e-6, 2.0, 7.25];
         for pair in ws.windows(2) {
-            assert!(key(pair[0], 9) >= key(pair[1], 0), "{pair:?}");
+            assert!(key(pair[0], 9) <= key(pair[1], 0), "{pair:?}");
         }
-        assert!(key(1.0, 3) > key(1.0, 4));
+        assert!(key(1.0, 3) < key(1.0, 4));
+    }
+
+    /// The bucket queue pops in the order of a binary heap, keys pushed while
+    /// it is emptied included (some below the bucket being emptied, some
+    /// beyond the range it was made for).
+    #[test]
+    fn buckets_pop_in_heap_order() {
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng
+        };
+        let mut queue = Buckets::new(-1.0, 3.0, 50);
+        let mut heap = BinaryHeap::new();
+        let push = |q: &mut Buckets, h: &mut BinaryHeap<Reverse<u64>>, w: f32, i: usize| {
+            q.push(w, key(w, i));
+            h.push(Reverse(key(w, i)));
+        };
+        for i in 0..200 {
+            let w = (next() % 4000) as f32 / 1000.0 - 1.0;
+            push(&mut queue, &mut heap, w, i);
+        }
+        let mut popped = 0;
+        while let Some(k) = queue.pop() {
+            assert_eq!(Some(Reverse(k)), heap.pop());
+            popped += 1;
+            if popped < 300 {
+                // New keys near the last popped one, a few below it or past the range.
+                let ordered = (k >> 32) as u32;
+                let w = f32::from_bits(if ordered >> 31 == 1 {
+                    ordered & 0x7fff_ffff
+                } else {
+                    !ordered
+                });
+                let step = (next() % 300) as f32 / 1000.0 - 0.02;
+                let wide = if next() % 50 == 0 { 3.0 } else { 0.0 };
+                push(&mut queue, &mut heap, w + step + wide, 1000 + popped);
+            }
+        }
+        assert!(heap.is_empty());
+        assert!(popped > 400);
     }
 
     #[test]

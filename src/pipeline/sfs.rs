@@ -133,43 +133,54 @@ impl Buckets {
 }
 
 /// Angle between two unit rays (the chord, accurate at pixel spacing).
-fn angle(a: [f32; 3], b: [f32; 3]) -> f64 {
+fn angle(a: [f32; 3], b: [f32; 3]) -> f32 {
     let d = [a[0] - b[0], a[1] - b[1], a[2] - b[2]];
-    f64::from((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt())
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
 }
 
-/// What the front needs of the camera: the ray of every pixel and the inverse
-/// angles to its right and lower neighbours (0 where there is none). It depends
-/// on the camera only, so one grid serves every frame of a video.
+/// What the front reads and writes of one pixel, together so that a pixel's
+/// neighbours cost few cache lines: its accepted w (+∞ until accepted), its
+/// tentative w, log q (NaN: no depth), and the angles to its right and lower
+/// neighbours (0: none).
+#[derive(Clone, Copy)]
+struct Cell {
+    acc: f32,
+    w: f32,
+    lq: f32,
+    hx: f32,
+    hy: f32,
+}
+
+/// What the front needs of the camera: the ray of every pixel and the angles
+/// to its right and lower neighbours (0 where there is none). It depends on
+/// the camera only, so one grid serves every frame of a video.
 ///
-/// The inverse angles are kept on the padded raster of [`propagate`] (a border
-/// one pixel wide, whose links are all 0), so that no frame copies them.
+/// The angles are kept on the padded raster of [`propagate`] (a border one
+/// pixel wide, whose links are all 0).
 #[derive(Clone, Debug)]
 pub struct Grid {
     pub width: usize,
     pub height: usize,
     pub rays: Vec<[f32; 3]>,
-    gx: Vec<f64>,
-    gy: Vec<f64>,
+    /// (to the right, to the one below) of every padded pixel.
+    links: Vec<[f32; 2]>,
 }
 
 impl Grid {
     /// The grid of `width`×`height` pixels with these unit rays, row by row.
     pub fn new(width: usize, height: usize, rays: Vec<[f32; 3]>) -> Self {
         let n = rays.len().min(width * height);
-        let inverse = |h: f64| if h > 0.0 { 1.0 / h } else { 0.0 };
-        let len = (width + 2) * (height + 2);
-        let (mut gx, mut gy) = (vec![0.0; len], vec![0.0; len]);
+        let mut links = vec![[0.0; 2]; (width + 2) * (height + 2)];
         for i in 0..n {
             let p = padded(width, i);
             if i % width + 1 < width {
-                gx[p] = inverse(angle(rays[i], rays[i + 1]));
+                links[p][0] = angle(rays[i], rays[i + 1]);
             }
             if i + width < n {
-                gy[p] = inverse(angle(rays[i], rays[i + width]));
+                links[p][1] = angle(rays[i], rays[i + width]);
             }
         }
-        Self { width, height, rays, gx, gy }
+        Self { width, height, rays, links }
     }
 
     /// The pixels the grid has rays for.
@@ -302,22 +313,21 @@ fn start(upwind: &[(f64, f64)], e: f64) -> Option<(f64, f64)> {
 /// (log q NaN, w +∞), so that every pixel has its four neighbours at fixed
 /// offsets: no division to find a pixel's row, no test of the image's edges.
 pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32> {
-    let (width, height) = (grid.width, grid.height);
+    let width = grid.width;
     let n = grid.pixels().min(log_q.len());
     let pw = width + 2;
     let padded = |i: usize| padded(width, i);
-    let len = pw * (height + 2);
-    // log q, NaN on the border; the grid's inverse angles to the right and
-    // lower neighbours are 0 (no neighbour) on every link to it.
-    let mut lq = vec![f32::NAN; len];
+    // log q NaN on the border; the grid's links to it are 0 (no neighbour).
+    // An axis's upwind value is the smaller accepted w of its two
+    // neighbours, +∞ counting as none: no test of which are accepted.
+    let mut cells: Vec<Cell> = grid
+        .links
+        .iter()
+        .map(|&[hx, hy]| Cell { acc: f32::INFINITY, w: f32::INFINITY, lq: f32::NAN, hx, hy })
+        .collect();
     for (i, &l) in log_q.iter().take(n).enumerate() {
-        lq[padded(i)] = l;
+        cells[padded(i)].lq = l;
     }
-    let (gx, gy) = (&grid.gx, &grid.gy);
-    // The w of accepted pixels, +∞ for the others: an axis's upwind value is
-    // the smaller of its two, with no test of which are accepted.
-    let mut acc = vec![f32::INFINITY; len];
-    let mut w = vec![f32::INFINITY; len];
     // Every w lies between the smallest seed and the largest of the seeds and
     // the closed-form w = −½ ln q, which a solution never exceeds.
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
@@ -335,53 +345,53 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
         if i >= n {
             continue;
         }
-        let p = padded(i);
-        if lq[p].is_finite() && v < w[p] {
-            w[p] = v;
-            queue.push(v, key(v, p));
+        let c = &mut cells[padded(i)];
+        if c.lq.is_finite() && v < c.w {
+            c.w = v;
+            queue.push(v, key(v, padded(i)));
         }
     }
     // The upwind (w, 1/h) along one axis from the two neighbours' accepted w
-    // and inverse angles, a link of angle 0 counting as no neighbour; the
-    // first wins a tie.
-    let upwind_of = |(va, ga): (f32, f64), (vb, gb): (f32, f64)| {
-        let va = if ga > 0.0 { va } else { f32::INFINITY };
-        let vb = if gb > 0.0 { vb } else { f32::INFINITY };
-        let (v, g) = if vb < va { (vb, gb) } else { (va, ga) };
-        v.is_finite().then(|| (f64::from(v), g))
+    // and link angles, a link of angle 0 counting as no neighbour; the first
+    // wins a tie.
+    let upwind_of = |(va, ha): (f32, f32), (vb, hb): (f32, f32)| {
+        let va = if ha > 0.0 { va } else { f32::INFINITY };
+        let vb = if hb > 0.0 { vb } else { f32::INFINITY };
+        let (v, h) = if vb < va { (vb, hb) } else { (va, ha) };
+        v.is_finite().then(|| (f64::from(v), 1.0 / f64::from(h)))
     };
     while let Some(k) = queue.pop() {
         let i = (k & 0xffff_ffff) as usize;
-        if acc[i].is_finite() {
+        if cells[i].acc.is_finite() {
             continue;
         }
-        acc[i] = w[i];
+        cells[i].acc = cells[i].w;
         for j in [i - 1, i + 1, i - pw, i + pw] {
-            if acc[j].is_finite() || !lq[j].is_finite() {
+            let c = cells[j];
+            if c.acc.is_finite() || !c.lq.is_finite() {
                 continue;
             }
-            let along_x = upwind_of((acc[j - 1], gx[j - 1]), (acc[j + 1], gx[j]));
-            let along_y = upwind_of((acc[j - pw], gy[j - pw]), (acc[j + pw], gy[j]));
+            let along_x = upwind_of((cells[j - 1].acc, cells[j - 1].hx), (cells[j + 1].acc, c.hx));
+            let along_y =
+                upwind_of((cells[j - pw].acc, cells[j - pw].hy), (cells[j + pw].acc, c.hy));
             let (upwind, len) = match (along_x, along_y) {
                 (Some(a), Some(b)) => ([a, b], 2),
                 (Some(a), None) | (None, Some(a)) => ([a, a], 1),
                 (None, None) => continue,
             };
-            let cand = solve(&upwind[..len], f64::from(lq[j])) as f32;
-            if cand < w[j] {
-                w[j] = cand;
+            let cand = solve(&upwind[..len], f64::from(c.lq)) as f32;
+            if cand < c.w {
+                cells[j].w = cand;
                 queue.push(cand, key(cand, j));
             }
         }
     }
-    let mut out = vec![f32::NAN; n];
-    for (i, o) in out.iter_mut().enumerate() {
-        let v = acc[padded(i)];
-        if v.is_finite() {
-            *o = v;
-        }
-    }
-    out
+    (0..n)
+        .map(|i| {
+            let v = cells[padded(i)].acc;
+            if v.is_finite() { v } else { f32::NAN }
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -1,7 +1,8 @@
 //! Measuring at a frame (paper step 2): depth, 3D model, sections, PSA/PSD and
 //! grade, plus the repeatability band over neighbouring frames.
 
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, mpsc};
 use std::time::Instant;
 
 use serde::Serialize;
@@ -85,17 +86,32 @@ pub fn measure_frame(
     ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
 ) -> Result<FrameAnalysis, FrameError> {
-    let MeasureContext { fov, segment: seg, .. } = *ctx;
     let path = source.info().path.clone();
-    let mut t = MeasureTimings::default();
     let t0 = Instant::now();
     let frame = source.frame(index)?;
-    t.decode = ms(t0);
+    measure_decoded(frame, ms(t0), index, &path, ctx, depth)
+}
+
+/// Measures frame `index` of the video at `path`, already decoded (in
+/// `decode_ms` milliseconds).
+///
+/// # Errors
+/// As [`measure_frame`], less decoding.
+pub fn measure_decoded(
+    frame: RgbFrame,
+    decode_ms: f64,
+    index: usize,
+    path: &std::path::Path,
+    ctx: &MeasureContext<'_>,
+    depth: &mut dyn DepthEstimator,
+) -> Result<FrameAnalysis, FrameError> {
+    let MeasureContext { fov, segment: seg, .. } = *ctx;
+    let mut t = MeasureTimings { decode: decode_ms, ..MeasureTimings::default() };
     let t0 = Instant::now();
     let s = segment::lumen(&frame, fov, seg)
-        .map_err(|e| FrameError::Segment { path: path.clone(), source: e })?;
+        .map_err(|e| FrameError::Segment { path: path.to_path_buf(), source: e })?;
     t.segment = ms(t0);
-    let (d, cloud, measurement) = measure_segmented(&frame, &s, index, &path, ctx, depth, &mut t)?;
+    let (d, cloud, measurement) = measure_segmented(&frame, &s, index, path, ctx, depth, &mut t)?;
     Ok(FrameAnalysis { frame, segmentation: s, depth: d, cloud, measurement, timings: t })
 }
 
@@ -175,11 +191,12 @@ pub struct BandFrames {
     pub measured: Option<(f64, f64)>,
 }
 
-/// Measures the frames of `frames`, spread over the available cores when the
-/// source reopens and the estimator forks (each thread then has its own decoder
-/// and estimator, and takes the next frame not yet taken, so each decodes
-/// forward); progress is reported from the calling thread, and `cancel` stops
-/// every thread between frames.
+/// Measures the frames of `frames`. They are decoded in one forward pass on
+/// the calling thread (each decoded once, from the sync sample before the
+/// first) and measured by one worker per core, each with its own estimator
+/// when the estimator forks (else by one worker with `depth`). Progress is
+/// reported from the calling thread as frames are measured, and `cancel` stops
+/// decoding and the workers between frames.
 ///
 /// # Errors
 /// As [`measure_frame`]; [`FrameError::Cancelled`] when cancelled.
@@ -193,63 +210,106 @@ pub fn band(
 ) -> Result<Option<Band>, FrameError> {
     let BandFrames { keyframe, half, measured: known } = frames;
     let n = source.info().frames;
+    let path = source.info().path.clone();
     let (a, b) = (keyframe.saturating_sub(half), (keyframe + half).min(n.saturating_sub(1)));
     let total = (b + 1).saturating_sub(a);
     let known = known.filter(|_| (a..=b).contains(&keyframe));
     let todo: Vec<usize> = (a..=b).filter(|&f| known.is_none() || f != keyframe).collect();
     let threads =
         std::thread::available_parallelism().map_or(1, |t| t.get()).min(todo.len().max(1));
-    let mut helpers: Vec<(Box<dyn FrameSource>, Box<dyn DepthEstimator>)> = Vec::new();
-    // Fork first: a video is only reopened for an estimator that can run beside.
-    for _ in 1..threads {
-        match depth.fork().map(|d| source.reopen().map(|s| (s, d))) {
-            Some(Ok(pair)) => helpers.push(pair),
-            _ => break,
+    let mut forks: Vec<Box<dyn DepthEstimator>> =
+        (1..threads).map_while(|_| depth.fork()).collect();
+    let stop = AtomicBool::new(false);
+    // Decoded frames to the workers; each worker's readings back (None: the
+    // frame was not measurable).
+    let (frames_tx, frames_rx) = mpsc::sync_channel::<(usize, RgbFrame, f64)>(threads);
+    // Held by the workers only: should every worker end, a send fails rather than waits.
+    let frames_rx = Arc::new(Mutex::new(frames_rx));
+    let (done_tx, done_rx) = mpsc::channel::<Result<Option<(f64, f64)>, FrameError>>();
+    let work = |est: &mut dyn DepthEstimator,
+                frames: Arc<Mutex<mpsc::Receiver<(usize, RgbFrame, f64)>>>,
+                done: mpsc::Sender<_>| loop {
+        let next = frames.lock().unwrap_or_else(|e| e.into_inner()).recv();
+        let Ok((f, frame, decode_ms)) = next else { return };
+        if stop.load(Ordering::Relaxed) || cancel.load(Ordering::Relaxed) {
+            continue;
         }
-    }
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(usize::from(known.is_some()));
-    // Each thread returns its (psa, psd) pairs.
-    let run = |src: &mut dyn FrameSource,
-               est: &mut dyn DepthEstimator,
-               report: &dyn Fn()|
-     -> Result<Vec<(f64, f64)>, FrameError> {
-        let mut out = Vec::new();
-        while let Some(&f) = todo.get(next.fetch_add(1, Ordering::Relaxed)) {
-            if cancel.load(Ordering::Relaxed) {
-                return Err(FrameError::Cancelled);
+        let reading = measure_decoded(frame, decode_ms, f, &path, ctx, est)
+            .map(|r| r.measurement.ok().map(|m| (m.psa, m.psd)));
+        if reading.is_err() {
+            stop.store(true, Ordering::Relaxed);
+        }
+        if done.send(reading).is_err() {
+            return;
+        }
+    };
+    let mut pairs: Vec<(f64, f64)> = known.into_iter().collect();
+    let mut outcome: Result<(), FrameError> = Ok(());
+    let mut measured = usize::from(known.is_some());
+    let mut take = |r: Result<Option<(f64, f64)>, FrameError>,
+                    outcome: &mut Result<(), FrameError>| {
+        measured += 1;
+        progress(measured, total);
+        match r {
+            Ok(p) => pairs.extend(p),
+            Err(e) => {
+                if outcome.is_ok() {
+                    *outcome = Err(e);
+                }
             }
-            match measure_frame(src, f, ctx, est) {
-                Ok(r) => {
-                    if let Ok(m) = r.measurement {
-                        out.push((m.psa, m.psd));
+        }
+    };
+    std::thread::scope(|s| {
+        let mut workers = Vec::new();
+        for est in std::iter::once(depth).chain(forks.iter_mut().map(|e| e.as_mut())) {
+            let (frames, done) = (Arc::clone(&frames_rx), done_tx.clone());
+            let work = &work;
+            workers.push(s.spawn(move || work(est, frames, done)));
+        }
+        drop(done_tx);
+        drop(frames_rx);
+        for &f in &todo {
+            if cancel.load(Ordering::Relaxed) {
+                outcome = Err(FrameError::Cancelled);
+                break;
+            }
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            let t0 = Instant::now();
+            match source.frame(f) {
+                Ok(frame) => {
+                    if frames_tx.send((f, frame, ms(t0))).is_err() {
+                        break;
                     }
                 }
                 // An undecodable frame (a damaged packet) is left out of the band.
-                Err(FrameError::Source(SourceError::Decode { .. })) => {}
-                Err(e) => return Err(e),
+                Err(SourceError::Decode { .. }) => take(Ok(None), &mut outcome),
+                Err(e) => {
+                    outcome = Err(e.into());
+                    stop.store(true, Ordering::Relaxed);
+                    break;
+                }
             }
-            done.fetch_add(1, Ordering::Relaxed);
-            report();
+            while let Ok(r) = done_rx.try_recv() {
+                take(r, &mut outcome);
+            }
         }
-        Ok(out)
-    };
-    let results: Vec<Result<Vec<(f64, f64)>, FrameError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = helpers
-            .iter_mut()
-            .map(|(src, est)| s.spawn(move || run(src.as_mut(), est.as_mut(), &|| {})))
-            .collect();
-        let mut all = vec![run(source, depth, &|| progress(done.load(Ordering::Relaxed), total))];
-        all.extend(
-            handles.into_iter().map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
-        );
-        all
+        drop(frames_tx);
+        while let Ok(r) = done_rx.recv() {
+            take(r, &mut outcome);
+        }
+        for w in workers {
+            if let Err(e) = w.join() {
+                std::panic::resume_unwind(e);
+            }
+        }
     });
-    progress(total, total);
-    let mut pairs: Vec<(f64, f64)> = known.into_iter().collect();
-    for r in results {
-        pairs.extend(r?);
+    if cancel.load(Ordering::Relaxed) {
+        outcome = Err(FrameError::Cancelled);
     }
+    outcome?;
+    progress(total, total);
     if pairs.is_empty() {
         return Ok(None);
     }

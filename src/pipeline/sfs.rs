@@ -37,6 +37,19 @@
 //! inwards. A wall facing the scope squarely with no lumen in view (a plane
 //! seen head-on) has its nearest point inside, which the front from the rim
 //! cannot reach from below: such a wall comes out bowed.
+//!
+//! It also assumes the surface is continuous. The lip of a stenosis occludes
+//! the airway behind it, a jump in depth that one step of the front cannot
+//! make: the step is bounded by the slope the brightness allows, so the front
+//! climbs over several pixels and the wall just behind the lip comes out too
+//! near. Measured on a mismatch-suite control (160×128, exact light): across
+//! the lip the true depth jumps from 14.7 to 33.7 mm in one pixel, and the
+//! estimate reads 17.1, 20.0, 23.9, 28.5 mm over the next four; the pixels
+//! beyond the stenosis are 25 % too near (median, working seeds). The lip
+//! itself, where PSA is read, is not affected. Taking the tube prior as a
+//! lower bound on every pixel's depth brought that bin to 17 %, but made a
+//! healthy airway (lens fall-off and inter-reflection) read PSA 46 instead of
+//! 0, so it is not done.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;

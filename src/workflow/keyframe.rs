@@ -207,13 +207,43 @@ pub fn field_of_view(
         // One chunk only: a few consecutive frames after the start still vary a little.
         picks.extend((1..4).map(|d| start + d * 8).filter(|&f| f < info.frames));
     }
-    let mut grays = Vec::with_capacity(picks.len());
-    for p in picks {
-        let mut gray = GrayPlane::default();
-        source.gray_into(p, &mut gray)?;
-        grays.push(gray);
-    }
+    let grays = decode_grays(source, &picks)?;
     crate::pipeline::fov::detect(&grays).map_err(fov_err)
+}
+
+/// The gray planes of `picks` (sync samples, each decoded on its own), in
+/// order: the second half on a second handle and thread when the input
+/// reopens and the machine has the cores (at 1280×1024 the nine frames of
+/// [`field_of_view`] take 185 ms on one core).
+fn decode_grays(
+    source: &mut dyn FrameSource,
+    picks: &[usize],
+) -> Result<Vec<GrayPlane>, KeyframeError> {
+    let decode =
+        |src: &mut dyn FrameSource, picks: &[usize]| -> Result<Vec<GrayPlane>, KeyframeError> {
+            picks
+                .iter()
+                .map(|&p| {
+                    let mut gray = GrayPlane::default();
+                    src.gray_into(p, &mut gray)?;
+                    Ok(gray)
+                })
+                .collect()
+        };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let second = if cores > 1 && picks.len() > 1 { source.reopen().ok() } else { None };
+    let Some(mut other) = second else {
+        return decode(source, picks);
+    };
+    let (mine, theirs) = picks.split_at(picks.len().div_ceil(2));
+    let (a, b) = std::thread::scope(|s| {
+        let h = s.spawn(|| decode(other.as_mut(), theirs));
+        let a = decode(source, mine);
+        (a, h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+    });
+    let mut grays = a?;
+    grays.extend(b?);
+    Ok(grays)
 }
 
 /// One segmented frame: its boxes and darkest pixel.

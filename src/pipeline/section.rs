@@ -99,7 +99,16 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
     let spacing = (last - first) / depths.len().saturating_sub(1).max(1) as f64;
     let first_at_or_beyond = |z: f64| -> usize {
         let mut k = if spacing > 0.0 {
-            ((z - first) / spacing).ceil().clamp(0.0, depths.len() as f64) as usize
+            // ⌈v⌉ clamped to [0, len], without a call to libm's ceil.
+            let v = (z - first) / spacing;
+            if v >= depths.len() as f64 {
+                depths.len()
+            } else if v > 0.0 {
+                let t = v as usize;
+                t + usize::from((t as f64) < v)
+            } else {
+                0
+            }
         } else {
             depths.partition_point(|&d| d < z)
         };

@@ -208,10 +208,17 @@ impl Photometric {
 
     /// The same estimator under another light model. Once this one has seen a
     /// frame (or was made [`Self::for_camera`]), the other shares the camera's
-    /// rays and their angles instead of computing them again (13 ms at 640×512).
+    /// rays and their angles instead of computing them again (13 ms at 640×512),
+    /// and under the same light the whole view.
     #[must_use]
     pub fn with_light(&self, light: LightParams) -> Self {
-        let view = self.view.as_ref().map(|v| Arc::new(View::new(&v.camera, light, Some(v))));
+        let view = self.view.as_ref().map(|v| {
+            if v.light == light {
+                Arc::clone(v)
+            } else {
+                Arc::new(View::new(&v.camera, light, Some(v)))
+            }
+        });
         Self { light, view, ..self.clone() }
     }
 
@@ -598,6 +605,9 @@ mod tests {
         assert!(a.z.iter().filter(|v| v.is_finite()).count() > w * h / 2);
         assert!(a.z.iter().zip(&b.z).all(|(p, q)| p.to_bits() == q.to_bits()));
         assert!(Arc::ptr_eq(&grid(&base), &grid(&shared)), "estimating kept the shared grid");
+        let same = base.with_light(LightParams::default());
+        let view = |e: &Photometric| Arc::clone(e.view.as_ref().expect("a view"));
+        assert!(Arc::ptr_eq(&view(&base), &view(&same)), "the same light shares the whole view");
     }
 
     #[test]

@@ -269,11 +269,8 @@ pub fn band(
         drop(done_tx);
         drop(frames_rx);
         for &f in &todo {
-            if cancel.load(Ordering::Relaxed) {
-                outcome = Err(FrameError::Cancelled);
-                break;
-            }
-            if stop.load(Ordering::Relaxed) {
+            // A cancel becomes the outcome below, once the workers are done.
+            if cancel.load(Ordering::Relaxed) || stop.load(Ordering::Relaxed) {
                 break;
             }
             let t0 = Instant::now();

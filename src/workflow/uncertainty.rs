@@ -184,8 +184,11 @@ pub fn photometric_readings(
     sections: &SectionOverride,
 ) -> Result<Vec<LightReading>, FrameError> {
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
-    // One set of camera terms for every light model.
-    let base = Photometric::for_camera(LightParams::default(), ctx.camera);
+    // One set of camera terms for every light model, made under the first.
+    let Some(first) = perturbations.first() else {
+        return Ok(Vec::new());
+    };
+    let base = Photometric::for_camera(first.light, ctx.camera);
     let read = |p: &Perturbation| -> Result<LightReading, FrameError> {
         let mut est = base.with_light(p.light);
         let mut t = MeasureTimings::default();

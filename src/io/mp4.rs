@@ -8,7 +8,7 @@ use std::fs::File;
 use std::io::{BufReader, Read};
 use std::path::Path;
 
-use super::h264::bits::{unsupported_format, vui_colour};
+use super::h264::bits::{picture_size, unsupported_format, vui_colour};
 use super::h264::yuv::{Colour, Signalled};
 use super::h264::{H264Source, Index, Packets, Sample};
 use super::mp4_boxes::{self, Track};
@@ -228,6 +228,7 @@ fn build_index(
         quarter_turns,
         first_shown,
         shown,
+        size: avcc.sps.first().and_then(|sps| picture_size(sps)),
         colour: Colour::resolve(
             avcc.sps.first().map(|sps| vui_colour(sps)).unwrap_or_default(),
             track
@@ -237,8 +238,9 @@ fn build_index(
         ),
     })
 }
-/// Opens an MP4 and indexes its first H.264 video track. Decodes the first
-/// frame to learn the picture size and to fail early on a broken stream.
+/// Opens an MP4 and indexes its first H.264 video track. The picture size is
+/// the SPS's; only where the SPS does not tell is the first frame decoded
+/// to learn it (`H264Source::new`).
 ///
 /// # Errors
 /// [`SourceError`] naming the file: not an MP4, truncated, no H.264 track, undecodable.

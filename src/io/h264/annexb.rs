@@ -13,7 +13,7 @@
 
 use std::io::{Read, Seek, SeekFrom};
 
-use super::bits::{unsupported_format, vui_colour};
+use super::bits::{picture_size, unsupported_format, vui_colour};
 use super::yuv::{Colour, Signalled};
 use super::{Fragment, Index, MAX_SAMPLE_BYTES, Packets, Sample};
 
@@ -227,6 +227,7 @@ pub(crate) fn index<R: Read + Seek>(
         quarter_turns: 0,
         first_shown: 0,
         shown: n,
+        size: scanner.sps.as_deref().and_then(picture_size),
         // A raw stream has no container to fall back on.
         colour: Colour::resolve(
             scanner.sps.as_deref().map(vui_colour).unwrap_or_default(),

@@ -1,5 +1,6 @@
 //! Bit reading of H.264 RBSPs: Exp-Golomb codes, the SPS fields that say whether
-//! openh264 can decode a stream, and the colour description of its VUI.
+//! openh264 can decode a stream and what picture size it codes, and the colour
+//! description of its VUI.
 
 /// Reads the bits of an RBSP (emulation-prevention bytes removed).
 pub(crate) struct Bits {
@@ -78,15 +79,27 @@ pub(crate) fn vui_colour(sps: &[u8]) -> VuiColour {
     parse_vui_colour(sps).unwrap_or_default()
 }
 
-fn parse_vui_colour(sps: &[u8]) -> Option<VuiColour> {
-    let mut b = Bits::new(sps.get(1..)?);
+/// The picture size an SPS NAL unit (header byte included) codes, after its
+/// cropping window, as a decoder outputs it; `None` for an SPS cut short,
+/// one whose size no level allows or that crops the picture to nothing, and
+/// for field pictures (frame_mbs_only_flag 0), whose size the decoder decides.
+pub(crate) fn picture_size(sps: &[u8]) -> Option<(usize, usize)> {
+    seq_head(&mut Bits::new(sps.get(1..)?))?
+}
+
+/// Reads an SPS's RBSP up to vui_parameters_present_flag (H.264 §7.3.2.1.1)
+/// and returns the cropped picture size (§7.4.2.1.1: CropUnitX and CropUnitY
+/// from chroma_format_idc), `None` inside for field pictures.
+fn seq_head(b: &mut Bits) -> Option<Option<(usize, usize)>> {
     let profile = b.bits(8)?;
     b.bits(16)?;
     b.ue()?;
+    // chroma_format_idc, and whether the planes are coded apart (as monochrome).
+    let (mut chroma, mut separate) = (1, false);
     if matches!(profile, 100 | 110 | 122 | 244 | 44 | 83 | 86 | 118 | 128 | 138 | 139 | 134 | 135) {
-        let chroma = b.ue()?;
+        chroma = b.ue()?;
         if chroma == 3 {
-            b.bit()?;
+            separate = b.bit()? == 1;
         }
         b.ue()?;
         b.ue()?;
@@ -126,17 +139,44 @@ fn parse_vui_colour(sps: &[u8]) -> Option<VuiColour> {
     }
     b.ue()?; // max_num_ref_frames
     b.bit()?; // gaps_in_frame_num_value_allowed_flag
-    b.ue()?;
-    b.ue()?;
-    if b.bit()? == 0 {
+    let mbs_wide = u64::from(b.ue()?) + 1;
+    let map_units_high = u64::from(b.ue()?) + 1;
+    let frames_only = b.bit()? == 1;
+    if !frames_only {
         b.bit()?; // mb_adaptive_frame_field_flag
     }
     b.bit()?; // direct_8x8_inference_flag
+    let mut crop = [0u64; 4];
     if b.bit()? == 1 {
-        for _ in 0..4 {
-            b.ue()?;
+        for c in &mut crop {
+            *c = u64::from(b.ue()?);
         }
     }
+    if !frames_only {
+        return Some(None);
+    }
+    // (SubWidthC, SubHeightC); monochrome counts in luma samples.
+    let (unit_x, unit_y) = match (chroma, separate) {
+        (1, _) => (2, 2),
+        (2, _) => (2, 1),
+        _ => (1, 1),
+    };
+    // Beyond the largest frame any level allows (MaxFS of level 6.2, Table
+    // A-1), or cropped to nothing, the SPS is damaged: the decoder then says.
+    if mbs_wide * map_units_high > 139_264 {
+        return None;
+    }
+    let width = (mbs_wide * 16).checked_sub(unit_x * (crop[0] + crop[1]))?;
+    let height = (map_units_high * 16).checked_sub(unit_y * (crop[2] + crop[3]))?;
+    if width == 0 || height == 0 {
+        return None;
+    }
+    Some(Some((usize::try_from(width).ok()?, usize::try_from(height).ok()?)))
+}
+
+fn parse_vui_colour(sps: &[u8]) -> Option<VuiColour> {
+    let mut b = Bits::new(sps.get(1..)?);
+    seq_head(&mut b)?;
     let mut colour = VuiColour::default();
     if b.bit()? == 0 {
         return Some(colour);
@@ -217,6 +257,28 @@ mod tests {
             ("6764000bacd9", vui(None, None)),
         ] {
             assert_eq!(vui_colour(&hex(sps)), want, "{sps}");
+        }
+    }
+
+    #[test]
+    fn reads_the_cropped_picture_size_as_ffprobe_does() {
+        for (sps, want) in [
+            // tests/data/bframes_high.mp4: whole macroblocks, no cropping.
+            ("6764000bacd942846c0440000003004000000c83c50a6580", Some((160, 128))),
+            // x264 at sizes that crop the last macroblocks: 4:2:0 crops in
+            // pairs of samples, 4:4:4 in single ones (High 4:4:4, profile 244).
+            ("6764000bacd9428de693011000000300100000030320f1429960", Some((150, 90))),
+            ("67640028acd940780227e5c044000003000400000300c83c60c658", Some((1920, 1080))),
+            ("6764000aacd9457e2223011000000300100000030320f1225960", Some((66, 34))),
+            ("67f4000b919b2851bc5cf808800000030080000019078a14cb", Some((150, 90))),
+            // Interlaced (field pictures): the decoder decides.
+            ("67640015acd9429bf5808800000300080000030190f8a14cb0", None),
+            // Cut short before the size.
+            ("6764000bacd9", None),
+            // A fuzzed SPS (tests/fuzz_parsers.rs) that crops all 160 columns.
+            ("6764000aacff4426c0440000000000000000000000000058", None),
+        ] {
+            assert_eq!(picture_size(&hex(sps)), want, "{sps}");
         }
     }
 }

@@ -73,6 +73,9 @@ pub(crate) struct Index {
     /// Frame i of the source is presentation frame `first_shown + i`.
     pub first_shown: usize,
     pub shown: usize,
+    /// The picture size the SPS codes, before any turn (`None`: the SPS does
+    /// not tell, and the first frame is decoded to learn it).
+    pub size: Option<(usize, usize)>,
     /// The YUV → RGB conversion ffmpeg would apply (the SPS's VUI, then the container's `colr`).
     pub colour: Colour,
     /// The stream has B-pictures: MP4 frames out of decode order, or an Annex-B
@@ -141,12 +144,17 @@ pub struct H264Source {
 }
 
 impl H264Source {
-    /// A source over `index` of the file at `info.path`. Decodes the first
-    /// frame to learn the picture size and to fail early on a broken stream,
-    /// and keeps it for the first read.
+    /// A source over `index` of the file at `info.path`. The picture size is
+    /// the SPS's, and no frame is decoded until one is read, so that the
+    /// passes' decoders all start at once on their own threads (a decoder's
+    /// set-up and first picture, 8–10 ms at 640×512, cost as much as four or
+    /// five frames after them).
+    /// Where the SPS does not tell the size, the first frame is decoded to
+    /// learn it and kept for the first read.
     ///
     /// # Errors
-    /// [`SourceError`] naming the file when it cannot be read or decoded.
+    /// [`SourceError`] naming the file when it cannot be read, or decoded
+    /// where the first frame is.
     pub(crate) fn new(mut info: SourceInfo, index: Index) -> Result<Self, SourceError> {
         let file = File::open(&info.path)
             .map_err(|e| SourceError::Io { path: info.path.clone(), source: e })?;
@@ -161,20 +169,26 @@ impl H264Source {
             spare: Vec::new(),
             idr,
         };
-        let first = source.picture(0, Want::Rgb)?;
-        let (width, height) = match &first {
-            Picture::Rgb(f) => (f.width, f.height),
-            Picture::Gray(g) => (g.width, g.height),
+        let (width, height) = match source.index.size {
+            Some(size) => size,
+            None => {
+                let first = source.picture(0, Want::Rgb)?;
+                let size = match &first {
+                    Picture::Rgb(f) => (f.width, f.height),
+                    Picture::Gray(g) => (g.width, g.height),
+                };
+                // The picture waits for the first read, so that a pass from
+                // frame 0 does not decode it again.
+                let index = source.index.first_shown;
+                if let Some(cursor) = source.cursor.as_mut() {
+                    cursor.pending.push_front((index, Some(first)));
+                }
+                size
+            }
         };
         // The size a player shows, after the track's quarter turns.
         (source.info.width, source.info.height) =
             if source.index.quarter_turns % 2 == 1 { (height, width) } else { (width, height) };
-        // The picture waits for the first read, so that a pass from frame 0
-        // does not decode it again.
-        let index = source.index.first_shown;
-        if let Some(cursor) = source.cursor.as_mut() {
-            cursor.pending.push_front((index, Some(first)));
-        }
         Ok(source)
     }
 

@@ -97,10 +97,13 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
     let (first, last) =
         (depths.first().copied().unwrap_or(0.0), depths.last().copied().unwrap_or(0.0));
     let spacing = (last - first) / depths.len().saturating_sub(1).max(1) as f64;
+    // A product in place of a division per edge: the guess may then be off
+    // by one, which the loops below correct.
+    let per_plane = 1.0 / spacing;
     let first_at_or_beyond = |z: f64| -> usize {
         let mut k = if spacing > 0.0 {
             // ⌈v⌉ clamped to [0, len], without a call to libm's ceil.
-            let v = (z - first) / spacing;
+            let v = (z - first) * per_plane;
             if v >= depths.len() as f64 {
                 depths.len()
             } else if v > 0.0 {

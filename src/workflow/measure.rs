@@ -214,7 +214,12 @@ pub fn band(
     let (a, b) = (keyframe.saturating_sub(half), (keyframe + half).min(n.saturating_sub(1)));
     let total = (b + 1).saturating_sub(a);
     let known = known.filter(|_| (a..=b).contains(&keyframe));
-    let todo: Vec<usize> = (a..=b).filter(|&f| known.is_none() || f != keyframe).collect();
+    let mut todo: Vec<usize> = (a..=b).filter(|&f| known.is_none() || f != keyframe).collect();
+    // From the keyframe on first: its own measurement left the decoder there,
+    // so the workers start at once, and the seek back to the sync sample before
+    // the band's first frame is decoded while they measure. The band's figures
+    // do not depend on the order.
+    todo.sort_by_key(|&f| (f < keyframe, f));
     let threads =
         std::thread::available_parallelism().map_or(1, |t| t.get()).min(todo.len().max(1));
     let mut forks: Vec<Box<dyn DepthEstimator>> =

@@ -421,7 +421,9 @@ fn segment_frames(
     // Two stages, so that decoding and step 1 overlap even in a file with one
     // long GOP: decoders (one per chunk at a time, up to one per core) hand
     // frames to segmenters (one per core) through a short queue, and the
-    // segmenters hand their results to the receiving loop, which puts them in order.
+    // segmenters hand their results to the receiving loop, which puts them in
+    // order. With two chunks or more a decoder, the decoders segment their own
+    // frames (`inline` below).
     let (frames_tx, frames_rx) = mpsc::sync_channel::<Decoded>(2 * threads);
     let frames_rx = std::sync::Mutex::new(frames_rx);
     // Frame buffers go back to the decoders: no allocation per frame.
@@ -442,12 +444,50 @@ fn segment_frames(
         }
     }
     let sources = std::iter::once(source).chain(reopened.iter_mut().map(|h| h.as_mut()));
+    // With at least two GOPs a decoder, the decoders keep every core busy on
+    // their own and segment their frames themselves: no hand-over of each
+    // frame to another core. Fewer GOPs than that leave cores idle without
+    // the segmenters.
+    let inline = chunks.len() >= 2 * threads;
+    // Step 1 on one decoded frame, wherever it runs.
+    let segment_one = |decoded: Decoded| -> WorkerMsg {
+        match decoded {
+            Decoded::Frame(f, mut px) => {
+                if let Some(rgb) = &px.rgb {
+                    segment::gray_into(rgb, &mut px.gray);
+                }
+                let msg = detect(&px, fov, &params.segment, opts.segmenter)
+                    .map(|(d, k)| (f, Some((d, k))))
+                    .map_err(|source| KeyframeError::Segment { path: info.path.clone(), source });
+                pool.lock().unwrap_or_else(|e| e.into_inner()).push(px);
+                msg
+            }
+            Decoded::Lost(g) => Ok((g, None)),
+            Decoded::Failed(e) => Err(e),
+        }
+    };
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::sync_channel::<WorkerMsg>(256);
         let mut handles = Vec::new();
         for src in sources {
             let frames_tx = frames_tx.clone();
             let (chunks, next_chunk, stop, pool) = (&chunks, &next_chunk, &stop, &pool);
+            let (results, segment_one) = (tx.clone(), &segment_one);
+            // A decoder's frames: segmented here, or handed to the segmenters.
+            let hand = move |msg: Decoded| -> bool {
+                if inline {
+                    let out = segment_one(msg);
+                    let failed = out.is_err();
+                    if results.send(out).is_err() || failed {
+                        stop.store(true, Ordering::SeqCst);
+                        return false;
+                    }
+                    true
+                } else {
+                    let failed = matches!(msg, Decoded::Failed(_));
+                    frames_tx.send(msg).is_ok() && !failed
+                }
+            };
             handles.push(scope.spawn(move || {
                 loop {
                     let c = next_chunk.fetch_add(1, Ordering::SeqCst);
@@ -474,7 +514,7 @@ fn segment_frames(
                             // depend on it and are lost; the next chunk decodes afresh.
                             Err(SourceError::Decode { .. }) => {
                                 for g in f..b {
-                                    if frames_tx.send(Decoded::Lost(g)).is_err() {
+                                    if !hand(Decoded::Lost(g)) {
                                         return;
                                     }
                                 }
@@ -482,8 +522,7 @@ fn segment_frames(
                             }
                             Err(e) => Decoded::Failed(e.into()),
                         };
-                        let failed = matches!(msg, Decoded::Failed(_));
-                        if frames_tx.send(msg).is_err() || failed {
+                        if !hand(msg) {
                             return;
                         }
                         f += 1;
@@ -493,11 +532,9 @@ fn segment_frames(
         }
         // The segmenters end when every decoder has dropped its sender.
         drop(frames_tx);
-        for _ in 0..threads {
+        for _ in 0..if inline { 0 } else { threads } {
             let tx = tx.clone();
-            let (frames_rx, stop, pool, seg) = (&frames_rx, &stop, &pool, &params.segment);
-            let segmenter = opts.segmenter;
-            let path = info.path.clone();
+            let (frames_rx, stop, segment_one) = (&frames_rx, &stop, &segment_one);
             handles.push(scope.spawn(move || {
                 loop {
                     let next = frames_rx.lock().unwrap_or_else(|e| e.into_inner()).recv();
@@ -506,23 +543,7 @@ fn segment_frames(
                     if stop.load(Ordering::Relaxed) {
                         continue;
                     }
-                    let msg = match decoded {
-                        Decoded::Frame(f, mut px) => {
-                            if let Some(rgb) = &px.rgb {
-                                segment::gray_into(rgb, &mut px.gray);
-                            }
-                            let msg = detect(&px, fov, seg, segmenter)
-                                .map(|(d, k)| (f, Some((d, k))))
-                                .map_err(|source| KeyframeError::Segment {
-                                    path: path.clone(),
-                                    source,
-                                });
-                            pool.lock().unwrap_or_else(|e| e.into_inner()).push(px);
-                            msg
-                        }
-                        Decoded::Lost(g) => Ok((g, None)),
-                        Decoded::Failed(e) => Err(e),
-                    };
+                    let msg = segment_one(decoded);
                     let failed = msg.is_err();
                     if tx.send(msg).is_err() || failed {
                         stop.store(true, Ordering::SeqCst);

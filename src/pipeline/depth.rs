@@ -314,13 +314,13 @@ fn box_blur(w: usize, h: usize, v: &[f32], r: usize) -> Vec<f32> {
     let inner = if r > 0 && 2 * r < w { r..w - r } else { 0..0 };
     let (mut a, mut b) = (vec![0f32; w], vec![0f32; w]);
     let (mut s, mut n) = (vec![0f32; inner.len()], vec![0f32; inner.len()]);
+    let taps = if inner.is_empty() { 0 } else { 2 * r + 1 };
     for (src, out) in v.chunks_exact(w).zip(across.chunks_exact_mut(w)) {
         for ((a, b), &x) in a.iter_mut().zip(&mut b).zip(src) {
             (*a, *b) = finite(x);
         }
         s.fill(0.0);
         n.fill(0.0);
-        let taps = if inner.is_empty() { 0 } else { 2 * r + 1 };
         for from in (0..taps).map(|off| inner.start - r + off) {
             let (a, b) = (&a[from..from + inner.len()], &b[from..from + inner.len()]);
             for ((s, n), (&a, &b)) in s.iter_mut().zip(&mut n).zip(a.iter().zip(b)) {
@@ -337,10 +337,9 @@ fn box_blur(w: usize, h: usize, v: &[f32], r: usize) -> Vec<f32> {
         for x in (0..inner.start).chain(inner.end..w) {
             if src[x].is_finite() {
                 let (mut s, mut n) = (0.0f32, 0.0f32);
-                for &val in &src[x.saturating_sub(r)..(x + r + 1).min(w)] {
-                    let (a, b) = finite(val);
-                    s += a;
-                    n += b;
+                for k in x.saturating_sub(r)..(x + r + 1).min(w) {
+                    s += a[k];
+                    n += b[k];
                 }
                 out[x] = s / n;
             }

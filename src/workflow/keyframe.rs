@@ -532,7 +532,8 @@ fn segment_frames(
         }
         // The segmenters end when every decoder has dropped its sender.
         drop(frames_tx);
-        for _ in 0..if inline { 0 } else { threads } {
+        let segmenters = if inline { 0 } else { threads };
+        for _ in 0..segmenters {
             let tx = tx.clone();
             let (frames_rx, stop, segment_one) = (&frames_rx, &stop, &segment_one);
             handles.push(scope.spawn(move || {

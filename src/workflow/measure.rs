@@ -191,12 +191,13 @@ pub struct BandFrames {
     pub measured: Option<(f64, f64)>,
 }
 
-/// Measures the frames of `frames`. They are decoded in one forward pass on
-/// the calling thread (each decoded once, from the sync sample before the
-/// first) and measured by one worker per core, each with its own estimator
-/// when the estimator forks (else by one worker with `depth`). Progress is
-/// reported from the calling thread as frames are measured, and `cancel` stops
-/// decoding and the workers between frames.
+/// Measures the frames of `frames`. They are decoded on the calling thread,
+/// each once: those from the keyframe on first, forward from where the
+/// keyframe's own measurement left the decoder, then those before it, forward
+/// from the sync sample before the first. One worker per core measures them,
+/// each with its own estimator when the estimator forks (else one worker with
+/// `depth`). Progress is reported from the calling thread as frames are
+/// measured, and `cancel` stops decoding and the workers between frames.
 ///
 /// # Errors
 /// As [`measure_frame`]; [`FrameError::Cancelled`] when cancelled.

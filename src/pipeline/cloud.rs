@@ -54,27 +54,39 @@ impl Cloud {
 
     /// Calls `f` on every mesh edge between 4-neighbours that does not cross a
     /// discontinuity, row by row: each pixel's edge to the right, then down.
-    pub fn for_each_edge(&self, mut f: impl FnMut([f32; 3], [f32; 3])) {
+    pub fn for_each_edge(&self, f: impl FnMut([f32; 3], [f32; 3])) {
+        self.for_each_edge_where(|_, _| true, f);
+    }
+
+    /// As [`Self::for_each_edge`], only the edges between pixels `i` and `j`
+    /// (indices into `points`) for which `wanted(i, j)` holds. It is asked
+    /// first, before the depths are compared, so a cheap test that rules out
+    /// most edges saves the rest.
+    pub fn for_each_edge_where(
+        &self,
+        mut wanted: impl FnMut(usize, usize) -> bool,
+        mut f: impl FnMut([f32; 3], [f32; 3]),
+    ) {
         let (w, h) = (self.width, self.height);
         let valid = |p: [f32; 3]| p[2].is_finite();
         for y in 0..h {
-            let row = &self.points[y * w..(y + 1) * w];
-            let below = self.points.get((y + 1) * w..(y + 2) * w);
-            for (x, &p) in row.iter().enumerate() {
+            for x in 0..w {
+                let i = y * w + x;
+                let p = self.points[i];
                 if !valid(p) {
                     continue;
                 }
-                if let Some(&q) = row.get(x + 1)
-                    && valid(q)
-                    && Self::joined(p, q)
-                {
-                    f(p, q);
+                if x + 1 < w && wanted(i, i + 1) {
+                    let q = self.points[i + 1];
+                    if valid(q) && Self::joined(p, q) {
+                        f(p, q);
+                    }
                 }
-                if let Some(&q) = below.map(|b| &b[x])
-                    && valid(q)
-                    && Self::joined(p, q)
-                {
-                    f(p, q);
+                if y + 1 < h && wanted(i, i + w) {
+                    let q = self.points[i + w];
+                    if valid(q) && Self::joined(p, q) {
+                        f(p, q);
+                    }
                 }
             }
         }

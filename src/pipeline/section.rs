@@ -123,23 +123,36 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
         }
         k
     };
-    cloud.for_each_edge(|p, q| {
-        let (z0, z1) = (f64::from(p[2].min(q[2])), f64::from(p[2].max(q[2])));
-        if z1 <= z0 {
-            return;
-        }
-        let start = first_at_or_beyond(z0);
-        for (k, &d) in depths.iter().enumerate().skip(start) {
-            if d >= z1 {
-                break;
+    // An edge between depths z0 < z1 crosses the planes k with
+    // z0 ≤ depths[k] < z1: from the first at or beyond z0 to the first at or
+    // beyond z1. So each point's first plane at or beyond it is found once, and
+    // an edge whose ends share it (most edges) crosses none.
+    const NO_DEPTH: usize = usize::MAX;
+    let first: Vec<usize> = cloud
+        .points
+        .iter()
+        .map(|p| if p[2].is_finite() { first_at_or_beyond(f64::from(p[2])) } else { NO_DEPTH })
+        .collect();
+    cloud.for_each_edge_where(
+        |i, j| first[i] != first[j],
+        |p, q| {
+            let (z0, z1) = (f64::from(p[2].min(q[2])), f64::from(p[2].max(q[2])));
+            if z1 <= z0 {
+                return;
             }
-            let t = (d - f64::from(p[2])) / f64::from(q[2] - p[2]);
-            out[k].push([
-                f64::from(p[0]) + t * f64::from(q[0] - p[0]),
-                f64::from(p[1]) + t * f64::from(q[1] - p[1]),
-            ]);
-        }
-    });
+            let start = first_at_or_beyond(z0);
+            for (k, &d) in depths.iter().enumerate().skip(start) {
+                if d >= z1 {
+                    break;
+                }
+                let t = (d - f64::from(p[2])) / f64::from(q[2] - p[2]);
+                out[k].push([
+                    f64::from(p[0]) + t * f64::from(q[0] - p[0]),
+                    f64::from(p[1]) + t * f64::from(q[1] - p[1]),
+                ]);
+            }
+        },
+    );
     out
 }
 

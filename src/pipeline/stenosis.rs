@@ -154,34 +154,28 @@ fn percentile(v: &mut [f64], q: f64) -> Option<f64> {
 
 /// Depths of model points next to the dark region's contour (ring of 1–3 px outside it).
 fn contour_points(cloud: &Cloud, dark: &DarkRegion) -> Vec<[f64; 3]> {
+    /// How far outside, along a row or a column.
+    const RING: usize = 3;
     let (w, h) = (cloud.width, cloud.height);
-    let mut inside = vec![false; w * h];
+    // The region, and the pixels within RING of it along a row or a column,
+    // marked run by run: the pixels on a run's row from RING before it to
+    // RING after it, and those under it on the RING rows above and below.
+    let (mut inside, mut near) = (vec![false; w * h], vec![false; w * h]);
     for r in &dark.runs {
-        for x in r.x0..r.x1 {
-            if let Some(v) = inside.get_mut(r.y as usize * w + x as usize) {
-                *v = true;
-            }
+        let (y, x0, x1) = (r.y as usize, (r.x0 as usize).min(w), (r.x1 as usize).min(w));
+        if y >= h || x0 >= x1 {
+            continue;
+        }
+        inside[y * w + x0..y * w + x1].fill(true);
+        near[y * w + x0.saturating_sub(RING)..y * w + (x1 + RING).min(w)].fill(true);
+        for row in y.saturating_sub(RING)..=(y + RING).min(h - 1) {
+            near[row * w + x0..row * w + x1].fill(true);
         }
     }
     let mut out = Vec::new();
-    for y in 0..h {
-        for x in 0..w {
-            if inside[y * w + x] {
-                continue;
-            }
-            let near = (1..=3i64).any(|d| {
-                [(d, 0), (-d, 0), (0, d), (0, -d)].iter().any(|&(dx, dy)| {
-                    let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-                    nx >= 0
-                        && ny >= 0
-                        && (nx as usize) < w
-                        && (ny as usize) < h
-                        && inside[ny as usize * w + nx as usize]
-                })
-            });
-            if near && let Some(p) = cloud.point(x, y) {
-                out.push([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
-            }
+    for (i, p) in cloud.points.iter().enumerate().take(w * h) {
+        if near[i] && !inside[i] && p[2].is_finite() {
+            out.push([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
         }
     }
     out

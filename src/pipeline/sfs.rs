@@ -124,6 +124,32 @@ impl Buckets {
         self.head[b] = n;
     }
 
+    /// Takes `k`, pushed with `w`, out of its bucket's chain when the bucket
+    /// has not been taken yet (a key already in the small heap stays there).
+    fn remove(&mut self, w: f32, k: u64) {
+        let b = (((w - self.lo) * self.scale) as usize).min(self.head.len() - 1);
+        if b < self.next {
+            return;
+        }
+        let mut prev = NONE;
+        let mut n = self.head[b];
+        while n != NONE {
+            let (key, after) = self.nodes[n as usize];
+            if key == k {
+                if prev == NONE {
+                    self.head[b] = after;
+                } else {
+                    self.nodes[prev as usize].1 = after;
+                }
+                self.nodes[n as usize].1 = self.free;
+                self.free = n;
+                return;
+            }
+            prev = n;
+            n = after;
+        }
+    }
+
     fn pop(&mut self) -> Option<u64> {
         loop {
             if let Some(Reverse(k)) = self.taken.pop() {
@@ -394,6 +420,9 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
             };
             let cand = solve(&upwind[..len], f64::from(c.lq)) as f32;
             if cand < c.w {
+                if c.w.is_finite() {
+                    queue.remove(c.w, key(c.w, j));
+                }
                 cells[j].w = cand;
                 queue.push(cand, key(cand, j));
             }

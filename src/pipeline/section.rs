@@ -127,12 +127,15 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
     // z0 ≤ depths[k] < z1: from the first at or beyond z0 to the first at or
     // beyond z1. So each point's first plane at or beyond it is found once, and
     // an edge whose ends share it (most edges) crosses none.
-    const NO_DEPTH: usize = usize::MAX;
-    let first: Vec<usize> = cloud
-        .points
-        .iter()
-        .map(|p| if p[2].is_finite() { first_at_or_beyond(f64::from(p[2])) } else { NO_DEPTH })
-        .collect();
+    const NO_DEPTH: u32 = u32::MAX;
+    let first: Vec<u32> =
+        cloud
+            .points
+            .iter()
+            .map(|p| {
+                if p[2].is_finite() { first_at_or_beyond(f64::from(p[2])) as u32 } else { NO_DEPTH }
+            })
+            .collect();
     cloud.for_each_edge_where(
         |i, j| first[i] != first[j],
         |p, q| {

@@ -3,6 +3,7 @@
 pub mod camera;
 pub mod cloud;
 pub mod depth;
+pub mod filter;
 pub mod fov;
 pub mod frame;
 pub mod grade;

@@ -440,6 +440,35 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
 mod tests {
     use super::*;
 
+    /// Keys taken out of their bucket are never popped; the others come out
+    /// in increasing order, whether they were removed from a chain or left in
+    /// the small heap of a bucket already taken.
+    #[test]
+    fn the_queue_pops_what_was_not_removed_in_order() {
+        let mut q = Buckets::new(0.0, 1.0, 8);
+        let ws: Vec<f32> = (0..40).map(|i| ((i * 37) % 40) as f32 / 40.0).collect();
+        for (i, &w) in ws.iter().enumerate() {
+            q.push(w, key(w, i));
+        }
+        // Every third key removed before any pop, then one from a bucket
+        // already taken (it stays in the heap: popped stale, as before).
+        for (i, &w) in ws.iter().enumerate().filter(|(i, _)| i % 3 == 0) {
+            q.remove(w, key(w, i));
+        }
+        let first = q.pop().unwrap_or_else(|| unreachable!("keys left"));
+        let mut want: Vec<u64> =
+            ws.iter().enumerate().filter(|(i, _)| i % 3 != 0).map(|(i, &w)| key(w, i)).collect();
+        want.sort_unstable();
+        assert_eq!(first, want[0]);
+        let (wi, ww) = (want[1] & 0xffff_ffff, ws[(want[1] & 0xffff_ffff) as usize]);
+        q.remove(ww, key(ww, wi as usize));
+        let mut got = vec![first];
+        while let Some(k) = q.pop() {
+            got.push(k);
+        }
+        assert_eq!(got, want);
+    }
+
     /// Rays of a pinhole camera with focal length f, centred.
     fn rays(w: usize, h: usize, f: f32) -> Vec<[f32; 3]> {
         let mut v = Vec::new();

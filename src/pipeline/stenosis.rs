@@ -547,4 +547,47 @@ mod tests {
         assert!(section::dot(p.normal, expect) > 0.9999, "{:?}", p.normal);
         assert!((p.point[2] - 20.0).abs() < 0.1);
     }
+
+    #[test]
+    fn the_contour_ring_is_every_point_within_three_pixels_of_the_region_along_a_row_or_column() {
+        // A region of two blobs (one touching the image's edge) on a 23×17
+        // cloud with a few points missing, against the ring taken pixel by
+        // pixel: outside the region, with a region pixel 1–3 px away along
+        // its row or its column.
+        let (w, h) = (23usize, 17usize);
+        let inside = |x: i64, y: i64| {
+            ((x - 8).pow(2) + (y - 7).pow(2) <= 9) || (x >= 19 && (11..=14).contains(&y))
+        };
+        let mut runs = Vec::new();
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                if inside(x, y) {
+                    runs.push(Run { y: y as u32, x0: x as u32, x1: x as u32 + 1 });
+                }
+            }
+        }
+        let points: Vec<[f32; 3]> = (0..w * h)
+            .map(|i| if i % 7 == 3 { [f32::NAN; 3] } else { [i as f32, 0.5, 10.0 + i as f32] })
+            .collect();
+        let cloud = Cloud { width: w, height: h, points };
+        let mut want = Vec::new();
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let within = |dx: i64, dy: i64| {
+                    let (nx, ny) = (x + dx, y + dy);
+                    nx >= 0 && ny >= 0 && nx < w as i64 && ny < h as i64 && inside(nx, ny)
+                };
+                let near =
+                    (1..=3).any(|d| within(d, 0) || within(-d, 0) || within(0, d) || within(0, -d));
+                if near
+                    && !inside(x, y)
+                    && let Some(p) = cloud.point(x as usize, y as usize)
+                {
+                    want.push([f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]);
+                }
+            }
+        }
+        assert!(want.len() > 40);
+        assert_eq!(contour_points(&cloud, &DarkRegion { runs }), want);
+    }
 }

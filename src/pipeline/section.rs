@@ -175,15 +175,64 @@ pub struct SectionStats {
     pub points: usize,
 }
 
+/// The sector of the direction (dx, dy) among `sectors` equal ones from −π:
+/// ⌊(atan2(dy, dx) + π) / 2π · sectors⌋, at most `sectors` − 1, exactly as
+/// that formula gives it with libm's atan2. A polynomial arctangent (error
+/// under 2.5e−7 rad, checked densely over [0, 1]) gives the same sector
+/// wherever its value lies farther than that error from a sector boundary;
+/// nearer (about one direction in 40 000), at the axes' signed zeros and for
+/// non-finite input, the formula itself decides. The polynomial is a quarter
+/// of the cost of atan2, which was a fifth of the measurement.
+fn sector_of(dx: f64, dy: f64, sectors: usize) -> usize {
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
+    // arctan z ≈ z·P(z²) on [0, 1], fitted for the least maximum error.
+    const P: [f64; 7] = [
+        0.9999961114262755,
+        -0.333173676400607,
+        0.19807811666842848,
+        -0.1323332666351735,
+        0.07962337960533719,
+        -0.03360395713244876,
+        0.006811703031912854,
+    ];
+    // The fraction of a sector that the polynomial's error, 2.5e−7 rad, can
+    // move the value by at 72 sectors is 2.9e−6; this keeps 7× that.
+    const GUARD: f64 = 2e-5;
+    let exact = || (((dy.atan2(dx) + PI) / TAU * sectors as f64) as usize).min(sectors - 1);
+    let (ax, ay) = (dx.abs(), dy.abs());
+    let (num, den) = if ay > ax { (ax, ay) } else { (ay, ax) };
+    if !(dx.is_finite() && dy.is_finite()) || den == 0.0 || num == 0.0 || sectors > SECTORS {
+        return exact();
+    }
+    let z = num / den;
+    let z2 = z * z;
+    let mut a = z * P.iter().rev().fold(0.0, |acc, &c| acc * z2 + c);
+    if ay > ax {
+        a = FRAC_PI_2 - a;
+    }
+    if dx < 0.0 {
+        a = PI - a;
+    }
+    if dy < 0.0 {
+        a = -a;
+    }
+    // t ≥ 0 here but for an angle within the error of −π, whose fraction
+    // then fails the guard.
+    let t = (a + PI) / TAU * sectors as f64;
+    let k = t as usize;
+    if !(GUARD..=1.0 - GUARD).contains(&(t - k as f64)) {
+        return exact();
+    }
+    k.min(sectors - 1)
+}
+
 /// Mean radius per sector around `c`; `None` for empty sectors.
 fn sector_radii(pts: &[[f64; 2]], c: [f64; 2], sectors: usize) -> Vec<Option<f64>> {
     let mut sum = vec![0.0; sectors];
     let mut n = vec![0usize; sectors];
     for p in pts {
         let (dx, dy) = (p[0] - c[0], p[1] - c[1]);
-        let a = dy.atan2(dx);
-        let k = (((a + std::f64::consts::PI) / std::f64::consts::TAU * sectors as f64) as usize)
-            .min(sectors - 1);
+        let k = sector_of(dx, dy, sectors);
         sum[k] += dx.hypot(dy);
         n[k] += 1;
     }
@@ -410,6 +459,58 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<(f64, f64, f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The sector from the polynomial arctangent is atan2's on a million
+    /// directions at random, on every sector boundary and the directions a few
+    /// ulps to either side, at the axes (signed zeros), tiny and huge
+    /// magnitudes, and non-finite input.
+    #[test]
+    fn the_sector_is_the_one_atan2_gives() {
+        use std::f64::consts::{PI, TAU};
+        let exact = |dx: f64, dy: f64, s: usize| {
+            (((dy.atan2(dx) + PI) / TAU * s as f64) as usize).min(s - 1)
+        };
+        let mut seed = 11u64;
+        let mut next = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let check = |dx: f64, dy: f64| {
+            for s in [MIN_SECTORS, 13, 36, 50, SECTORS] {
+                assert_eq!(sector_of(dx, dy, s), exact(dx, dy, s), "({dx:e}, {dy:e}), {s} sectors");
+            }
+        };
+        for _ in 0..1_000_000 {
+            let (a, r) = (next() * TAU - PI, 10f64.powf(next() * 8.0 - 4.0));
+            check(r * a.cos(), r * a.sin());
+        }
+        let nudge = |v: f64, ulps: i64| f64::from_bits((v.to_bits() as i64 + ulps) as u64);
+        for s in [MIN_SECTORS, 13, 36, 50, SECTORS] {
+            for k in 0..=s {
+                let a = -PI + TAU * k as f64 / s as f64;
+                for r in [1e-9, 0.37, 1.0, 2e7] {
+                    let (x, y) = (r * a.cos(), r * a.sin());
+                    for ux in -3..=3 {
+                        for uy in -3..=3 {
+                            check(nudge(x, ux), nudge(y, uy));
+                        }
+                    }
+                }
+            }
+        }
+        let zeros = [0.0, -0.0];
+        for &z in &zeros {
+            for v in [1.0, -1.0, 1e-300, -1e300, 0.0, -0.0] {
+                check(z, v);
+                check(v, z);
+            }
+        }
+        for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            check(v, 1.0);
+            check(1.0, v);
+            check(v, v);
+        }
+    }
 
     fn ellipse_pts(
         cx: f64,

@@ -143,13 +143,15 @@ const REWIDEN: f64 = 1.1;
 /// real grade I stenosis leaves the airway behind it in view, which does.
 const TERMINAL_MAX: f64 = 0.5;
 
-fn percentile(v: &mut [f64], q: f64) -> Option<f64> {
+/// The model's depths are f32: their order statistics are taken in f32 (half
+/// the memory of a pass over every point) and widened after.
+fn percentile(v: &mut [f32], q: f64) -> Option<f64> {
     if v.is_empty() {
         return None;
     }
     let k = ((v.len() - 1) as f64 * q).round() as usize;
-    let (_, x, _) = v.select_nth_unstable_by(k, f64::total_cmp);
-    Some(*x)
+    let (_, x, _) = v.select_nth_unstable_by(k, f32::total_cmp);
+    Some(f64::from(*x))
 }
 
 /// Depths of model points next to the dark region's contour (ring of 1–3 px outside it).
@@ -276,18 +278,18 @@ pub fn measure(
 ) -> Result<Measurement, MeasureError> {
     let ray = dark_ray(dark, camera).ok_or(MeasureError::NoDarkRegion)?;
     let contour = contour_points(cloud, dark);
-    let mut cz: Vec<f64> = contour.iter().map(|q| q[2]).collect();
+    // Widened from f32, so narrowed back exactly.
+    let mut cz: Vec<f32> = contour.iter().map(|q| q[2] as f32).collect();
     let z_dark = percentile(&mut cz, 0.5).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
-    let mut all: Vec<f64> =
-        cloud.points.iter().filter(|q| q[2].is_finite()).map(|q| f64::from(q[2])).collect();
+    let mut all: Vec<f32> = cloud.points.iter().map(|q| q[2]).filter(|z| z.is_finite()).collect();
     let z_near = percentile(&mut all, 0.01).ok_or(MeasureError::NoDepthAroundDarkRegion)?;
     // The throat of a long or severe stenosis is itself dark: search up to the
     // depths inside the dark region too, not only to its contour.
-    let mut inner: Vec<f64> = dark
+    let mut inner: Vec<f32> = dark
         .runs
         .iter()
         .flat_map(|r| (r.x0..r.x1).map(move |x| (x as usize, r.y as usize)))
-        .filter_map(|(x, y)| cloud.point(x, y).map(|q| f64::from(q[2])))
+        .filter_map(|(x, y)| cloud.point(x, y).map(|q| q[2]))
         .collect();
     let z_far = percentile(&mut inner, 0.95).map_or(z_dark, |z| z.max(z_dark)) * 1.05;
     if z_far <= z_near {

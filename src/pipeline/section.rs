@@ -128,14 +128,10 @@ pub fn cut_at_depths(cloud: &Cloud, depths: &[f64]) -> Vec<Vec<[f64; 2]>> {
     // beyond z1. So each point's first plane at or beyond it is found once, and
     // an edge whose ends share it (most edges) crosses none.
     const NO_DEPTH: u32 = u32::MAX;
-    let first: Vec<u32> =
-        cloud
-            .points
-            .iter()
-            .map(|p| {
-                if p[2].is_finite() { first_at_or_beyond(f64::from(p[2])) as u32 } else { NO_DEPTH }
-            })
-            .collect();
+    let first_of = |p: &[f32; 3]| {
+        if p[2].is_finite() { first_at_or_beyond(f64::from(p[2])) as u32 } else { NO_DEPTH }
+    };
+    let first: Vec<u32> = cloud.points.iter().map(first_of).collect();
     cloud.for_each_edge_where(
         |i, j| first[i] != first[j],
         |p, q| {
@@ -175,17 +171,9 @@ pub struct SectionStats {
     pub points: usize,
 }
 
-/// The sector of the direction (dx, dy) among `sectors` equal ones from −π:
-/// ⌊(atan2(dy, dx) + π) / 2π · sectors⌋, at most `sectors` − 1, exactly as
-/// that formula gives it with libm's atan2. A polynomial arctangent (error
-/// under 2.5e−7 rad, checked densely over [0, 1]) gives the same sector
-/// wherever its value lies farther than that error from a sector boundary;
-/// nearer (about one direction in 40 000), at the axes' signed zeros and for
-/// non-finite input, the formula itself decides. The polynomial is a quarter
-/// of the cost of atan2, which was a fifth of the measurement.
-fn sector_of(dx: f64, dy: f64, sectors: usize) -> usize {
-    use std::f64::consts::{FRAC_PI_2, PI, TAU};
-    // arctan z ≈ z·P(z²) on [0, 1], fitted for the least maximum error.
+/// arctan z for z in [0, 1] as z·P(z²), P fitted for the least maximum
+/// error: under 2.5e−7 (a unit test checks it on a fine grid).
+fn atan_unit(z: f64) -> f64 {
     const P: [f64; 7] = [
         0.9999961114262755,
         -0.333173676400607,
@@ -195,6 +183,21 @@ fn sector_of(dx: f64, dy: f64, sectors: usize) -> usize {
         -0.03360395713244876,
         0.006811703031912854,
     ];
+    let z2 = z * z;
+    z * P.iter().rev().fold(0.0, |acc, &c| acc * z2 + c)
+}
+
+/// The sector of the direction (dx, dy) among `sectors` equal ones from −π:
+/// ⌊(atan2(dy, dx) + π) / 2π · sectors⌋, at most `sectors` − 1, exactly as
+/// that formula gives it with libm's atan2. A polynomial arctangent
+/// ([`atan_unit`], error under 2.5e−7 rad) gives the same sector
+/// wherever its value lies farther than that error from a sector boundary;
+/// nearer (about one direction in 25 000), on the axes (signed zeros) and for
+/// non-finite input, the formula itself decides. atan2 had been about a
+/// quarter of the measurement's time; with the polynomial the measurement is
+/// 13 % faster.
+fn sector_of(dx: f64, dy: f64, sectors: usize) -> usize {
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
     // The fraction of a sector that the polynomial's error, 2.5e−7 rad, can
     // move the value by at 72 sectors is 2.9e−6; this keeps 7× that.
     const GUARD: f64 = 2e-5;
@@ -205,8 +208,7 @@ fn sector_of(dx: f64, dy: f64, sectors: usize) -> usize {
         return exact();
     }
     let z = num / den;
-    let z2 = z * z;
-    let mut a = z * P.iter().rev().fold(0.0, |acc, &c| acc * z2 + c);
+    let mut a = atan_unit(z);
     if ay > ax {
         a = FRAC_PI_2 - a;
     }
@@ -459,6 +461,15 @@ pub fn fit_ellipse(pts: &[[f64; 2]]) -> Option<(f64, f64, f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_polynomial_arctangent_is_within_its_bound() {
+        let worst = (0..=2_000_000)
+            .map(|i| f64::from(i) / 2e6)
+            .map(|z| (atan_unit(z) - z.atan()).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 2.5e-7, "{worst:e}");
+    }
 
     /// The sector from the polynomial arctangent is atan2's on a million
     /// directions at random, on every sector boundary and the directions a few

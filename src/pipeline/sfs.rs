@@ -104,9 +104,13 @@ impl Buckets {
         }
     }
 
+    /// The bucket of w: NaN and values below lo go to the first, above hi to the last.
+    fn bucket(&self, w: f32) -> usize {
+        (((w - self.lo) * self.scale) as usize).min(self.head.len() - 1)
+    }
+
     fn push(&mut self, w: f32, k: u64) {
-        // NaN and values below lo go to the first bucket, above hi to the last.
-        let b = (((w - self.lo) * self.scale) as usize).min(self.head.len() - 1);
+        let b = self.bucket(w);
         if b < self.next {
             self.taken.push(Reverse(k));
             return;
@@ -127,7 +131,7 @@ impl Buckets {
     /// Takes `k`, pushed with `w`, out of its bucket's chain when the bucket
     /// has not been taken yet (a key already in the small heap stays there).
     fn remove(&mut self, w: f32, k: u64) {
-        let b = (((w - self.lo) * self.scale) as usize).min(self.head.len() - 1);
+        let b = self.bucket(w);
         if b < self.next {
             return;
         }

@@ -4,10 +4,10 @@
 //! frame. The phantom is rendered once, outside the measurement.
 //!
 //! Then, on a 120-frame 640×512 phantom video (rendered once under the target
-//! directory), what `analyze` runs after step 1: the repeatability band of
-//! keyframe ± 10 frames (decoded from the file, the keyframe's own reading
-//! reused) and the keyframe → PSA with its interval (point estimate, band and
-//! light readings).
+//! directory), what `analyze` runs after step 1, decoding from the file: the
+//! keyframe alone, the keyframe with its repeatability band of ± 10 frames in
+//! one pass (the band's cost is the difference), and the keyframe → PSA with
+//! its interval (the keyframe with its band, and the light readings).
 
 use std::sync::atomic::AtomicBool;
 
@@ -21,9 +21,7 @@ use stenoscope::pipeline::fov::FovMask;
 use stenoscope::pipeline::segment::{self, SegmentParams};
 use stenoscope::pipeline::stenosis::{self, DarkRegion, MeasureParams};
 use stenoscope::synth::{Phantom, SynthParams, render};
-use stenoscope::workflow::measure::{
-    self, BandFrames, FrameAnalysis, MeasureContext, MeasureTimings,
-};
+use stenoscope::workflow::measure::{self, FrameAnalysis, MeasureContext, MeasureTimings};
 use stenoscope::workflow::uncertainty;
 
 fn bench(c: &mut Criterion) {
@@ -100,26 +98,26 @@ fn band_and_interval(c: &mut Criterion) {
         uncertainty::perturbations(cal.light, uncertainty::edge_half_angle(&cal.camera, &fov));
     let mut g = c.benchmark_group("measure_band");
     g.sample_size(10);
-    let keyframe = |src: &mut dyn FrameSource, est: &mut Photometric| {
-        let fa = measure::measure_frame(src, k, &ctx, est).unwrap_or_else(|e| panic!("{e}"));
-        let m = fa.measurement.as_ref().map(|m| (m.psa, m.psd)).ok();
-        (fa, BandFrames { keyframe: k, half: 10, measured: m })
+    let around = |src: &mut dyn FrameSource, est: &mut Photometric, half| {
+        measure::measure_around(src, k, half, &ctx, est, &|_, _| {}, &no)
+            .unwrap_or_else(|e| panic!("{e}"))
     };
-    let (_, around) = keyframe(src.as_mut(), &mut est);
-    g.bench_function(BenchmarkId::new("band_pm10", "640x512"), |b| {
-        b.iter(|| measure::band(src.as_mut(), around, &ctx, &mut est, &|_, _| {}, &no).ok())
+    g.bench_function(BenchmarkId::new("keyframe_alone", "640x512"), |b| {
+        b.iter(|| around(src.as_mut(), &mut est, 0))
+    });
+    g.bench_function(BenchmarkId::new("keyframe_and_band_pm10", "640x512"), |b| {
+        b.iter(|| around(src.as_mut(), &mut est, 10))
     });
     g.bench_function(BenchmarkId::new("keyframe_to_psa_with_interval", "640x512"), |b| {
         b.iter(|| {
-            let (fa, around) = keyframe(src.as_mut(), &mut est);
-            let band = measure::band(src.as_mut(), around, &ctx, &mut est, &|_, _| {}, &no)
-                .unwrap_or_else(|e| panic!("{e}"));
+            let measured = around(src.as_mut(), &mut est, 10);
             let sections = Default::default();
+            let fa = &measured.keyframe;
             let readings =
-                uncertainty::photometric_readings(&fa, k, &video, &ctx, &perturbed, &sections)
+                uncertainty::photometric_readings(fa, k, &video, &ctx, &perturbed, &sections)
                     .unwrap_or_else(|e| panic!("{e}"));
             let m = fa.measurement.as_ref().ok()?;
-            Some(uncertainty::Interval::new(m.psa, m.psd, band.as_ref(), readings))
+            Some(uncertainty::Interval::new(m.psa, m.psd, measured.band.as_ref(), readings))
         })
     });
     g.finish();

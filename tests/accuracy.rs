@@ -16,7 +16,7 @@ use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::stenosis::MeasureParams;
 use stenoscope::synth::{Phantom, render};
 use stenoscope::workflow::keyframe;
-use stenoscope::workflow::measure::{self, BandFrames, MeasureContext};
+use stenoscope::workflow::measure::{self, MeasureContext};
 
 struct Case {
     name: &'static str,
@@ -232,8 +232,9 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
     assert!(mean < 0.6 * mean_naive, "no better than the closed form\n{lines}");
 }
 
-/// The band spread over threads (own decoder and estimator each) gives exactly
-/// what one thread gives, and reports progress up to the number of frames.
+/// The keyframe and its band in one pass, spread over threads (an estimator
+/// each), give exactly what one thread gives and what measuring each frame on
+/// its own gives, and report progress up to the number of frames.
 #[test]
 fn band_over_threads_matches_one_thread() {
     let (name, params) = common::cases().remove(0);
@@ -246,34 +247,41 @@ fn band_over_threads_matches_one_thread() {
     let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);
     let ctx = MeasureContext { camera: &cal.camera, fov: &fov, segment: &seg, measure: &mp };
     let no = AtomicBool::new(false);
-    let around = BandFrames { keyframe: 50, half: 6, measured: None };
+    // Frame 50 is not a sync sample, so the pass decodes from the sync sample
+    // inside the band first.
+    let starts = src.chunk_starts();
+    assert!(!starts.contains(&44) && starts.iter().any(|s| (45..=56).contains(s)), "{starts:?}");
+    let mut photo = Photometric::new(cal.light);
     let threaded =
-        measure::band(src.as_mut(), around, &ctx, &mut Photometric::new(cal.light), &progress, &no)
-            .unwrap()
-            .unwrap();
+        measure::measure_around(src.as_mut(), 50, 6, &ctx, &mut photo, &progress, &no).unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
+    let band = threaded.band.unwrap();
+    assert_eq!((band.frames, band.measured), ([44, 56], 13));
     let mut photo = Photometric::new(cal.light);
     let mut one_thread = Using(move |f: &Frame, c: &Cam, v: &FovMask| photo.estimate(f, c, v));
-    let single = measure::band(src.as_mut(), around, &ctx, &mut one_thread, &|_, _| {}, &no)
-        .unwrap()
-        .unwrap();
-    assert_eq!(threaded.psa, single.psa);
-    assert_eq!(threaded.psd, single.psd);
-    assert_eq!((threaded.frames, threaded.measured), ([44, 56], 13));
-    // The keyframe's measurement, when given, is taken instead of measured again.
-    let fa =
-        measure::measure_frame(src.as_mut(), 50, &ctx, &mut Photometric::new(cal.light)).unwrap();
-    let m = fa.measurement.unwrap();
-    let given = BandFrames { measured: Some((m.psa, m.psd)), ..around };
-    let reused =
-        measure::band(src.as_mut(), given, &ctx, &mut Photometric::new(cal.light), &|_, _| {}, &no)
-            .unwrap()
+    let single =
+        measure::measure_around(src.as_mut(), 50, 6, &ctx, &mut one_thread, &|_, _| {}, &no)
             .unwrap();
-    assert_eq!((reused.psa, reused.psd, reused.measured), (single.psa, single.psd, 13));
-    let moved = BandFrames { measured: Some((-1.0, -1.0)), ..around };
-    let taken =
-        measure::band(src.as_mut(), moved, &ctx, &mut Photometric::new(cal.light), &|_, _| {}, &no)
-            .unwrap()
-            .unwrap();
-    assert_eq!(taken.psa[0], -1.0, "the given keyframe reading is part of the band");
+    let single_band = single.band.unwrap();
+    assert_eq!((band.psa, band.psd), (single_band.psa, single_band.psd));
+    // Each frame measured on its own, the keyframe as `measure_frame` gives it.
+    let mut photo = Photometric::new(cal.light);
+    let mut readings: Vec<(f64, f64)> = (44..=56)
+        .map(|f| {
+            let m = measure::measure_frame(src.as_mut(), f, &ctx, &mut photo).unwrap();
+            m.measurement.map(|m| (m.psa, m.psd)).unwrap()
+        })
+        .collect();
+    let key = threaded.keyframe.measurement.unwrap();
+    assert_eq!((key.psa, key.psd), readings[6]);
+    readings.sort_by(|x, y| x.0.total_cmp(&y.0));
+    assert_eq!(
+        [band.psa[0], band.psa[1], band.psa[2]],
+        [readings[0].0, readings[6].0, readings[12].0]
+    );
+    // Without a band, the keyframe alone.
+    let alone =
+        measure::measure_around(src.as_mut(), 50, 0, &ctx, &mut photo, &|_, _| {}, &no).unwrap();
+    assert!(alone.band.is_none());
+    assert_eq!(alone.keyframe.measurement.map(|m| m.psa).ok(), Some(key.psa));
 }

@@ -16,9 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::keyframe::{
     self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter, StartSpec,
 };
-use super::measure::{
-    self, Band, BandFrames, FrameAnalysis, FrameError, MeasureContext, MeasureTimings,
-};
+use super::measure::{self, Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
 use super::uncertainty::{self, Interval};
 use crate::io::calib::{self, CalibError, Calibration};
 use crate::io::onnx_depth::{OnnxDepth, OnnxError};
@@ -518,11 +516,28 @@ pub fn analyze_with(
             segment: &req.params.segment,
             measure: &params,
         };
-        progress(Stage::Measure, 0, 1);
-        let mut fa = measure::measure_frame(frames.as_mut(), k, &ctx, depth.as_mut())?;
-        progress(Stage::Measure, 1, 1);
-        // The band measures every frame as read automatically, the keyframe too.
-        let automatic = fa.measurement.as_ref().ok().map(|m| (m.psa, m.psd));
+        // The keyframe with its band, in one pass; without a band, the keyframe alone.
+        let stage = if req.band > 0 { Stage::Band } else { Stage::Measure };
+        progress(stage, 0, 1);
+        let t2 = Instant::now();
+        let report = |d, t| progress(stage, d, t);
+        let around = measure::measure_around(
+            frames.as_mut(),
+            k,
+            req.band,
+            &ctx,
+            depth.as_mut(),
+            &report,
+            cancel,
+        )
+        .map_err(|e| match e {
+            FrameError::Cancelled => AnalysisError::Cancelled,
+            e => e.into(),
+        })?;
+        timings.band = Some(if req.band > 0 { ms(t2) } else { 0.0 });
+        measured.band = around.band;
+        let mut fa = around.keyframe;
+        // The band took the keyframe's reading as measured automatically.
         if let Ok(m) = &fa.measurement
             && !req.sections.is_empty()
         {
@@ -533,21 +548,11 @@ pub fn analyze_with(
                 &params,
             );
         }
-        timings.measure = Some(fa.timings);
-        if req.band > 0 && fa.measurement.is_ok() {
-            let t2 = Instant::now();
-            let report = |d, t| progress(Stage::Band, d, t);
-            let around = BandFrames { keyframe: k, half: req.band, measured: automatic };
-            measured.band =
-                measure::band(frames.as_mut(), around, &ctx, depth.as_mut(), &report, cancel)
-                    .map_err(|e| match e {
-                        FrameError::Cancelled => AnalysisError::Cancelled,
-                        e => e.into(),
-                    })?;
-            timings.band = Some(ms(t2));
-        } else {
-            timings.band = Some(0.0);
+        if fa.measurement.is_err() {
+            // Sections given by hand that do not measure: no band either.
+            measured.band = None;
         }
+        timings.measure = Some(fa.timings);
         if let Ok(m) = &fa.measurement {
             let t3 = Instant::now();
             let readings = match (&req.depth, req.uncertainty) {

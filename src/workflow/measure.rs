@@ -181,82 +181,114 @@ fn min_med_max(v: &mut [f64]) -> [f64; 3] {
     [v[0], med, v[n - 1]]
 }
 
-/// The frames of a band: keyframe − half … keyframe + half, clipped to the video.
-#[derive(Clone, Copy, Debug)]
-pub struct BandFrames {
-    pub keyframe: usize,
-    pub half: usize,
-    /// The keyframe's (PSA, PSD) when it has been measured already: it is
-    /// taken as it is rather than measured a second time.
-    pub measured: Option<(f64, f64)>,
+/// The keyframe and the frames around it, measured in one pass.
+#[derive(Debug)]
+pub struct AroundKeyframe {
+    /// Everything measured at the keyframe.
+    pub keyframe: FrameAnalysis,
+    /// PSA and PSD over keyframe ± half, the keyframe's own reading among
+    /// them; `None` with half 0, or when the keyframe is not measurable.
+    pub band: Option<Band>,
 }
 
-/// Measures the frames of `frames`. They are decoded on the calling thread,
-/// each once: those from the keyframe on first, forward from where the
-/// keyframe's own measurement left the decoder, then those before it, forward
-/// from the sync sample before the first. One worker per core measures them,
-/// each with its own estimator when the estimator forks (else one worker with
-/// `depth`). Progress is reported from the calling thread as frames are
-/// measured, and `cancel` stops decoding and the workers between frames.
+/// What a worker of [`measure_around`] sends back for one frame.
+enum Done {
+    /// The keyframe's whole analysis.
+    Keyframe(Box<Result<FrameAnalysis, FrameError>>),
+    /// Another frame's (PSA, PSD), `None` when it is not measurable.
+    Reading(Result<Option<(f64, f64)>, FrameError>),
+}
+
+/// Frames a..=b in the order they are decoded. Where a is not a sync sample
+/// (`starts`) and one lies inside the band, from that one to b first, then a
+/// onwards: the workers start on frames the decoder reaches at once, and the
+/// lead-in from the sync sample before a is decoded while they measure. Every
+/// frame is decoded once either way.
+fn decoding_order(a: usize, b: usize, starts: &[usize]) -> Vec<usize> {
+    let inside = starts.iter().copied().filter(|&s| s > a && s <= b).min();
+    match inside {
+        Some(s) if !starts.contains(&a) => (s..=b).chain(a..s).collect(),
+        _ => (a..=b).collect(),
+    }
+}
+
+/// Measures frame `keyframe` and, with `half` > 0, the band of keyframe ±
+/// half (clipped to the video), in one pass: every frame, the keyframe among
+/// them, is decoded once, on the calling thread, in [`decoding_order`].
+/// (Measuring the keyframe first and the band after decoded the stretch from
+/// the sync sample before the band to the keyframe twice, and left the second
+/// core idle while the keyframe was measured.) One worker per core measures
+/// them, each with its own estimator when the estimator forks (else one
+/// worker with `depth`). The keyframe is analysed in full, and its reading is
+/// one of the band's; the band's figures depend neither on the order nor on
+/// which worker measures what. Progress (frames measured, frames in the band)
+/// is reported from the calling thread, and `cancel` stops decoding and the
+/// workers between frames.
 ///
 /// # Errors
-/// As [`measure_frame`]; [`FrameError::Cancelled`] when cancelled.
-pub fn band(
+/// As [`measure_frame`] for the keyframe, and a depth error at any frame (a
+/// band frame that cannot be decoded is left out of the band);
+/// [`FrameError::Cancelled`] when cancelled.
+pub fn measure_around(
     source: &mut dyn FrameSource,
-    frames: BandFrames,
+    keyframe: usize,
+    half: usize,
     ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
     progress: &dyn Fn(usize, usize),
     cancel: &AtomicBool,
-) -> Result<Option<Band>, FrameError> {
-    let BandFrames { keyframe, half, measured: known } = frames;
-    let n = source.info().frames;
+) -> Result<AroundKeyframe, FrameError> {
+    source.check_index(keyframe)?;
     let path = source.info().path.clone();
-    let (a, b) = (keyframe.saturating_sub(half), (keyframe + half).min(n.saturating_sub(1)));
-    let total = (b + 1).saturating_sub(a);
-    let known = known.filter(|_| (a..=b).contains(&keyframe));
-    let mut todo: Vec<usize> = (a..=b).filter(|&f| known.is_none() || f != keyframe).collect();
-    // From the keyframe on first: its own measurement left the decoder there,
-    // so the workers start at once, and the seek back to the sync sample before
-    // the band's first frame is decoded while they measure. The band's figures
-    // do not depend on the order.
-    todo.sort_by_key(|&f| (f < keyframe, f));
-    let threads =
-        std::thread::available_parallelism().map_or(1, |t| t.get()).min(todo.len().max(1));
+    let (a, b) = (keyframe.saturating_sub(half), keyframe.saturating_add(half));
+    let b = b.min(source.info().frames - 1);
+    let total = b + 1 - a;
+    let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total);
     let mut forks: Vec<Box<dyn DepthEstimator>> =
         (1..threads).map_while(|_| depth.fork()).collect();
     let stop = AtomicBool::new(false);
-    // Decoded frames to the workers; each worker's readings back (None: the
-    // frame was not measurable).
+    // Decoded frames to the workers, each frame's result back.
     let (frames_tx, frames_rx) = mpsc::sync_channel::<(usize, RgbFrame, f64)>(threads);
     // Held by the workers only: should every worker end, a send fails rather than waits.
     let frames_rx = Arc::new(Mutex::new(frames_rx));
-    let (done_tx, done_rx) = mpsc::channel::<Result<Option<(f64, f64)>, FrameError>>();
+    let (done_tx, done_rx) = mpsc::channel::<Done>();
     let work = |est: &mut dyn DepthEstimator,
                 frames: Arc<Mutex<mpsc::Receiver<(usize, RgbFrame, f64)>>>,
-                done: mpsc::Sender<_>| loop {
+                done: mpsc::Sender<Done>| loop {
         let next = frames.lock().unwrap_or_else(|e| e.into_inner()).recv();
         let Ok((f, frame, decode_ms)) = next else { return };
         if stop.load(Ordering::Relaxed) || cancel.load(Ordering::Relaxed) {
             continue;
         }
-        let reading = measure_decoded(frame, decode_ms, f, &path, ctx, est)
-            .map(|r| r.measurement.ok().map(|m| (m.psa, m.psd)));
-        if reading.is_err() {
+        let analysis = measure_decoded(frame, decode_ms, f, &path, ctx, est);
+        if analysis.is_err() {
             stop.store(true, Ordering::Relaxed);
         }
-        if done.send(reading).is_err() {
+        let result = if f == keyframe {
+            Done::Keyframe(Box::new(analysis))
+        } else {
+            Done::Reading(analysis.map(|r| r.measurement.ok().map(|m| (m.psa, m.psd))))
+        };
+        if done.send(result).is_err() {
             return;
         }
     };
-    let mut pairs: Vec<(f64, f64)> = known.into_iter().collect();
+    let mut pairs: Vec<(f64, f64)> = Vec::new();
+    let mut analysed: Option<FrameAnalysis> = None;
     let mut outcome: Result<(), FrameError> = Ok(());
-    let mut measured = usize::from(known.is_some());
-    let mut take = |r: Result<Option<(f64, f64)>, FrameError>,
-                    outcome: &mut Result<(), FrameError>| {
+    let mut measured = 0;
+    let mut take = |d: Done, outcome: &mut Result<(), FrameError>| {
         measured += 1;
         progress(measured, total);
-        match r {
+        let reading = match d {
+            Done::Keyframe(fa) => (*fa).map(|fa| {
+                let reading = fa.measurement.as_ref().ok().map(|m| (m.psa, m.psd));
+                analysed = Some(fa);
+                reading
+            }),
+            Done::Reading(r) => r,
+        };
+        match reading {
             Ok(p) => pairs.extend(p),
             Err(e) => {
                 if outcome.is_ok() {
@@ -274,7 +306,7 @@ pub fn band(
         }
         drop(done_tx);
         drop(frames_rx);
-        for &f in &todo {
+        for f in decoding_order(a, b, &source.chunk_starts()) {
             // A cancel becomes the outcome below, once the workers are done.
             if cancel.load(Ordering::Relaxed) || stop.load(Ordering::Relaxed) {
                 break;
@@ -287,7 +319,9 @@ pub fn band(
                     }
                 }
                 // An undecodable frame (a damaged packet) is left out of the band.
-                Err(SourceError::Decode { .. }) => take(Ok(None), &mut outcome),
+                Err(SourceError::Decode { .. }) if f != keyframe => {
+                    take(Done::Reading(Ok(None)), &mut outcome);
+                }
                 Err(e) => {
                     outcome = Err(e.into());
                     stop.store(true, Ordering::Relaxed);
@@ -312,16 +346,40 @@ pub fn band(
         outcome = Err(FrameError::Cancelled);
     }
     outcome?;
+    // Without an error or a cancel every frame was measured, the keyframe too.
+    let keyframe = analysed.ok_or(FrameError::Cancelled)?;
     progress(total, total);
-    if pairs.is_empty() {
-        return Ok(None);
+    if half == 0 || keyframe.measurement.is_err() || pairs.is_empty() {
+        return Ok(AroundKeyframe { keyframe, band: None });
     }
     let (mut psa, mut psd): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
     let measured = psa.len();
-    Ok(Some(Band {
+    let band = Some(Band {
         psa: min_med_max(&mut psa),
         psd: min_med_max(&mut psd),
         frames: [a, b],
         measured,
-    }))
+    });
+    Ok(AroundKeyframe { keyframe, band })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every frame of the band once; from a sync sample inside the band first
+    /// when the band's first frame is not one.
+    #[test]
+    fn the_band_is_decoded_from_a_sync_sample_inside_it_first() {
+        assert_eq!(
+            decoding_order(39, 59, &[0, 24, 49, 74]),
+            [49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48]
+        );
+        assert_eq!(decoding_order(40, 44, &[0, 42, 43]), [42, 43, 44, 40, 41]);
+        // The first frame a sync sample, or none inside: in order.
+        let in_order: Vec<usize> = (24..=34).collect();
+        assert_eq!(decoding_order(24, 34, &[0, 24, 30]), in_order);
+        assert_eq!(decoding_order(24, 34, &[0, 20, 35]), in_order);
+        assert_eq!(decoding_order(5, 5, &[0]), [5]);
+    }
 }

@@ -165,7 +165,7 @@ pub fn analyse(video: PathBuf, annotations: Annotations, options: JobOptions) ->
             let what = match stage {
                 Stage::Keyframe => "tracking",
                 Stage::Measure => "measuring",
-                Stage::Band => "repeatability band",
+                Stage::Band => "keyframe and repeatability band",
                 Stage::Uncertainty => "light sensitivity",
             };
             report(what, done, total);

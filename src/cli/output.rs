@@ -40,7 +40,7 @@ impl StageBars {
             let name = match stage {
                 Stage::Keyframe => "step 1",
                 Stage::Measure => "step 2",
-                Stage::Band => "band",
+                Stage::Band => "step 2 + band",
                 Stage::Uncertainty => "light sensitivity",
             };
             *current = Some((stage, progress_bar(total as u64, name)));

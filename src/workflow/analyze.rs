@@ -236,7 +236,7 @@ pub enum Stage {
     Keyframe,
     /// The measurement at the keyframe.
     Measure,
-    /// The repeatability band.
+    /// The keyframe measured with its repeatability band, in one pass.
     Band,
     /// The keyframe measured again with the light model perturbed.
     Uncertainty,

@@ -78,7 +78,9 @@ struct Buckets {
     /// First node of each bucket's chain; buckets before `next` are taken.
     head: Vec<u32>,
     next: usize,
-    /// (key, next node) of every node; freed nodes are reused.
+    /// (key, next node) of every node; freed nodes are reused. A key taken
+    /// out of the queue is marked [`REMOVED`] in its node, which stays in its
+    /// chain until the bucket is taken.
     nodes: Vec<(u64, u32)>,
     free: u32,
     /// The keys of the buckets taken.
@@ -86,6 +88,9 @@ struct Buckets {
 }
 
 const NONE: u32 = u32::MAX;
+/// The key of a node taken out of the queue: above every key (a pixel index
+/// is below 2³²−1).
+const REMOVED: u64 = u64::MAX;
 
 impl Buckets {
     /// A queue for w in [lo, hi] with `count` buckets.
@@ -109,11 +114,13 @@ impl Buckets {
         (((w - self.lo) * self.scale) as usize).min(self.head.len() - 1)
     }
 
-    fn push(&mut self, w: f32, k: u64) {
+    /// Pushes `k` (of `w`); the node that holds it, or [`NONE`] when it went
+    /// into the small heap of a bucket already taken.
+    fn push(&mut self, w: f32, k: u64) -> u32 {
         let b = self.bucket(w);
         if b < self.next {
             self.taken.push(Reverse(k));
-            return;
+            return NONE;
         }
         let node = (k, self.head[b]);
         let n = if self.free == NONE {
@@ -126,32 +133,18 @@ impl Buckets {
             n
         };
         self.head[b] = n;
+        n
     }
 
-    /// Takes `k`, pushed with `w`, out of its bucket's chain when the bucket
-    /// has not been taken yet (a key already in the small heap stays there).
-    fn remove(&mut self, w: f32, k: u64) {
-        let b = self.bucket(w);
-        if b < self.next {
+    /// Takes the key that `push` put in `node` (with `w`) out of the queue,
+    /// when its bucket has not been taken yet (a key already in the small heap
+    /// stays there). The node keeps its place in the chain, marked, until the
+    /// bucket is taken: a store, with no walk along the chain.
+    fn remove(&mut self, w: f32, node: u32) {
+        if node == NONE || self.bucket(w) < self.next {
             return;
         }
-        let mut prev = NONE;
-        let mut n = self.head[b];
-        while n != NONE {
-            let (key, after) = self.nodes[n as usize];
-            if key == k {
-                if prev == NONE {
-                    self.head[b] = after;
-                } else {
-                    self.nodes[prev as usize].1 = after;
-                }
-                self.nodes[n as usize].1 = self.free;
-                self.free = n;
-                return;
-            }
-            prev = n;
-            n = after;
-        }
+        self.nodes[node as usize].0 = REMOVED;
     }
 
     fn pop(&mut self) -> Option<u64> {
@@ -166,7 +159,9 @@ impl Buckets {
             self.next += 1;
             while n != NONE {
                 let (k, after) = self.nodes[n as usize];
-                self.taken.push(Reverse(k));
+                if k != REMOVED {
+                    self.taken.push(Reverse(k));
+                }
                 self.nodes[n as usize].1 = self.free;
                 self.free = n;
                 n = after;
@@ -192,6 +187,8 @@ struct Cell {
     lq: f32,
     hx: f32,
     hy: f32,
+    /// The queue node of the tentative w ([`Buckets::push`]).
+    node: u32,
 }
 
 /// What the front needs of the camera: the ray of every pixel and the angles
@@ -366,7 +363,14 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
     let mut cells: Vec<Cell> = grid
         .links
         .iter()
-        .map(|&[hx, hy]| Cell { acc: f32::INFINITY, w: f32::INFINITY, lq: f32::NAN, hx, hy })
+        .map(|&[hx, hy]| Cell {
+            acc: f32::INFINITY,
+            w: f32::INFINITY,
+            lq: f32::NAN,
+            hx,
+            hy,
+            node: NONE,
+        })
         .collect();
     for (i, &l) in log_q.iter().take(n).enumerate() {
         cells[padded(i)].lq = l;
@@ -390,8 +394,9 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
         }
         let c = &mut cells[padded(i)];
         if c.lq.is_finite() && v < c.w {
+            queue.remove(c.w, c.node);
             c.w = v;
-            queue.push(v, key(v, padded(i)));
+            c.node = queue.push(v, key(v, padded(i)));
         }
     }
     // The upwind (w, 1/h) along one axis from the two neighbours' accepted w
@@ -424,11 +429,9 @@ pub fn propagate(grid: &Grid, log_q: &[f32], seeds: &[(usize, f32)]) -> Vec<f32>
             };
             let cand = solve(&upwind[..len], f64::from(c.lq)) as f32;
             if cand < c.w {
-                if c.w.is_finite() {
-                    queue.remove(c.w, key(c.w, j));
-                }
+                queue.remove(c.w, c.node);
                 cells[j].w = cand;
-                queue.push(cand, key(cand, j));
+                cells[j].node = queue.push(cand, key(cand, j));
             }
         }
     }
@@ -451,13 +454,11 @@ mod tests {
     fn the_queue_pops_what_was_not_removed_in_order() {
         let mut q = Buckets::new(0.0, 1.0, 8);
         let ws: Vec<f32> = (0..40).map(|i| ((i * 37) % 40) as f32 / 40.0).collect();
-        for (i, &w) in ws.iter().enumerate() {
-            q.push(w, key(w, i));
-        }
+        let nodes: Vec<u32> = ws.iter().enumerate().map(|(i, &w)| q.push(w, key(w, i))).collect();
         // Every third key removed before any pop, then one from a bucket
         // already taken (it stays in the heap: popped stale, as before).
         for (i, &w) in ws.iter().enumerate().filter(|(i, _)| i % 3 == 0) {
-            q.remove(w, key(w, i));
+            q.remove(w, nodes[i]);
         }
         let first = q.pop().unwrap_or_else(|| unreachable!("keys left"));
         let mut want: Vec<u64> =
@@ -465,7 +466,7 @@ mod tests {
         want.sort_unstable();
         assert_eq!(first, want[0]);
         let (wi, ww) = (want[1] & 0xffff_ffff, ws[(want[1] & 0xffff_ffff) as usize]);
-        q.remove(ww, key(ww, wi as usize));
+        q.remove(ww, nodes[wi as usize]);
         let mut got = vec![first];
         while let Some(k) = q.pop() {
             got.push(k);

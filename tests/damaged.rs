@@ -85,3 +85,27 @@ fn seeking_past_the_damage_works_and_the_damage_is_a_clear_error() {
     let (ok, _, err) = run(&["analyze", "--keyframe", "65", "--band", "0"], &bad);
     assert!(!ok && err.contains("damaged.mp4") && err.contains("frame 65"), "{err}");
 }
+
+/// A pass over every frame of the demo's five GOPs decodes three at once on
+/// two cores (`--threads 0`): the records, the lost GOP remainder among them,
+/// are those of one decoder going through the file in order.
+#[test]
+fn gops_decoded_at_once_give_the_records_of_one_decoder() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = damaged(dir.path(), 60);
+    let pass = |threads: &str| {
+        let (ok, j, err) = run(&["keyframe", "--per-frame", "--threads", threads], &bad);
+        assert!(ok, "{err}");
+        j["per_frame"].clone()
+    };
+    let (together, alone) = (pass("0"), pass("1"));
+    assert_eq!(together, alone);
+    let lost: Vec<u64> = alone
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["decode_error"] == true)
+        .map(|r| r["frame"].as_u64().unwrap())
+        .collect();
+    assert_eq!(lost, (60..75).collect::<Vec<u64>>());
+}

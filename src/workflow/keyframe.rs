@@ -4,9 +4,7 @@
 //! several workers, each on its own chunk of the source (GOPs for MP4). Only
 //! boxes travel back; the tracker consumes them in frame order.
 
-use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc;
+use std::sync::atomic::AtomicBool;
 
 use serde::Serialize;
 
@@ -17,6 +15,9 @@ use crate::pipeline::segment::{self, SegmentError, SegmentParams};
 use crate::pipeline::slic::{self, SlicParams};
 use crate::pipeline::start::{self as auto, FrameCue, StartParams, StartReason};
 use crate::pipeline::track::{KeyframeSelector, TrackParams};
+
+mod pass;
+use pass::{Pass, segment_frames};
 
 /// Everything step 1 is configured by.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
@@ -248,17 +249,6 @@ fn decode_grays(
 
 /// One segmented frame: its boxes and darkest pixel.
 type Segmented = (Vec<BoxXywh>, Option<(i64, i64)>);
-/// A worker's answer for frame `.0`: its detections, or `None` when it could not be decoded.
-type WorkerMsg = Result<(usize, Option<Segmented>), KeyframeError>;
-
-/// What a decoder hands the segmenters.
-enum Decoded {
-    Frame(usize, Pixels),
-    /// Lost to a damaged packet.
-    Lost(usize),
-    Failed(KeyframeError),
-}
-
 /// Feeds frame `f`'s segmentation (or `None`: undecodable) to the tracker and
 /// returns its record and whether it is the keyframe.
 fn track_frame(
@@ -326,7 +316,8 @@ pub fn run(
     let mut per_frame = Vec::new();
     let (keyframe, start, start_reason) = match opts.start {
         StartSpec::Frame(start) => {
-            let done = segment_frames(source, &pass, start, &mut |f, seg| {
+            let whole = !opts.stop_at_keyframe;
+            let done = segment_frames(source, &pass, start, whole, &mut |f, seg| {
                 let (record, is_keyframe) = track_frame(&mut selector, f, seg.as_ref());
                 per_frame.push(record);
                 !(is_keyframe && opts.stop_at_keyframe)
@@ -346,7 +337,7 @@ pub fn run(
             // Every frame is segmented once; the start is found over the cues and
             // the tracker replayed from it over the same segmentations.
             let mut all: Vec<Option<Segmented>> = Vec::with_capacity(info.frames);
-            let done = segment_frames(source, &pass, 0, &mut |_, seg| {
+            let done = segment_frames(source, &pass, 0, true, &mut |_, seg| {
                 all.push(seg);
                 true
             })?;
@@ -377,225 +368,6 @@ pub fn run(
         }
     };
     Ok(KeyframeResult { fov, fov_detected_from, start, start_reason, keyframe, per_frame })
-}
-
-/// What a segmenting pass runs with, besides its source and first frame.
-#[derive(Clone, Copy)]
-struct Pass<'a> {
-    params: &'a KeyframeParams,
-    opts: &'a KeyframeOptions,
-    fov: &'a FovMask,
-    progress: &'a (dyn Fn(usize, usize) + Sync),
-    cancel: &'a AtomicBool,
-}
-
-/// Decodes and segments frames `from..` on worker threads and hands them to
-/// `on_frame` in frame order (`None`: the frame could not be decoded) until it
-/// returns `false` or the frames run out. Returns how many frames were handed.
-fn segment_frames(
-    source: &mut dyn FrameSource,
-    pass: &Pass<'_>,
-    from: usize,
-    on_frame: &mut dyn FnMut(usize, Option<Segmented>) -> bool,
-) -> Result<usize, KeyframeError> {
-    let Pass { params, opts, fov, progress, cancel } = *pass;
-    let info = source.info().clone();
-    // Chunks [a, b) covering from..frames.
-    let mut bounds: Vec<usize> =
-        source.chunk_starts().into_iter().filter(|&s| s > from && s < info.frames).collect();
-    bounds.insert(0, from);
-    bounds.push(info.frames);
-    let chunks: Vec<(usize, usize)> = bounds.windows(2).map(|w| (w[0], w[1])).collect();
-    let threads = if opts.threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        opts.threads
-    }
-    .clamp(1, chunks.len().max(1));
-    let total = info.frames - from;
-    let next_chunk = AtomicUsize::new(0);
-    let stop = AtomicBool::new(false);
-    let mut handed = 0;
-    let mut outcome: Result<(), KeyframeError> = Ok(());
-
-    // Two stages, so that decoding and step 1 overlap even in a file with one
-    // long GOP: decoders (one per chunk at a time, up to one per core) hand
-    // frames to segmenters (one per core) through a short queue, and the
-    // segmenters hand their results to the receiving loop, which puts them in
-    // order. With two chunks or more a decoder, the decoders segment their own
-    // frames (`inline` below).
-    let (frames_tx, frames_rx) = mpsc::sync_channel::<Decoded>(2 * threads);
-    let frames_rx = std::sync::Mutex::new(frames_rx);
-    // Frame buffers go back to the decoders: no allocation per frame.
-    let pool = std::sync::Mutex::new(Vec::<Pixels>::new());
-    let needs_rgb = opts.segmenter.needs_rgb();
-    // Each decoder reads through its own handle on the input; the first
-    // through the caller's, whose decoder is already set up (and may hold the
-    // first frame).
-    let decoders = threads.min(chunks.len());
-    let mut reopened = Vec::new();
-    for _ in 1..decoders {
-        match source.reopen() {
-            Ok(h) => reopened.push(h),
-            Err(e) => {
-                outcome = Err(e.into());
-                break;
-            }
-        }
-    }
-    let sources = std::iter::once(source).chain(reopened.iter_mut().map(|h| h.as_mut()));
-    // With at least two GOPs a decoder, the decoders keep every core busy on
-    // their own and segment their frames themselves: no hand-over of each
-    // frame to another core. Fewer GOPs than that leave cores idle without
-    // the segmenters.
-    let inline = chunks.len() >= 2 * threads;
-    // Step 1 on one decoded frame, wherever it runs.
-    let segment_one = |decoded: Decoded| -> WorkerMsg {
-        match decoded {
-            Decoded::Frame(f, mut px) => {
-                if let Some(rgb) = &px.rgb {
-                    segment::gray_into(rgb, &mut px.gray);
-                }
-                let msg = detect(&px, fov, &params.segment, opts.segmenter)
-                    .map(|(d, k)| (f, Some((d, k))))
-                    .map_err(|source| KeyframeError::Segment { path: info.path.clone(), source });
-                pool.lock().unwrap_or_else(|e| e.into_inner()).push(px);
-                msg
-            }
-            Decoded::Lost(g) => Ok((g, None)),
-            Decoded::Failed(e) => Err(e),
-        }
-    };
-    std::thread::scope(|scope| {
-        let (tx, rx) = mpsc::sync_channel::<WorkerMsg>(256);
-        let mut handles = Vec::new();
-        for src in sources {
-            let frames_tx = frames_tx.clone();
-            let (chunks, next_chunk, stop, pool) = (&chunks, &next_chunk, &stop, &pool);
-            let (results, segment_one) = (tx.clone(), &segment_one);
-            // A decoder's frames: segmented here, or handed to the segmenters.
-            let hand = move |msg: Decoded| -> bool {
-                if inline {
-                    let out = segment_one(msg);
-                    let failed = out.is_err();
-                    if results.send(out).is_err() || failed {
-                        stop.store(true, Ordering::SeqCst);
-                        return false;
-                    }
-                    true
-                } else {
-                    let failed = matches!(msg, Decoded::Failed(_));
-                    frames_tx.send(msg).is_ok() && !failed
-                }
-            };
-            handles.push(scope.spawn(move || {
-                loop {
-                    let c = next_chunk.fetch_add(1, Ordering::SeqCst);
-                    let Some(&(a, b)) = chunks.get(c) else { break };
-                    let mut f = a;
-                    while f < b {
-                        if stop.load(Ordering::Relaxed) {
-                            return;
-                        }
-                        let mut px = pool
-                            .lock()
-                            .unwrap_or_else(|e| e.into_inner())
-                            .pop()
-                            .unwrap_or_default();
-                        let read = if needs_rgb {
-                            let rgb = px.rgb.get_or_insert_with(RgbFrame::default);
-                            src.frame_into(f, rgb)
-                        } else {
-                            src.gray_into(f, &mut px.gray)
-                        };
-                        let msg = match read {
-                            Ok(()) => Decoded::Frame(f, px),
-                            // A damaged packet: the frames up to the next sync sample
-                            // depend on it and are lost; the next chunk decodes afresh.
-                            Err(SourceError::Decode { .. }) => {
-                                for g in f..b {
-                                    if !hand(Decoded::Lost(g)) {
-                                        return;
-                                    }
-                                }
-                                break;
-                            }
-                            Err(e) => Decoded::Failed(e.into()),
-                        };
-                        if !hand(msg) {
-                            return;
-                        }
-                        f += 1;
-                    }
-                }
-            }));
-        }
-        // The segmenters end when every decoder has dropped its sender.
-        drop(frames_tx);
-        let segmenters = if inline { 0 } else { threads };
-        for _ in 0..segmenters {
-            let tx = tx.clone();
-            let (frames_rx, stop, segment_one) = (&frames_rx, &stop, &segment_one);
-            handles.push(scope.spawn(move || {
-                loop {
-                    let next = frames_rx.lock().unwrap_or_else(|e| e.into_inner()).recv();
-                    let Ok(decoded) = next else { return };
-                    // After a stop, frames are only drained so decoders can finish.
-                    if stop.load(Ordering::Relaxed) {
-                        continue;
-                    }
-                    let msg = segment_one(decoded);
-                    let failed = msg.is_err();
-                    if tx.send(msg).is_err() || failed {
-                        stop.store(true, Ordering::SeqCst);
-                    }
-                }
-            }));
-        }
-        drop(tx);
-        if outcome.is_err() {
-            stop.store(true, Ordering::SeqCst);
-        }
-        let mut waiting: BTreeMap<usize, Option<Segmented>> = BTreeMap::new();
-        let mut next = from;
-        'receive: while outcome.is_ok() && next < info.frames {
-            if cancel.load(Ordering::Relaxed) {
-                outcome = Err(KeyframeError::Cancelled);
-                break;
-            }
-            let Ok(msg) = rx.recv() else { break };
-            match msg {
-                Ok((f, segmented)) => {
-                    waiting.insert(f, segmented);
-                }
-                Err(e) => {
-                    outcome = Err(e);
-                    break;
-                }
-            }
-            while let Some(segmented) = waiting.remove(&next) {
-                let go_on = on_frame(next, segmented);
-                next += 1;
-                handed += 1;
-                progress(next - from, total);
-                if !go_on {
-                    break 'receive;
-                }
-            }
-        }
-        stop.store(true, Ordering::SeqCst);
-        // Unblock workers waiting on a full channel, then join them.
-        while rx.try_recv().is_ok() {}
-        for h in handles {
-            while !h.is_finished() {
-                while rx.try_recv().is_ok() {}
-                std::thread::yield_now();
-            }
-            let _ = h.join();
-        }
-    });
-    outcome?;
-    Ok(handed)
 }
 
 /// One frame and its step-1 segmentation with the given FOV and thresholds

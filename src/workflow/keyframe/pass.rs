@@ -35,7 +35,7 @@ pub(super) struct Pass<'a> {
 
 /// How many of `chunks` (frame ranges, each decoded on its own from its sync
 /// sample) to decode at once on `cores` cores in a pass over every frame: the
-/// count, from one per core to four, whose simulated pass ends first (the
+/// count, from one per core to `most`, whose simulated pass ends first (the
 /// chunks claimed in order as decoders finish, the cores shared evenly by the
 /// decoders running), the smaller on a tie. One decoder per core leaves a
 /// core idle for a whole GOP whenever the GOPs do not divide evenly among the
@@ -44,7 +44,7 @@ pub(super) struct Pass<'a> {
 /// recording of three 250-frame GOPs: 1.26× faster, the same CPU time). A
 /// pass that may stop at the keyframe keeps one per core: the chunks after it
 /// would be decoded for nothing.
-fn concurrent_decoders(chunks: &[(usize, usize)], cores: usize) -> usize {
+fn concurrent_decoders(chunks: &[(usize, usize)], cores: usize, most: usize) -> usize {
     let cores = cores.max(1);
     let sizes: Vec<f64> = chunks.iter().map(|&(a, b)| b.saturating_sub(a) as f64).collect();
     let ends = |decoders: usize| -> f64 {
@@ -66,7 +66,7 @@ fn concurrent_decoders(chunks: &[(usize, usize)], cores: usize) -> usize {
         }
         t
     };
-    let most = (4 * cores).min(chunks.len()).max(cores);
+    let most = most.min(chunks.len()).max(cores);
     let mut best = (ends(cores), cores);
     for d in cores + 1..=most {
         let t = ends(d);
@@ -125,7 +125,11 @@ pub(super) fn segment_frames(
     // through the caller's, whose decoder is already set up (and may hold the
     // first frame).
     let decoders = if whole && opts.threads == 0 {
-        concurrent_decoders(&chunks, threads)
+        // Two per core at most, and no more than 1 GiB of decoders: each holds
+        // about 20 bytes a pixel (its reference pictures and buffers; 38 MiB
+        // more peak memory for a third decoder at 1080p).
+        let pixels = (info.width * info.height).max(1);
+        concurrent_decoders(&chunks, threads, (2 * threads).min((1 << 30) / (20 * pixels)))
     } else {
         threads.min(chunks.len())
     };
@@ -305,19 +309,25 @@ mod tests {
         let equal = |n: usize| -> Vec<(usize, usize)> {
             (0..n).map(|i| (i * 250, (i + 1) * 250)).collect()
         };
-        assert_eq!(concurrent_decoders(&equal(3), 2), 3);
-        assert_eq!(concurrent_decoders(&equal(4), 2), 2);
-        assert_eq!(concurrent_decoders(&equal(8), 2), 2);
+        assert_eq!(concurrent_decoders(&equal(3), 2, 4), 3);
+        assert_eq!(concurrent_decoders(&equal(4), 2, 4), 2);
+        assert_eq!(concurrent_decoders(&equal(8), 2, 4), 2);
         // Five on two cores: three at once, then two, end at 2.5 GOPs like five at once.
-        assert_eq!(concurrent_decoders(&equal(5), 2), 3);
+        assert_eq!(concurrent_decoders(&equal(5), 2, 4), 3);
         // Nine: three rounds of three take 4.5 GOPs, one per core five.
-        assert_eq!(concurrent_decoders(&equal(9), 2), 3);
-        assert_eq!(concurrent_decoders(&equal(1), 1), 1);
+        assert_eq!(concurrent_decoders(&equal(9), 2, 4), 3);
+        assert_eq!(concurrent_decoders(&equal(1), 1, 4), 1);
+        // Seven: four, then three, end at 3.5 GOPs (one per core: 4).
+        assert_eq!(concurrent_decoders(&equal(7), 2, 4), 4);
+        // No more than allowed (three at once are no better on seven: 1.5 +
+        // 1.5 + 1), and never fewer than one per core.
+        assert_eq!(concurrent_decoders(&equal(7), 2, 3), 2);
+        assert_eq!(concurrent_decoders(&equal(3), 2, 1), 2);
         // A short last GOP: two long ones and a short one, still three at once.
-        assert_eq!(concurrent_decoders(&[(0, 250), (250, 500), (500, 510)], 2), 3);
+        assert_eq!(concurrent_decoders(&[(0, 250), (250, 500), (500, 510)], 2, 4), 3);
         // Two long GOPs and many short ones balance on two decoders.
         let mut mixed = vec![(0, 250), (250, 500)];
         mixed.extend((0..50).map(|i| (500 + 5 * i, 505 + 5 * i)));
-        assert_eq!(concurrent_decoders(&mixed, 2), 2);
+        assert_eq!(concurrent_decoders(&mixed, 2, 4), 2);
     }
 }

@@ -30,6 +30,17 @@ fn run(args: &[&str], input: &Path) -> (bool, serde_json::Value, String) {
     (out.status.success(), serde_json::from_slice(&out.stdout).unwrap_or_default(), stderr)
 }
 
+/// The frames of `per_frame` records marked `decode_error`.
+fn lost(per_frame: &serde_json::Value) -> Vec<u64> {
+    per_frame
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["decode_error"] == true)
+        .map(|r| r["frame"].as_u64().unwrap())
+        .collect()
+}
+
 #[test]
 fn a_damaged_packet_loses_only_its_gop_remainder_on_both_decoders() {
     let dir = tempfile::tempdir().unwrap();
@@ -43,14 +54,7 @@ fn a_damaged_packet_loses_only_its_gop_remainder_on_both_decoders() {
         let (ok, j, err) = run(&["keyframe", "--per-frame", "--decoder", decoder], &bad);
         assert!(ok, "{decoder}: {err}");
         assert_eq!(j["decoder"], "openh264", "{decoder}");
-        let lost: Vec<u64> = j["per_frame"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|r| r["decode_error"] == true)
-            .map(|r| r["frame"].as_u64().unwrap())
-            .collect();
-        assert_eq!(lost, (60..75).collect::<Vec<u64>>(), "{decoder}");
+        assert_eq!(lost(&j["per_frame"]), (60..75).collect::<Vec<u64>>(), "{decoder}");
         assert_eq!(j["keyframe"], good["keyframe"], "{decoder}");
         // Every other frame is the intact file's.
         let (a, b) = (j["per_frame"].as_array().unwrap(), good["per_frame"].as_array().unwrap());
@@ -100,12 +104,5 @@ fn gops_decoded_at_once_give_the_records_of_one_decoder() {
     };
     let (together, alone) = (pass("0"), pass("1"));
     assert_eq!(together, alone);
-    let lost: Vec<u64> = alone
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter(|r| r["decode_error"] == true)
-        .map(|r| r["frame"].as_u64().unwrap())
-        .collect();
-    assert_eq!(lost, (60..75).collect::<Vec<u64>>());
+    assert_eq!(lost(&alone), (60..75).collect::<Vec<u64>>());
 }

@@ -98,25 +98,25 @@ fn band_and_interval(c: &mut Criterion) {
         uncertainty::perturbations(cal.light, uncertainty::edge_half_angle(&cal.camera, &fov));
     let mut g = c.benchmark_group("measure_band");
     g.sample_size(10);
-    let around = |src: &mut dyn FrameSource, est: &mut Photometric, half| {
-        measure::measure_around(src, k, half, &ctx, est, &|_, _| {}, &no)
+    let around = |src: &mut dyn FrameSource, est: &mut Photometric, half, readings: bool| {
+        let again =
+            if readings { uncertainty::estimators(&perturbed, &cal.camera) } else { Vec::new() };
+        let what = measure::Around { keyframe: k, half, again };
+        measure::measure_around(src, what, &ctx, est, &|_, _| {}, &no)
             .unwrap_or_else(|e| panic!("{e}"))
     };
     g.bench_function(BenchmarkId::new("keyframe_alone", "640x512"), |b| {
-        b.iter(|| around(src.as_mut(), &mut est, 0))
+        b.iter(|| around(src.as_mut(), &mut est, 0, false))
     });
     g.bench_function(BenchmarkId::new("keyframe_and_band_pm10", "640x512"), |b| {
-        b.iter(|| around(src.as_mut(), &mut est, 10))
+        b.iter(|| around(src.as_mut(), &mut est, 10, false))
     });
     g.bench_function(BenchmarkId::new("keyframe_to_psa_with_interval", "640x512"), |b| {
         b.iter(|| {
-            let measured = around(src.as_mut(), &mut est, 10);
-            let sections = Default::default();
-            let fa = &measured.keyframe;
+            let measured = around(src.as_mut(), &mut est, 10, true);
             let readings =
-                uncertainty::photometric_readings(fa, k, &video, &ctx, &perturbed, &sections)
-                    .unwrap_or_else(|e| panic!("{e}"));
-            let m = fa.measurement.as_ref().ok()?;
+                uncertainty::readings(&perturbed, measured.again, &Default::default(), &mp);
+            let m = measured.keyframe.measurement.as_ref().ok()?;
             Some(uncertainty::Interval::new(m.psa, m.psd, measured.band.as_ref(), readings))
         })
     });
@@ -145,21 +145,28 @@ fn sensitivity(
     let perturbed = uncertainty::perturbations(ph.optics.light, edge);
     let mut g = c.benchmark_group("measure_light_sensitivity");
     g.sample_size(10);
-    g.bench_function(BenchmarkId::new(format!("{}_readings", perturbed.len()), "640x512"), |b| {
-        b.iter(|| {
-            std::hint::black_box(
-                uncertainty::photometric_readings(
-                    &fa,
-                    40,
-                    path,
-                    &ctx,
-                    &perturbed,
-                    &Default::default(),
-                )
-                .unwrap_or_else(|e| panic!("{e}")),
-            )
-        })
-    });
+    // One reading after another, on one core: the cost of a reading.
+    g.bench_function(
+        BenchmarkId::new(format!("{}_readings_one_core", perturbed.len()), "640x512"),
+        |b| {
+            b.iter(|| {
+                for mut e in uncertainty::estimators(&perturbed, &ph.camera) {
+                    let mut t = MeasureTimings::default();
+                    let (_, _, m) = measure::measure_segmented(
+                        &fa.frame,
+                        &fa.segmentation,
+                        40,
+                        path,
+                        &ctx,
+                        e.as_mut(),
+                        &mut t,
+                    )
+                    .unwrap_or_else(|e| panic!("{e}"));
+                    std::hint::black_box(m.ok());
+                }
+            })
+        },
+    );
     g.finish();
 }
 

@@ -234,7 +234,8 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
 
 /// The keyframe and its band in one pass, spread over threads (an estimator
 /// each), give exactly what one thread gives and what measuring each frame on
-/// its own gives, and report progress up to the number of frames.
+/// its own gives, and report progress up to the number of frames; so do the
+/// keyframe's readings with other estimators.
 #[test]
 fn band_over_threads_matches_one_thread() {
     let (name, params) = common::cases().remove(0);
@@ -252,15 +253,16 @@ fn band_over_threads_matches_one_thread() {
     let starts = src.chunk_starts();
     assert!(!starts.contains(&44) && starts.iter().any(|s| (45..=56).contains(s)), "{starts:?}");
     let mut photo = Photometric::new(cal.light);
+    let around = |half| measure::Around { keyframe: 50, half, again: Vec::new() };
     let threaded =
-        measure::measure_around(src.as_mut(), 50, 6, &ctx, &mut photo, &progress, &no).unwrap();
+        measure::measure_around(src.as_mut(), around(6), &ctx, &mut photo, &progress, &no).unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
     let band = threaded.band.unwrap();
     assert_eq!((band.frames, band.measured), ([44, 56], 13));
     let mut photo = Photometric::new(cal.light);
     let mut one_thread = Using(move |f: &Frame, c: &Cam, v: &FovMask| photo.estimate(f, c, v));
     let single =
-        measure::measure_around(src.as_mut(), 50, 6, &ctx, &mut one_thread, &|_, _| {}, &no)
+        measure::measure_around(src.as_mut(), around(6), &ctx, &mut one_thread, &|_, _| {}, &no)
             .unwrap();
     let single_band = single.band.unwrap();
     assert_eq!((band.psa, band.psd), (single_band.psa, single_band.psd));
@@ -279,9 +281,19 @@ fn band_over_threads_matches_one_thread() {
         [band.psa[0], band.psa[1], band.psa[2]],
         [readings[0].0, readings[6].0, readings[12].0]
     );
-    // Without a band, the keyframe alone.
+    // Without a band, the keyframe alone; measured again with other
+    // estimators, what each gives on its own.
+    let again = vec![
+        Box::new(Photometric::new(cal.light)) as Box<dyn DepthEstimator>,
+        Box::new(Photometric::closed_form(cal.light)),
+    ];
+    let alone = measure::Around { keyframe: 50, half: 0, again };
     let alone =
-        measure::measure_around(src.as_mut(), 50, 0, &ctx, &mut photo, &|_, _| {}, &no).unwrap();
+        measure::measure_around(src.as_mut(), alone, &ctx, &mut photo, &|_, _| {}, &no).unwrap();
     assert!(alone.band.is_none());
     assert_eq!(alone.keyframe.measurement.map(|m| m.psa).ok(), Some(key.psa));
+    let mut closed_form = Photometric::closed_form(cal.light);
+    let closed = measure::measure_frame(src.as_mut(), 50, &ctx, &mut closed_form).unwrap();
+    let again: Vec<f64> = alone.again.into_iter().map(|m| m.unwrap().psa).collect();
+    assert_eq!(again, [key.psa, closed.measurement.unwrap().psa]);
 }

@@ -164,9 +164,7 @@ pub fn analyse(video: PathBuf, annotations: Annotations, options: JobOptions) ->
         let progress = |stage: Stage, done, total| {
             let what = match stage {
                 Stage::Keyframe => "tracking",
-                Stage::Measure => "measuring",
-                Stage::Band => "keyframe and repeatability band",
-                Stage::Uncertainty => "light sensitivity",
+                Stage::Measure => "measuring keyframe, band and light readings",
             };
             report(what, done, total);
         };

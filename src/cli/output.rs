@@ -40,8 +40,6 @@ impl StageBars {
             let name = match stage {
                 Stage::Keyframe => "step 1",
                 Stage::Measure => "step 2",
-                Stage::Band => "step 2 + band",
-                Stage::Uncertainty => "light sensitivity",
             };
             *current = Some((stage, progress_bar(total as u64, name)));
         }

@@ -62,14 +62,12 @@ struct PatientWire<'a> {
 #[derive(Serialize)]
 struct Timings {
     step1: f64,
+    /// The pass measuring the keyframe, its band and its light readings.
     #[serde(skip_serializing_if = "Option::is_none")]
     step2: Option<f64>,
+    /// The keyframe's own stages within it.
     #[serde(skip_serializing_if = "Option::is_none")]
     step2_stages: Option<MeasureTimings>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    band: Option<f64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    uncertainty: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -170,13 +168,8 @@ fn incomplete_rule(mp: &MeasureParams) -> String {
 
 fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<'a> {
     let t = &a.timings;
-    let timings_ms = Timings {
-        step1: t.keyframe,
-        step2: t.measure.map(|s| s.total()),
-        step2_stages: t.measure,
-        band: t.measure.and(t.band),
-        uncertainty: t.uncertainty,
-    };
+    let timings_ms =
+        Timings { step1: t.keyframe, step2: t.measure.and(t.pass), step2_stages: t.measure };
     let source = m.keyframe.map_or(KeyframeSource::Auto, |k| k.1);
     let (measurable, reason, result) = match a.measurement() {
         Ok(r) => {

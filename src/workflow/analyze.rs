@@ -234,12 +234,8 @@ impl Request {
 pub enum Stage {
     /// The keyframe pass over the frames.
     Keyframe,
-    /// The measurement at the keyframe.
+    /// The measurement at the keyframe, with its band and light readings.
     Measure,
-    /// The keyframe measured with its repeatability band, in one pass.
-    Band,
-    /// The keyframe measured again with the light model perturbed.
-    Uncertainty,
 }
 
 /// Progress: (stage, done, total), called from the analysing thread.
@@ -289,10 +285,10 @@ pub enum AnalysisError {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Timings {
     pub keyframe: f64,
-    /// The measurement's stages, when a frame was measured.
+    /// The keyframe's own measurement stages, when a frame was measured.
     pub measure: Option<MeasureTimings>,
-    pub band: Option<f64>,
-    pub uncertainty: Option<f64>,
+    /// The pass that measures the keyframe with its band and light readings.
+    pub pass: Option<f64>,
 }
 
 /// The measurement at the keyframe, and what it was measured with.
@@ -516,25 +512,31 @@ pub fn analyze_with(
             segment: &req.params.segment,
             measure: &params,
         };
-        // The keyframe with its band, in one pass; without a band, the keyframe alone.
-        let stage = if req.band > 0 { Stage::Band } else { Stage::Measure };
-        progress(stage, 0, 1);
+        // The light models of the interval; a learned model has no light
+        // parameters to perturb.
+        let perturbed = match (&req.depth, req.uncertainty) {
+            (DepthChoice::Photometric, true) => uncertainty::perturbations(
+                cal.light,
+                uncertainty::edge_half_angle(&camera, &out.fov),
+            ),
+            _ => Vec::new(),
+        };
+        // The keyframe, its band and its light readings, in one pass.
+        progress(Stage::Measure, 0, 1);
         let t2 = Instant::now();
-        let report = |d, t| progress(stage, d, t);
-        let around = measure::measure_around(
-            frames.as_mut(),
-            k,
-            req.band,
-            &ctx,
-            depth.as_mut(),
-            &report,
-            cancel,
-        )
-        .map_err(|e| match e {
-            FrameError::Cancelled => AnalysisError::Cancelled,
-            e => e.into(),
-        })?;
-        timings.band = Some(if req.band > 0 { ms(t2) } else { 0.0 });
+        let report = |d, t| progress(Stage::Measure, d, t);
+        let what = measure::Around {
+            keyframe: k,
+            half: req.band,
+            again: uncertainty::estimators(&perturbed, &camera),
+        };
+        let around =
+            measure::measure_around(frames.as_mut(), what, &ctx, depth.as_mut(), &report, cancel)
+                .map_err(|e| match e {
+                FrameError::Cancelled => AnalysisError::Cancelled,
+                e => e.into(),
+            })?;
+        timings.pass = Some(ms(t2));
         measured.band = around.band;
         let mut fa = around.keyframe;
         // The band took the keyframe's reading as measured automatically.
@@ -548,34 +550,16 @@ pub fn analyze_with(
                 &params,
             );
         }
-        if fa.measurement.is_err() {
-            // Sections given by hand that do not measure: no band either.
-            measured.band = None;
-        }
         timings.measure = Some(fa.timings);
-        if let Ok(m) = &fa.measurement {
-            let t3 = Instant::now();
-            let readings = match (&req.depth, req.uncertainty) {
-                (DepthChoice::Photometric, true) => {
-                    let edge = uncertainty::edge_half_angle(&camera, &out.fov);
-                    let perturbed = uncertainty::perturbations(cal.light, edge);
-                    progress(Stage::Uncertainty, 0, 1);
-                    let r = uncertainty::photometric_readings(
-                        &fa,
-                        k,
-                        &req.input,
-                        &ctx,
-                        &perturbed,
-                        &req.sections,
-                    )?;
-                    progress(Stage::Uncertainty, 1, 1);
-                    timings.uncertainty = Some(ms(t3));
-                    r
-                }
-                // A learned model has no light parameters to perturb.
-                _ => Vec::new(),
-            };
-            measured.interval = Some(Interval::new(m.psa, m.psd, measured.band.as_ref(), readings));
+        match &fa.measurement {
+            Ok(m) => {
+                let readings =
+                    uncertainty::readings(&perturbed, around.again, &req.sections, &params);
+                measured.interval =
+                    Some(Interval::new(m.psa, m.psd, measured.band.as_ref(), readings));
+            }
+            // Sections given by hand that do not measure: no band either.
+            Err(_) => measured.band = None,
         }
         measured.frame = Some(fa);
     }

@@ -181,7 +181,19 @@ fn min_med_max(v: &mut [f64]) -> [f64; 3] {
     [v[0], med, v[n - 1]]
 }
 
-/// The keyframe and the frames around it, measured in one pass.
+/// What [`measure_around`] measures: the keyframe, its band, and the
+/// keyframe again with other estimators.
+pub struct Around {
+    pub keyframe: usize,
+    /// The band's half-width: keyframe ± half, clipped to the video (0: no band).
+    pub half: usize,
+    /// Estimators to measure the keyframe with too, on its segmentation (the
+    /// light models of the interval).
+    pub again: Vec<Box<dyn DepthEstimator>>,
+}
+
+/// The keyframe, the frames around it and the keyframe's other readings,
+/// measured in one pass.
 #[derive(Debug)]
 pub struct AroundKeyframe {
     /// Everything measured at the keyframe.
@@ -189,14 +201,31 @@ pub struct AroundKeyframe {
     /// PSA and PSD over keyframe ± half, the keyframe's own reading among
     /// them; `None` with half 0, or when the keyframe is not measurable.
     pub band: Option<Band>,
+    /// The keyframe's measurement with each of [`Around::again`], in order.
+    pub again: Vec<Result<Measurement, MeasureError>>,
 }
 
-/// What a worker of [`measure_around`] sends back for one frame.
+/// The keyframe as decoded and segmented, shared by the jobs that measure it.
+type Keyframe = Arc<(RgbFrame, Segmentation)>;
+
+/// A job of [`measure_around`]'s workers.
+enum Job {
+    /// A band frame, decoded in `.2` ms.
+    Frame(usize, RgbFrame, f64),
+    /// The keyframe, with its decoding and segmentation times.
+    Key(Keyframe, MeasureTimings),
+    /// The keyframe with the `.0`th estimator of [`Around::again`].
+    Again(usize, Box<dyn DepthEstimator>, Keyframe),
+}
+
+/// What a worker sends back for a job.
 enum Done {
-    /// The keyframe's whole analysis.
-    Keyframe(Box<Result<FrameAnalysis, FrameError>>),
-    /// Another frame's (PSA, PSD), `None` when it is not measurable.
+    /// The keyframe's depth, 3D model and measurement, and its timings.
+    Keyframe(Box<Result<(Measured, MeasureTimings), FrameError>>),
+    /// A band frame's (PSA, PSD), `None` when it is not measurable.
     Reading(Result<Option<(f64, f64)>, FrameError>),
+    /// The `.0`th other reading of the keyframe.
+    Again(usize, Result<Result<Measurement, MeasureError>, FrameError>),
 }
 
 /// Frames a..=b in the order they are decoded. Where a is not a sync sample
@@ -212,81 +241,104 @@ fn decoding_order(a: usize, b: usize, starts: &[usize]) -> Vec<usize> {
     }
 }
 
-/// Measures frame `keyframe` and, with `half` > 0, the band of keyframe ±
-/// half (clipped to the video), in one pass: every frame, the keyframe among
-/// them, is decoded once, on the calling thread, in [`decoding_order`].
-/// (Measuring the keyframe first and the band after decoded the stretch from
-/// the sync sample before the band to the keyframe twice, and left the second
-/// core idle while the keyframe was measured.) One worker per core measures
-/// them, each with its own estimator when the estimator forks (else one
-/// worker with `depth`). The keyframe is analysed in full, and its reading is
-/// one of the band's; the band's figures depend neither on the order nor on
-/// which worker measures what. Progress (frames measured, frames in the band)
+/// Measures the keyframe, its band (with `half` > 0) and the keyframe again
+/// with each of the `again` estimators, in one pass. Every frame, the keyframe
+/// among them, is decoded once, on the calling thread, in [`decoding_order`];
+/// the keyframe is segmented there too, so that its other readings start as
+/// soon as it is decoded. (Measuring the keyframe, then the band, then the
+/// other readings decoded the stretch from the sync sample before the band to
+/// the keyframe twice, and left a core idle while the keyframe was measured
+/// and whenever a stage's jobs did not divide evenly among the cores.) One
+/// worker per core takes the jobs, each with its own estimator when the
+/// estimator forks (else one worker with `depth`). The keyframe is analysed
+/// in full, and its reading is one of the band's; the figures depend neither
+/// on the order nor on which worker measures what. Progress (jobs done, jobs)
 /// is reported from the calling thread, and `cancel` stops decoding and the
-/// workers between frames.
+/// workers between jobs.
 ///
 /// # Errors
-/// As [`measure_frame`] for the keyframe, and a depth error at any frame (a
-/// band frame that cannot be decoded is left out of the band);
+/// As [`measure_frame`] for the keyframe, and a depth error at any frame or
+/// reading (a band frame that cannot be decoded is left out of the band);
 /// [`FrameError::Cancelled`] when cancelled.
 pub fn measure_around(
     source: &mut dyn FrameSource,
-    keyframe: usize,
-    half: usize,
+    what: Around,
     ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
     progress: &dyn Fn(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<AroundKeyframe, FrameError> {
+    let Around { keyframe, half, mut again } = what;
     source.check_index(keyframe)?;
     let path = source.info().path.clone();
     let (a, b) = (keyframe.saturating_sub(half), keyframe.saturating_add(half));
     let b = b.min(source.info().frames - 1);
-    let total = b + 1 - a;
+    let others = again.len();
+    let total = b + 1 - a + others;
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total);
     let mut forks: Vec<Box<dyn DepthEstimator>> =
         (1..threads).map_while(|_| depth.fork()).collect();
     let stop = AtomicBool::new(false);
-    // Decoded frames to the workers, each frame's result back.
-    let (frames_tx, frames_rx) = mpsc::sync_channel::<(usize, RgbFrame, f64)>(threads);
+    // Jobs to the workers, each job's result back.
+    let (jobs_tx, jobs_rx) = mpsc::sync_channel::<Job>(threads);
     // Held by the workers only: should every worker end, a send fails rather than waits.
-    let frames_rx = Arc::new(Mutex::new(frames_rx));
+    let jobs_rx = Arc::new(Mutex::new(jobs_rx));
     let (done_tx, done_rx) = mpsc::channel::<Done>();
     let work = |est: &mut dyn DepthEstimator,
-                frames: Arc<Mutex<mpsc::Receiver<(usize, RgbFrame, f64)>>>,
+                jobs: Arc<Mutex<mpsc::Receiver<Job>>>,
                 done: mpsc::Sender<Done>| loop {
-        let next = frames.lock().unwrap_or_else(|e| e.into_inner()).recv();
-        let Ok((f, frame, decode_ms)) = next else { return };
+        let next = jobs.lock().unwrap_or_else(|e| e.into_inner()).recv();
+        let Ok(job) = next else { return };
         if stop.load(Ordering::Relaxed) || cancel.load(Ordering::Relaxed) {
             continue;
         }
-        let analysis = measure_decoded(frame, decode_ms, f, &path, ctx, est);
-        if analysis.is_err() {
+        let result = match job {
+            Job::Frame(f, frame, decode_ms) => Done::Reading(
+                measure_decoded(frame, decode_ms, f, &path, ctx, est)
+                    .map(|r| r.measurement.ok().map(|m| (m.psa, m.psd))),
+            ),
+            Job::Key(key, mut t) => Done::Keyframe(Box::new(
+                measure_segmented(&key.0, &key.1, keyframe, &path, ctx, est, &mut t)
+                    .map(|m| (m, t)),
+            )),
+            Job::Again(i, mut other, key) => {
+                let mut t = MeasureTimings::default();
+                let m =
+                    measure_segmented(&key.0, &key.1, keyframe, &path, ctx, other.as_mut(), &mut t);
+                Done::Again(i, m.map(|(_, _, m)| m))
+            }
+        };
+        let failed = matches!(
+            &result,
+            Done::Keyframe(r) if r.is_err()
+        ) || matches!(&result, Done::Reading(Err(_)) | Done::Again(_, Err(_)));
+        if failed {
             stop.store(true, Ordering::Relaxed);
         }
-        let result = if f == keyframe {
-            Done::Keyframe(Box::new(analysis))
-        } else {
-            Done::Reading(analysis.map(|r| r.measurement.ok().map(|m| (m.psa, m.psd))))
-        };
         if done.send(result).is_err() {
             return;
         }
     };
     let mut pairs: Vec<(f64, f64)> = Vec::new();
-    let mut analysed: Option<FrameAnalysis> = None;
+    let mut measured_key: Option<(Measured, MeasureTimings)> = None;
+    let mut other_readings: Vec<Option<Result<Measurement, MeasureError>>> =
+        (0..others).map(|_| None).collect();
     let mut outcome: Result<(), FrameError> = Ok(());
-    let mut measured = 0;
+    let mut done = 0;
     let mut take = |d: Done, outcome: &mut Result<(), FrameError>| {
-        measured += 1;
-        progress(measured, total);
+        done += 1;
+        progress(done, total);
         let reading = match d {
-            Done::Keyframe(fa) => (*fa).map(|fa| {
-                let reading = fa.measurement.as_ref().ok().map(|m| (m.psa, m.psd));
-                analysed = Some(fa);
+            Done::Keyframe(m) => (*m).map(|m| {
+                let reading = m.0.2.as_ref().ok().map(|m| (m.psa, m.psd));
+                measured_key = Some(m);
                 reading
             }),
             Done::Reading(r) => r,
+            Done::Again(i, r) => r.map(|m| {
+                other_readings[i] = Some(m);
+                None
+            }),
         };
         match reading {
             Ok(p) => pairs.extend(p),
@@ -297,42 +349,67 @@ pub fn measure_around(
             }
         }
     };
+    let mut key: Option<Keyframe> = None;
     std::thread::scope(|s| {
         let mut workers = Vec::new();
         for est in std::iter::once(depth).chain(forks.iter_mut().map(|e| e.as_mut())) {
-            let (frames, done) = (Arc::clone(&frames_rx), done_tx.clone());
+            let (jobs, done) = (Arc::clone(&jobs_rx), done_tx.clone());
             let work = &work;
-            workers.push(s.spawn(move || work(est, frames, done)));
+            workers.push(s.spawn(move || work(est, jobs, done)));
         }
         drop(done_tx);
-        drop(frames_rx);
+        drop(jobs_rx);
         for f in decoding_order(a, b, &source.chunk_starts()) {
             // A cancel becomes the outcome below, once the workers are done.
             if cancel.load(Ordering::Relaxed) || stop.load(Ordering::Relaxed) {
                 break;
             }
             let t0 = Instant::now();
-            match source.frame(f) {
-                Ok(frame) => {
-                    if frames_tx.send((f, frame, ms(t0))).is_err() {
-                        break;
+            let sent = match source.frame(f) {
+                Ok(frame) if f == keyframe => {
+                    let mut t = MeasureTimings { decode: ms(t0), ..MeasureTimings::default() };
+                    let t1 = Instant::now();
+                    match segment::lumen(&frame, ctx.fov, ctx.segment) {
+                        Ok(seg) => {
+                            t.segment = ms(t1);
+                            let shared = Arc::new((frame, seg));
+                            key = Some(Arc::clone(&shared));
+                            std::iter::once(Job::Key(Arc::clone(&shared), t))
+                                .chain(
+                                    again
+                                        .drain(..)
+                                        .enumerate()
+                                        .map(|(i, e)| Job::Again(i, e, Arc::clone(&shared))),
+                                )
+                                .all(|job| jobs_tx.send(job).is_ok())
+                        }
+                        Err(e) => {
+                            outcome = Err(FrameError::Segment { path: path.clone(), source: e });
+                            stop.store(true, Ordering::Relaxed);
+                            break;
+                        }
                     }
                 }
+                Ok(frame) => jobs_tx.send(Job::Frame(f, frame, ms(t0))).is_ok(),
                 // An undecodable frame (a damaged packet) is left out of the band.
                 Err(SourceError::Decode { .. }) if f != keyframe => {
                     take(Done::Reading(Ok(None)), &mut outcome);
+                    true
                 }
                 Err(e) => {
                     outcome = Err(e.into());
                     stop.store(true, Ordering::Relaxed);
                     break;
                 }
+            };
+            if !sent {
+                break;
             }
             while let Ok(r) = done_rx.try_recv() {
                 take(r, &mut outcome);
             }
         }
-        drop(frames_tx);
+        drop(jobs_tx);
         while let Ok(r) = done_rx.recv() {
             take(r, &mut outcome);
         }
@@ -346,11 +423,18 @@ pub fn measure_around(
         outcome = Err(FrameError::Cancelled);
     }
     outcome?;
-    // Without an error or a cancel every frame was measured, the keyframe too.
-    let keyframe = analysed.ok_or(FrameError::Cancelled)?;
+    // Without an error or a cancel every job was done, the keyframe's too.
+    let (Some(key), Some(((d, cloud, measurement), timings))) = (key, measured_key) else {
+        return Err(FrameError::Cancelled);
+    };
+    let Some(again) = other_readings.into_iter().collect::<Option<Vec<_>>>() else {
+        return Err(FrameError::Cancelled);
+    };
+    let (frame, segmentation) = Arc::try_unwrap(key).unwrap_or_else(|shared| (*shared).clone());
+    let keyframe = FrameAnalysis { frame, segmentation, depth: d, cloud, measurement, timings };
     progress(total, total);
     if half == 0 || keyframe.measurement.is_err() || pairs.is_empty() {
-        return Ok(AroundKeyframe { keyframe, band: None });
+        return Ok(AroundKeyframe { keyframe, band: None, again });
     }
     let (mut psa, mut psd): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
     let measured = psa.len();
@@ -360,7 +444,7 @@ pub fn measure_around(
         frames: [a, b],
         measured,
     });
-    Ok(AroundKeyframe { keyframe, band })
+    Ok(AroundKeyframe { keyframe, band, again })
 }
 
 #[cfg(test)]

@@ -25,17 +25,15 @@
 //! One-at-a-time ends of the range, not a product grid: five re-measurements
 //! of the one decoded frame (each ≈ the depth step of one measurement).
 
-use std::path::Path;
-
 use serde::Serialize;
 
-use super::measure::{Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
+use super::measure::Band;
 use crate::pipeline::camera::Camera;
-use crate::pipeline::depth::Photometric;
+use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::grade::MyerCotton;
 use crate::pipeline::light::LightParams;
-use crate::pipeline::stenosis::{self, SectionOverride};
+use crate::pipeline::stenosis::{self, MeasureError, MeasureParams, Measurement, SectionOverride};
 
 /// The response exponents at the ends of the plausible range.
 pub const GAMMA_RANGE: [f64; 2] = [1.8, 2.6];
@@ -169,70 +167,49 @@ pub fn edge_half_angle(camera: &Camera, fov: &FovMask) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Measures the keyframe again with each light model of `perturbations`,
-/// reusing its decoded frame and segmentation, spread over the cores.
-///
-/// # Errors
-/// [`FrameError`] when a depth estimate fails outright (an unmeasurable frame is a
-/// reading without values instead).
-pub fn photometric_readings(
-    fa: &FrameAnalysis,
-    index: usize,
-    path: &Path,
-    ctx: &MeasureContext<'_>,
-    perturbations: &[Perturbation],
-    sections: &SectionOverride,
-) -> Result<Vec<LightReading>, FrameError> {
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
-    // One set of camera terms for every light model, made under the first.
+/// The estimators of the light readings: the photometric estimator under
+/// each light model of `perturbations`, sharing one set of camera terms.
+pub fn estimators(perturbations: &[Perturbation], camera: &Camera) -> Vec<Box<dyn DepthEstimator>> {
     let Some(first) = perturbations.first() else {
-        return Ok(Vec::new());
+        return Vec::new();
     };
-    let base = Photometric::for_camera(first.light, ctx.camera);
-    let read = |p: &Perturbation| -> Result<LightReading, FrameError> {
-        let mut est = base.with_light(p.light);
-        let mut t = MeasureTimings::default();
-        let (_, _, m) = super::measure::measure_segmented(
-            &fa.frame,
-            &fa.segmentation,
-            index,
-            path,
-            ctx,
-            &mut est,
-            &mut t,
-        )?;
-        let m = match m {
-            Ok(m) if !sections.is_empty() => stenosis::with_overrides(
-                &m,
-                sections.stenosis_depth,
-                sections.reference_depth,
-                ctx.measure,
-            )
-            .ok(),
-            m => m.ok(),
-        };
-        Ok(LightReading {
-            what: p.what.clone(),
-            psa: m.as_ref().map(|m| m.psa),
-            psd: m.map(|m| m.psd),
+    let base = Photometric::for_camera(first.light, camera);
+    perturbations
+        .iter()
+        .map(|p| Box::new(base.with_light(p.light)) as Box<dyn DepthEstimator>)
+        .collect()
+}
+
+/// The light readings: the keyframe's measurement under each light model of
+/// `perturbations` (in the same order), with the clinician's `sections`
+/// applied as to the point estimate.
+pub fn readings(
+    perturbations: &[Perturbation],
+    measured: Vec<Result<Measurement, MeasureError>>,
+    sections: &SectionOverride,
+    params: &MeasureParams,
+) -> Vec<LightReading> {
+    perturbations
+        .iter()
+        .zip(measured)
+        .map(|(p, m)| {
+            let m = match m {
+                Ok(m) if !sections.is_empty() => stenosis::with_overrides(
+                    &m,
+                    sections.stenosis_depth,
+                    sections.reference_depth,
+                    params,
+                )
+                .ok(),
+                m => m.ok(),
+            };
+            LightReading {
+                what: p.what.clone(),
+                psa: m.as_ref().map(|m| m.psa),
+                psd: m.map(|m| m.psd),
+            }
         })
-    };
-    let per = perturbations.len().div_ceil(threads).max(1);
-    let results: Vec<Result<Vec<LightReading>, FrameError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = perturbations
-            .chunks(per)
-            .map(|chunk| s.spawn(move || chunk.iter().map(read).collect::<Result<Vec<_>, _>>()))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
-            .collect()
-    });
-    let mut out = Vec::new();
-    for r in results {
-        out.extend(r?);
-    }
-    Ok(out)
+        .collect()
 }
 
 #[cfg(test)]

@@ -23,7 +23,9 @@
 //!   the edge of the view by 35 %.
 //!
 //! One-at-a-time ends of the range, not a product grid: five re-measurements
-//! of the one decoded frame (each ≈ the depth step of one measurement).
+//! of the one decoded frame (each ≈ the depth step of one measurement), made
+//! in step 2's one pass ([`super::measure::measure_around`]) with [`estimators`]
+//! and read by [`readings`].
 
 use serde::Serialize;
 

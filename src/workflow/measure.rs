@@ -243,7 +243,7 @@ fn decoding_order(a: usize, b: usize, starts: &[usize]) -> Vec<usize> {
 
 /// Measures the keyframe, its band (with `half` > 0) and the keyframe again
 /// with each of the `again` estimators, in one pass. Every frame, the keyframe
-/// among them, is decoded once, on the calling thread, in [`decoding_order`];
+/// among them, is decoded once, on the calling thread, in `decoding_order`;
 /// the keyframe is segmented there too, so that its other readings start as
 /// soon as it is decoded. (Measuring the keyframe, then the band, then the
 /// other readings decoded the stretch from the sync sample before the band to

@@ -100,6 +100,24 @@ impl SectionOverride {
     pub fn is_empty(&self) -> bool {
         self.stenosis_depth.is_none() && self.reference_depth.is_none()
     }
+
+    /// `m` with these sections chosen ([`with_overrides`]); `m` as it is when
+    /// none is given or it did not measure.
+    ///
+    /// # Errors
+    /// As [`with_overrides`].
+    pub fn apply(
+        &self,
+        m: Result<Measurement, MeasureError>,
+        p: &MeasureParams,
+    ) -> Result<Measurement, MeasureError> {
+        match m {
+            Ok(m) if !self.is_empty() => {
+                with_overrides(&m, self.stenosis_depth, self.reference_depth, p)
+            }
+            m => m,
+        }
+    }
 }
 
 /// The measurement.

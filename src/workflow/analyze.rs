@@ -25,7 +25,7 @@ use crate::pipeline::camera::CameraError;
 use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::{FovMask, FovSpec};
 use crate::pipeline::start::{StartParams, StartReason};
-use crate::pipeline::stenosis::{self, MeasureParams, Measurement, Reading, SectionOverride};
+use crate::pipeline::stenosis::{MeasureParams, Measurement, Reading, SectionOverride};
 
 /// The depth estimator to use.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -540,16 +540,7 @@ pub fn analyze_with(
         measured.band = around.band;
         let mut fa = around.keyframe;
         // The band took the keyframe's reading as measured automatically.
-        if let Ok(m) = &fa.measurement
-            && !req.sections.is_empty()
-        {
-            fa.measurement = stenosis::with_overrides(
-                m,
-                req.sections.stenosis_depth,
-                req.sections.reference_depth,
-                &params,
-            );
-        }
+        fa.measurement = req.sections.apply(fa.measurement, &params);
         timings.measure = Some(fa.timings);
         match &fa.measurement {
             Ok(m) => {

@@ -105,14 +105,24 @@ pub fn measure_decoded(
     ctx: &MeasureContext<'_>,
     depth: &mut dyn DepthEstimator,
 ) -> Result<FrameAnalysis, FrameError> {
-    let MeasureContext { fov, segment: seg, .. } = *ctx;
     let mut t = MeasureTimings { decode: decode_ms, ..MeasureTimings::default() };
-    let t0 = Instant::now();
-    let s = segment::lumen(&frame, fov, seg)
-        .map_err(|e| FrameError::Segment { path: path.to_path_buf(), source: e })?;
-    t.segment = ms(t0);
+    let s = segment_timed(&frame, path, ctx, &mut t)?;
     let (d, cloud, measurement) = measure_segmented(&frame, &s, index, path, ctx, depth, &mut t)?;
     Ok(FrameAnalysis { frame, segmentation: s, depth: d, cloud, measurement, timings: t })
+}
+
+/// Step 1's segmentation of `frame`, its time in `t`.
+fn segment_timed(
+    frame: &RgbFrame,
+    path: &std::path::Path,
+    ctx: &MeasureContext<'_>,
+    t: &mut MeasureTimings,
+) -> Result<Segmentation, FrameError> {
+    let t0 = Instant::now();
+    let s = segment::lumen(frame, ctx.fov, ctx.segment)
+        .map_err(|e| FrameError::Segment { path: path.to_path_buf(), source: e })?;
+    t.segment = ms(t0);
+    Ok(s)
 }
 
 /// What [`measure_segmented`] gives: the depth, the 3D model and the measurement.
@@ -228,6 +238,17 @@ enum Done {
     Again(usize, Result<Result<Measurement, MeasureError>, FrameError>),
 }
 
+impl Done {
+    /// Whether the job failed outright (an unmeasurable frame has not).
+    fn failed(&self) -> bool {
+        match self {
+            Self::Keyframe(r) => r.is_err(),
+            Self::Reading(r) => r.is_err(),
+            Self::Again(_, r) => r.is_err(),
+        }
+    }
+}
+
 /// Frames a..=b in the order they are decoded. Where a is not a sync sample
 /// (`starts`) and one lies inside the band, from that one to b first, then a
 /// onwards: the workers start on frames the decoder reaches at once, and the
@@ -308,11 +329,7 @@ pub fn measure_around(
                 Done::Again(i, m.map(|(_, _, m)| m))
             }
         };
-        let failed = matches!(
-            &result,
-            Done::Keyframe(r) if r.is_err()
-        ) || matches!(&result, Done::Reading(Err(_)) | Done::Again(_, Err(_)));
-        if failed {
+        if result.failed() {
             stop.store(true, Ordering::Relaxed);
         }
         if done.send(result).is_err() {
@@ -368,10 +385,8 @@ pub fn measure_around(
             let sent = match source.frame(f) {
                 Ok(frame) if f == keyframe => {
                     let mut t = MeasureTimings { decode: ms(t0), ..MeasureTimings::default() };
-                    let t1 = Instant::now();
-                    match segment::lumen(&frame, ctx.fov, ctx.segment) {
+                    match segment_timed(&frame, &path, ctx, &mut t) {
                         Ok(seg) => {
-                            t.segment = ms(t1);
                             let shared = Arc::new((frame, seg));
                             key = Some(Arc::clone(&shared));
                             std::iter::once(Job::Key(Arc::clone(&shared), t))
@@ -384,7 +399,7 @@ pub fn measure_around(
                                 .all(|job| jobs_tx.send(job).is_ok())
                         }
                         Err(e) => {
-                            outcome = Err(FrameError::Segment { path: path.clone(), source: e });
+                            outcome = Err(e);
                             stop.store(true, Ordering::Relaxed);
                             break;
                         }

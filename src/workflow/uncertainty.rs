@@ -35,7 +35,7 @@ use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::grade::MyerCotton;
 use crate::pipeline::light::LightParams;
-use crate::pipeline::stenosis::{self, MeasureError, MeasureParams, Measurement, SectionOverride};
+use crate::pipeline::stenosis::{MeasureError, MeasureParams, Measurement, SectionOverride};
 
 /// The response exponents at the ends of the plausible range.
 pub const GAMMA_RANGE: [f64; 2] = [1.8, 2.6];
@@ -195,16 +195,7 @@ pub fn readings(
         .iter()
         .zip(measured)
         .map(|(p, m)| {
-            let m = match m {
-                Ok(m) if !sections.is_empty() => stenosis::with_overrides(
-                    &m,
-                    sections.stenosis_depth,
-                    sections.reference_depth,
-                    params,
-                )
-                .ok(),
-                m => m.ok(),
-            };
+            let m = sections.apply(m, params).ok();
             LightReading {
                 what: p.what.clone(),
                 psa: m.as_ref().map(|m| m.psa),

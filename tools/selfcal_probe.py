@@ -20,7 +20,8 @@ read only to be printed.
 
 Needs ffmpeg, numpy and scipy. About a minute and a half a case at 160x128.
 Environment: FRAMES=a,b (default 0 to the keyframe interval's start, every
-third frame), RMIN (darkest red level used, default 40).
+third frame), RMIN (darkest red level used, default 40), RNMIN (smallest
+image radius used, 0 to 1, default 0).
 """
 
 import json
@@ -76,11 +77,12 @@ def probe(suite, case):
     k0 = gt["keyframe_interval"][0]
     hi = max(k0, 12) if hi < 0 else hi
     rmin = float(os.environ.get("RMIN", "40"))
+    rn_min = float(os.environ.get("RNMIN", "0"))
     every_other = (np.arange(h)[:, None] % 2 == 0) & (np.arange(w)[None, :] % 2 == 0)
     data = []
     for t in range(lo, hi, 3):
         red = frames[t, :, :, 0].astype(float)
-        m = inside & every_other & (red >= rmin) & (red < 250)
+        m = inside & every_other & (red >= rmin) & (red < 250) & (rn >= rn_min)
         data.append((np.nonzero(m), light["gamma"] * np.log(red[m] / 255.0) - log_spot[m]))
 
     def residuals(p):

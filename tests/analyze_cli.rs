@@ -87,7 +87,7 @@ fn demo_analysis_reports_every_field() {
     let (ilo, ihi) = (f(&j["psa_interval"][0]), f(&j["psa_interval"][1]));
     assert!(ilo <= lo && hi <= ihi && ilo <= psa && psa <= ihi, "{j}");
     let readings = j["uncertainty"]["photometric"].as_array().unwrap();
-    assert_eq!(readings.len(), 5, "gamma ×2, spot μ ×2, lens fall-off: {readings:?}");
+    assert_eq!(readings.len(), 8, "the corners of γ, spot μ and lens fall-off: {readings:?}");
     for r in readings {
         let p = f(&r["psa"]);
         assert!(ilo <= p && p <= ihi, "{r} outside [{ilo}, {ihi}]");

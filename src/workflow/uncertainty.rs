@@ -5,11 +5,12 @@
 //! # The photometric range
 //!
 //! A user's calibration rarely matches the scope's light: most have only the
-//! intrinsics, with the default light values. The keyframe is therefore
-//! measured again with each light parameter moved, one at a time, to the ends
-//! of the range it plausibly takes on a real bronchoscope, and the interval
-//! spans every reading. The range is fixed from physics and the literature, not
-//! fitted to any phantom:
+//! intrinsics, with the default light values, so every light parameter is
+//! unknown at once. The keyframe is therefore measured again at each corner of
+//! the range the parameters plausibly take on a real bronchoscope (each
+//! parameter at one end of its own range), and the interval spans every
+//! reading. The range is fixed from physics and the literature, not fitted to
+//! any phantom:
 //!
 //! * **response γ 1.8–2.6.** Video chains encode with a power law between the
 //!   Rec. 709 / sRGB family (≈ 1/2.2–1/2.4) and the older 1.8 of some
@@ -22,10 +23,17 @@
 //!   as the cos(α)^k vignetting of the light model, with the extra k that dims
 //!   the edge of the view by 35 %.
 //!
-//! One-at-a-time ends of the range, not a product grid: five re-measurements
-//! of the one decoded frame (each ≈ the depth step of one measurement), made
-//! in step 2's one pass ([`super::measure::measure_around`]) with [`estimators`]
-//! and read by [`readings`].
+//! The three are independent properties of the scope (the processor's
+//! encoding, the light guide, the lens), and PSA moves monotonically with each
+//! (a dimmer edge makes the near wall, and so the reference, wider), so the
+//! extremes over the whole range lie at its corners: 2 × 2 × 2 = 8
+//! re-measurements of the one decoded frame (each ≈ the depth step of one
+//! measurement). The ends of one parameter at a time, the earlier rule, cover
+//! only a scope that is off in one respect; with all three off together the
+//! truth lay outside that interval in 29 % of the mismatch suite's working
+//! cases. The re-measurements are made in step 2's one pass
+//! ([`super::measure::measure_around`]) with [`estimators`] and read by
+//! [`readings`].
 
 use serde::Serialize;
 
@@ -53,31 +61,40 @@ pub struct Perturbation {
     pub light: LightParams,
 }
 
-/// The light models at the ends of the plausible range around `declared`;
+/// The light models at the corners of the plausible range around `declared`:
+/// every combination of each parameter at one end of its range (γ at 1.8 or
+/// 2.6, μ at ×0.6 or ×1.4, the lens with or without the extra fall-off), eight
+/// in all; four when the view's edge gives no fall-off (an angle that is not a
+/// number).
 /// `edge_half_angle` is the angle of the view's edge off the optical axis, radians.
 pub fn perturbations(declared: LightParams, edge_half_angle: f64) -> Vec<Perturbation> {
-    let mut out = Vec::new();
-    for g in GAMMA_RANGE {
-        out.push(Perturbation {
-            what: format!("gamma {g}"),
-            light: LightParams { gamma: g, ..declared },
-        });
-    }
-    for f in SPOT_MU_FACTORS {
-        let mu = declared.spot_mu * f;
-        out.push(Perturbation {
-            what: format!("spot mu {mu:.3} ({:+.0} %)", (f - 1.0) * 100.0),
-            light: LightParams { spot_mu: mu, ..declared },
-        });
-    }
     // cos(α_edge)^k_extra = 1 − EDGE_FALLOFF.
     let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
     let k_extra = (1.0 - EDGE_FALLOFF).ln() / cos_edge.ln();
-    if k_extra.is_finite() && k_extra > 0.0 {
-        out.push(Perturbation {
-            what: format!("lens fall-off {:.0} % at the view's edge", EDGE_FALLOFF * 100.0),
-            light: LightParams { vignetting_k: declared.vignetting_k + k_extra, ..declared },
-        });
+    let falloffs: &[bool] =
+        if k_extra.is_finite() && k_extra > 0.0 { &[false, true] } else { &[false] };
+    let mut out = Vec::new();
+    for g in GAMMA_RANGE {
+        for f in SPOT_MU_FACTORS {
+            for &dimmed in falloffs {
+                let mu = declared.spot_mu * f;
+                let (k, lens) = if dimmed {
+                    (
+                        declared.vignetting_k + k_extra,
+                        format!("lens fall-off {:.0} % at the view's edge", EDGE_FALLOFF * 100.0),
+                    )
+                } else {
+                    (declared.vignetting_k, "no extra lens fall-off".to_string())
+                };
+                out.push(Perturbation {
+                    what: format!(
+                        "gamma {g}, spot mu {mu:.3} ({:+.0} %), {lens}",
+                        (f - 1.0) * 100.0
+                    ),
+                    light: LightParams { gamma: g, spot_mu: mu, vignetting_k: k },
+                });
+            }
+        }
     }
     out
 }
@@ -211,16 +228,31 @@ mod tests {
 
     #[test]
     fn the_range_is_the_documented_one() {
-        let p = perturbations(LightParams::default(), 55f64.to_radians());
+        let declared = LightParams::default();
+        let p = perturbations(declared, 55f64.to_radians());
         let whats: Vec<&str> = p.iter().map(|p| p.what.as_str()).collect();
-        assert_eq!(p.len(), 5, "{whats:?}");
-        assert_eq!(p[0].light.gamma, 1.8);
-        assert_eq!(p[1].light.gamma, 2.6);
-        assert!((p[2].light.spot_mu - 0.6 * 2.767).abs() < 1e-12);
-        assert!((p[3].light.spot_mu - 1.4 * 2.767).abs() < 1e-12);
-        // The extra vignetting dims the edge by 35 %.
-        let edge = p[4].light.vignetting(55f64.to_radians().cos());
-        assert!((edge - 0.65).abs() < 1e-9, "{edge}");
+        assert_eq!(p.len(), 8, "{whats:?}");
+        // Every corner once: each parameter at one end of its range.
+        let mut corners: Vec<(u64, u64, bool)> = p
+            .iter()
+            .map(|p| {
+                (p.light.gamma.to_bits(), p.light.spot_mu.to_bits(), p.light.vignetting_k > 0.0)
+            })
+            .collect();
+        corners.sort_unstable();
+        corners.dedup();
+        assert_eq!(corners.len(), 8, "{whats:?}");
+        for p in &p {
+            assert!(p.light.gamma == 1.8 || p.light.gamma == 2.6, "{}", p.what);
+            let f = p.light.spot_mu / declared.spot_mu;
+            assert!((f - 0.6).abs() < 1e-12 || (f - 1.4).abs() < 1e-12, "{}", p.what);
+            // The extra vignetting, where there is one, dims the edge by 35 %.
+            let edge = p.light.vignetting(55f64.to_radians().cos());
+            let want = if p.light.vignetting_k > 0.0 { 0.65 } else { 1.0 };
+            assert!((edge - want).abs() < 1e-9, "{}: {edge}", p.what);
+        }
+        // Without a known edge there is no fall-off to add.
+        assert_eq!(perturbations(declared, f64::NAN).len(), 4);
     }
 
     #[test]

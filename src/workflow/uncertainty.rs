@@ -24,11 +24,16 @@
 //!   the edge of the view by 35 %.
 //!
 //! The three are independent properties of the scope (the processor's
-//! encoding, the light guide, the lens), and PSA moves monotonically with each
-//! (a dimmer edge makes the near wall, and so the reference, wider), so the
-//! extremes over the whole range lie at its corners: 2 × 2 × 2 = 8
+//! encoding, the light guide, the lens), and PSA moves with each in one
+//! direction (a dimmer edge makes the near wall, and so the reference, wider),
+//! so the extremes over the whole range lie at its corners: 2 × 2 × 2 = 8
 //! re-measurements of the one decoded frame (each ≈ the depth step of one
-//! measurement). The ends of one parameter at a time, the earlier rule, cover
+//! measurement). Measured on the mismatch suite's working seeds over five
+//! values of each: PSA falls steadily with the fall-off on every case, and
+//! moves with γ in one direction on the stenoses to within 1.5 points; on a
+//! healthy airway the reading can jump between 0 and a false narrowing inside
+//! the range (0 at γ 2.2, 40–61 at the others on one case), which the corners
+//! need not catch. The ends of one parameter at a time, the earlier rule, cover
 //! only a scope that is off in one respect; with all three off together the
 //! truth lay outside that interval in 29 % of the mismatch suite's working
 //! cases. The re-measurements are made in step 2's one pass

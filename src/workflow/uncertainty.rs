@@ -32,7 +32,7 @@
 //! values of each: PSA falls steadily with the fall-off on every case, and
 //! moves with γ in one direction on the stenoses to within 1.5 points; on a
 //! healthy airway the reading can jump between 0 and a false narrowing inside
-//! the range (0 at γ 2.2, 40–61 at the others on one case), which the corners
+//! the range (0 at γ 2.2, 33–61 at the others on one case), which the corners
 //! need not catch. The ends of one parameter at a time, the earlier rule, cover
 //! only a scope that is off in one respect; with all three off together the
 //! truth lay outside that interval in 29 % of the mismatch suite's working

@@ -76,27 +76,25 @@ pub fn perturbations(declared: LightParams, edge_half_angle: f64) -> Vec<Perturb
     // cos(α_edge)^k_extra = 1 − EDGE_FALLOFF.
     let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
     let k_extra = (1.0 - EDGE_FALLOFF).ln() / cos_edge.ln();
-    let falloffs: &[bool] =
-        if k_extra.is_finite() && k_extra > 0.0 { &[false, true] } else { &[false] };
+    // The lens as declared and, where the edge gives one, with the fall-off added.
+    let mut lenses = vec![(declared.vignetting_k, "no extra lens fall-off".to_string())];
+    if k_extra.is_finite() && k_extra > 0.0 {
+        lenses.push((
+            declared.vignetting_k + k_extra,
+            format!("lens fall-off {:.0} % at the view's edge", EDGE_FALLOFF * 100.0),
+        ));
+    }
     let mut out = Vec::new();
     for g in GAMMA_RANGE {
         for f in SPOT_MU_FACTORS {
-            for &dimmed in falloffs {
-                let mu = declared.spot_mu * f;
-                let (k, lens) = if dimmed {
-                    (
-                        declared.vignetting_k + k_extra,
-                        format!("lens fall-off {:.0} % at the view's edge", EDGE_FALLOFF * 100.0),
-                    )
-                } else {
-                    (declared.vignetting_k, "no extra lens fall-off".to_string())
-                };
+            let mu = declared.spot_mu * f;
+            for (k, lens) in &lenses {
                 out.push(Perturbation {
                     what: format!(
                         "gamma {g}, spot mu {mu:.3} ({:+.0} %), {lens}",
                         (f - 1.0) * 100.0
                     ),
-                    light: LightParams { gamma: g, spot_mu: mu, vignetting_k: k },
+                    light: LightParams { gamma: g, spot_mu: mu, vignetting_k: *k },
                 });
             }
         }

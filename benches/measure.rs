@@ -18,6 +18,7 @@ use stenoscope::io::{self, FrameSource, calib};
 use stenoscope::pipeline::cloud::Cloud;
 use stenoscope::pipeline::depth::{DepthEstimator, Photometric};
 use stenoscope::pipeline::fov::FovMask;
+use stenoscope::pipeline::light::LightRange;
 use stenoscope::pipeline::segment::{self, SegmentParams};
 use stenoscope::pipeline::stenosis::{self, DarkRegion, MeasureParams};
 use stenoscope::synth::{Phantom, SynthParams, render};
@@ -94,8 +95,11 @@ fn band_and_interval(c: &mut Criterion) {
     let ctx = MeasureContext { camera: &cal.camera, fov: &fov, segment: &seg, measure: &mp };
     let (k, no) = (50, AtomicBool::new(false));
     let mut est = Photometric::new(cal.light);
-    let perturbed =
-        uncertainty::perturbations(cal.light, uncertainty::edge_half_angle(&cal.camera, &fov));
+    let perturbed = uncertainty::perturbations(
+        cal.light,
+        &LightRange::UNCALIBRATED,
+        uncertainty::edge_half_angle(&cal.camera, &fov),
+    );
     let mut g = c.benchmark_group("measure_band");
     g.sample_size(10);
     let around = |src: &mut dyn FrameSource, est: &mut Photometric, half, readings: bool| {
@@ -142,7 +146,7 @@ fn sensitivity(
             .unwrap_or_else(|e| panic!("{e}"));
     let fa = FrameAnalysis { frame, segmentation: s, depth, cloud, measurement, timings: t };
     let edge = uncertainty::edge_half_angle(&ph.camera, fov);
-    let perturbed = uncertainty::perturbations(ph.optics.light, edge);
+    let perturbed = uncertainty::perturbations(ph.optics.light, &LightRange::UNCALIBRATED, edge);
     let mut g = c.benchmark_group("measure_light_sensitivity");
     g.sample_size(10);
     // One reading after another, on one core: the cost of a reading.

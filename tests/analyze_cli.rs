@@ -96,6 +96,10 @@ fn demo_analysis_reports_every_field() {
         readings.iter().any(|r| (f(&r["psa"]) - psa).abs() > 0.1),
         "the light must matter: {readings:?}"
     );
+    // The demo's calibration states no range: the uncalibrated one is spanned.
+    let ranges = &j["uncertainty"]["ranges"];
+    assert_eq!(ranges["source"], "uncalibrated", "{ranges}");
+    assert_eq!(ranges["gamma"], serde_json::json!([1.8, 2.6]), "{ranges}");
     let (g0, g1) = (j["grade_range"][0].as_u64().unwrap(), j["grade_range"][1].as_u64().unwrap());
     assert!((1..=4).contains(&g0) && g0 <= g1 && g1 <= 4, "{j}");
     assert_eq!(j["uncertainty"]["spans_grade_boundary"], g0 != g1);
@@ -109,6 +113,65 @@ fn demo_analysis_reports_every_field() {
     assert!(ok);
     assert_eq!(j["keyframe_source"], "manual");
     assert_eq!(j["keyframe"], 40);
+}
+
+/// The demo's calibration with `light.range` set to `range`, in `dir`.
+fn calib_with_range(dir: &Path, range: serde_json::Value) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("assets/demo/calib.json")).unwrap();
+    let mut cal: serde_json::Value = serde_json::from_str(&text).unwrap();
+    cal["light"]["range"] = range;
+    let path = dir.join("calib.json");
+    std::fs::write(&path, cal.to_string()).unwrap();
+    path
+}
+
+#[test]
+fn a_calibrations_light_range_is_the_one_spanned() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = demo();
+    let width = |j: &serde_json::Value| {
+        j["psa_interval"][1].as_f64().unwrap() - j["psa_interval"][0].as_f64().unwrap()
+    };
+    let (ok, wide, err) = analyze(&[d.to_str().unwrap(), "--band", "0"]);
+    assert!(ok, "{err}");
+    // A measured light, stated as known to ±0.1 in γ, ±10 % in μ and 5 % at the edge.
+    let narrow = calib_with_range(
+        dir.path(),
+        serde_json::json!({"gamma": [2.1, 2.3], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0.05}),
+    );
+    let (ok, j, err) =
+        analyze(&[d.to_str().unwrap(), "--band", "0", "--calib", narrow.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert_eq!(j["psa"], wide["psa"], "the point estimate does not depend on the range");
+    let ranges = &j["uncertainty"]["ranges"];
+    assert_eq!(ranges["source"], "calibration", "{ranges}");
+    assert_eq!(ranges["spot_mu_factors"], serde_json::json!([0.9, 1.1]), "{ranges}");
+    let readings = j["uncertainty"]["photometric"].as_array().unwrap();
+    assert_eq!(readings.len(), 8, "{readings:?}");
+    for r in readings {
+        let what = r["what"].as_str().unwrap();
+        assert!(what.starts_with("gamma 2.1,") || what.starts_with("gamma 2.3,"), "{what}");
+        assert!(what.contains("(-10 %)") || what.contains("(+10 %)"), "{what}");
+    }
+    assert!(width(&j) < width(&wide), "{} against {}", width(&j), width(&wide));
+    // A range of no width re-measures nothing: the interval is the point.
+    let exact = calib_with_range(
+        dir.path(),
+        serde_json::json!({"gamma": [2.2, 2.2], "spot_mu_factors": [1.0, 1.0], "edge_falloff": 0.0}),
+    );
+    let (ok, j, err) =
+        analyze(&[d.to_str().unwrap(), "--band", "0", "--calib", exact.to_str().unwrap()]);
+    assert!(ok, "{err}");
+    assert!(j["uncertainty"]["photometric"].as_array().unwrap().is_empty(), "{j}");
+    assert_eq!(j["uncertainty"]["ranges"]["source"], "calibration");
+    assert_eq!(j["psa_interval"], serde_json::json!([j["psa"], j["psa"]]));
+    // A range that leaves out the declared light is refused, naming the field.
+    let off = calib_with_range(
+        dir.path(),
+        serde_json::json!({"gamma": [2.3, 2.6], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0.05}),
+    );
+    let (ok, _, err) = analyze(&[d.to_str().unwrap(), "--calib", off.to_str().unwrap()]);
+    assert!(!ok && err.contains("light.range.gamma") && err.contains("calib.json"), "{err}");
 }
 
 #[test]

@@ -4,10 +4,14 @@
 //! ```json
 //! {"model": "pinhole"|"kannala_brandt", "width", "height", "fx", "fy", "cx", "cy",
 //!  "distortion": [k1,k2,k3,k4],
-//!  "light": {"gamma": 2.2, "spot_mu": 2.767, "vignetting_k": 0},
+//!  "light": {"gamma": 2.2, "spot_mu": 2.767, "vignetting_k": 0,
+//!            "range": {"gamma": [2.1, 2.3], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0.05}},
 //!  "fov": {"circle": [cx, cy, r]}}
 //! ```
-//! `distortion` is for kannala_brandt only; `light` and `fov` are optional.
+//! `distortion` is for kannala_brandt only; `light`, `light.range` and `fov`
+//! are optional. `light.range` is how far a measured light model may be off
+//! (the uncertainty interval spans it); without it the interval spans
+//! [`LightRange::UNCALIBRATED`].
 //!
 //! vicalib XML: `<camera_model … type="calibu_fu_fv_u0_v0_kb4">` (or
 //! `calibu_fu_fv_u0_v0` for pinhole) with `<width>`, `<height>` and
@@ -19,13 +23,15 @@ use serde_json::{Value, json};
 
 use crate::pipeline::camera::{Camera, LensModel, ProjectionError};
 use crate::pipeline::fov::FovSpec;
-use crate::pipeline::light::LightParams;
+use crate::pipeline::light::{LightParams, LightRange};
 
 /// A camera calibration with its light model and optional FOV circle.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Calibration {
     pub camera: Camera,
     pub light: LightParams,
+    /// How far `light` may be off, when the calibration says (`light.range`).
+    pub light_range: Option<LightRange>,
     /// (cx, cy, r) in pixels at the calibrated size.
     pub fov_circle: Option<[f64; 3]>,
 }
@@ -166,6 +172,21 @@ pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
             light
         }
     };
+    let light_range = match v.get("light").and_then(|l| l.get("range")) {
+        None | Some(Value::Null) => None,
+        Some(r) => {
+            let range: LightRange = serde_json::from_value(r.clone()).map_err(|e| {
+                invalid(
+                    path,
+                    format!(
+                        "bad 'light.range': {e} (expected {{\"gamma\": [low, high], \"spot_mu_factors\": [low, high], \"edge_falloff\": f}})"
+                    ),
+                )
+            })?;
+            range.check(&light).map_err(|reason| invalid(path, reason))?;
+            Some(range)
+        }
+    };
     let fov_circle = match v.get("fov").and_then(|f| f.get("circle")) {
         None | Some(Value::Null) => None,
         Some(c) => {
@@ -195,7 +216,7 @@ pub fn parse_json(text: &str, path: &Path) -> Result<Calibration, CalibError> {
         let over = if fov_circle.is_some() { "the FOV circle" } else { "the whole image" };
         invalid(path, format!("{field}: over {over}, {e}{hint}"))
     })?;
-    Ok(Calibration { camera, light, fov_circle })
+    Ok(Calibration { camera, light, light_range, fov_circle })
 }
 
 /// The text between `<tag>` and `</tag>`, if present.
@@ -294,6 +315,9 @@ pub fn to_json(c: &Calibration) -> Value {
         v["distortion"] = distortion;
     }
     v["light"] = json!(c.light);
+    if let Some(range) = c.light_range {
+        v["light"]["range"] = json!(range);
+    }
     if let Some(circle) = c.fov_circle {
         v["fov"] = json!({ "circle": circle });
     }
@@ -378,6 +402,64 @@ mod tests {
         for (text, needle) in cases {
             let e = parse_json(&text, p()).unwrap_err().to_string();
             assert!(e.contains(needle) && e.contains("calib.json"), "{e} lacks {needle}");
+        }
+    }
+
+    #[test]
+    fn reads_a_light_range_and_writes_it_back() {
+        let text = r#"{"model": "pinhole", "width": 64, "height": 64, "fx": 30, "fy": 30, "cx": 31.5, "cy": 31.5,
+            "light": {"gamma": 2.4, "spot_mu": 2.0, "vignetting_k": 0,
+                      "range": {"gamma": [2.3, 2.5], "spot_mu_factors": [0.8, 1.2], "edge_falloff": 0.1}}}"#;
+        let c = parse_json(text, p()).unwrap();
+        assert_eq!(c.light.gamma, 2.4);
+        let want = LightRange { gamma: [2.3, 2.5], spot_mu_factors: [0.8, 1.2], edge_falloff: 0.1 };
+        assert_eq!(c.light_range, Some(want));
+        let again = parse_json(&to_json(&c).to_string(), p()).unwrap();
+        assert_eq!(again, c);
+        // Without one, none is invented.
+        let plain = r#"{"model": "pinhole", "width": 64, "height": 64, "fx": 30, "fy": 30, "cx": 31.5, "cy": 31.5}"#;
+        assert_eq!(parse_json(plain, p()).unwrap().light_range, None);
+    }
+
+    #[test]
+    fn rejects_a_bad_light_range_naming_the_field() {
+        let with = |range: &str| {
+            let text = format!(
+                r#"{{"model": "pinhole", "width": 64, "height": 64, "fx": 30, "fy": 30, "cx": 31.5, "cy": 31.5,
+                    "light": {{"gamma": 2.2, "spot_mu": 2.767, "range": {range}}}}}"#
+            );
+            parse_json(&text, p()).unwrap_err().to_string()
+        };
+        for (range, field) in [
+            (
+                r#"{"gamma": [2.3, 2.6], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0}"#,
+                "light.range.gamma",
+            ),
+            (
+                r#"{"gamma": [2.6, 1.8], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0}"#,
+                "light.range.gamma",
+            ),
+            (
+                r#"{"gamma": [2.0, 2.4], "spot_mu_factors": [1.1, 1.3], "edge_falloff": 0}"#,
+                "light.range.spot_mu_factors",
+            ),
+            (
+                r#"{"gamma": [2.0, 2.4], "spot_mu_factors": [0.0, 1.3], "edge_falloff": 0}"#,
+                "light.range.spot_mu_factors",
+            ),
+            (
+                r#"{"gamma": [2.0, 2.4], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 1.0}"#,
+                "light.range.edge_falloff",
+            ),
+            (r#"{"gamma": [2.0, 2.4], "spot_mu_factors": [0.9, 1.1]}"#, "light.range"),
+            (
+                r#"{"gamma": [2.0, 2.4], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0, "mu": 1}"#,
+                "light.range",
+            ),
+            (r#"[1, 2]"#, "light.range"),
+        ] {
+            let e = with(range);
+            assert!(e.contains(field) && e.contains("calib.json"), "{range}: {e}");
         }
     }
 

@@ -60,6 +60,60 @@ impl LightParams {
     }
 }
 
+/// How far the scope's light may plausibly be from the declared
+/// [`LightParams`]: the range that the uncertainty interval re-measures over
+/// (every corner of it). A calibration can state its own, narrower range
+/// (`calib.json`, `light.range`); without one it is [`LightRange::UNCALIBRATED`].
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LightRange {
+    /// The response exponents at the ends of the range.
+    pub gamma: [f64; 2],
+    /// The spot's μ at the ends of the range, as factors of the declared μ.
+    pub spot_mu_factors: [f64; 2],
+    /// The largest extra dimming at the edge of the view, in [0, 1) (0: the
+    /// lens as declared).
+    pub edge_falloff: f64,
+}
+
+impl LightRange {
+    /// The range of a scope whose light was never measured, fixed from physics
+    /// and the literature (`workflow::uncertainty` gives the reasons): γ
+    /// 1.8–2.6, μ ±40 %, up to 35 % extra fall-off at the view's edge.
+    pub const UNCALIBRATED: Self =
+        Self { gamma: [1.8, 2.6], spot_mu_factors: [0.6, 1.4], edge_falloff: 0.35 };
+
+    /// Why the range cannot be used with `declared`, if it cannot: the ends of
+    /// each parameter must be finite and in order, the declared γ and μ (factor
+    /// 1) inside them, and the fall-off in [0, 1).
+    pub fn check(&self, declared: &LightParams) -> Result<(), String> {
+        let [g0, g1] = self.gamma;
+        let [f0, f1] = self.spot_mu_factors;
+        let finite = [g0, g1, f0, f1, self.edge_falloff].iter().all(|x| x.is_finite());
+        if !finite {
+            return Err("'light.range' needs finite values".into());
+        }
+        if !(0.0 < g0 && g0 <= declared.gamma && declared.gamma <= g1) {
+            return Err(format!(
+                "'light.range.gamma' [{g0}, {g1}] must be [low, high] with 0 < low ≤ the declared gamma {} ≤ high",
+                declared.gamma
+            ));
+        }
+        if !(0.0 < f0 && f0 <= 1.0 && 1.0 <= f1) {
+            return Err(format!(
+                "'light.range.spot_mu_factors' [{f0}, {f1}] must be [low, high] with 0 < low ≤ 1 ≤ high (factors of the declared spot_mu)"
+            ));
+        }
+        if !(0.0..1.0).contains(&self.edge_falloff) {
+            return Err(format!(
+                "'light.range.edge_falloff' must be in [0, 1) (a share of the edge's brightness), got {}",
+                self.edge_falloff
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

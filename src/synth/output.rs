@@ -107,8 +107,12 @@ pub fn write_frames(
         progress(i + 1, params.frames);
     }
     enc.finish()?;
-    let cal =
-        Calibration { camera: ph.camera, light: ph.optics.light, fov_circle: ph.optics.fov_circle };
+    let cal = Calibration {
+        camera: ph.camera,
+        light: ph.optics.light,
+        light_range: None,
+        fov_circle: ph.optics.fov_circle,
+    };
     let calib_path = out.join("calib.json");
     let text =
         serde_json::to_string_pretty(&calib::to_json(&cal)).map_err(|e| io_err(&calib_path, e))?;

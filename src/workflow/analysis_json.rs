@@ -7,7 +7,7 @@ use serde::{Serialize, Serializer};
 
 use super::analyze::{KeyframeSource, Measured, ProcedureAnalysis};
 use super::measure::{Band, MeasureTimings};
-use super::uncertainty::{EDGE_FALLOFF, GAMMA_RANGE, Interval, LightReading, SPOT_MU_FACTORS};
+use super::uncertainty::{Interval, LightReading, SpannedRange};
 use crate::pipeline::fov::FovReport;
 use crate::pipeline::section::Plane;
 use crate::pipeline::stenosis::{ChosenSection, MeasureParams, Reading};
@@ -124,20 +124,14 @@ struct ResultWire<'a> {
 }
 
 #[derive(Serialize)]
-struct Ranges {
-    gamma: [f64; 2],
-    spot_mu_factors: [f64; 2],
-    edge_falloff: f64,
-}
-
-#[derive(Serialize)]
 struct UncertaintyWire<'a> {
     /// The grade as read: "II", or "II–III" when the interval spans a boundary.
     grade: String,
     spans_grade_boundary: bool,
     covers_band: bool,
-    /// The light model's plausible range (README, "Uncertainty").
-    ranges: Option<Ranges>,
+    /// The light model's plausible range and its source, "calibration" or
+    /// "uncalibrated" (README, "Uncertainty").
+    ranges: Option<SpannedRange>,
     photometric: &'a [LightReading],
 }
 
@@ -146,11 +140,7 @@ fn uncertainty_wire(i: &Interval) -> UncertaintyWire<'_> {
         grade: i.grade_label(),
         spans_grade_boundary: i.spans_grade_boundary(),
         covers_band: i.covers_band,
-        ranges: (!i.photometric.is_empty()).then_some(Ranges {
-            gamma: GAMMA_RANGE,
-            spot_mu_factors: SPOT_MU_FACTORS,
-            edge_falloff: EDGE_FALLOFF,
-        }),
+        ranges: i.light_range,
         photometric: &i.photometric,
     }
 }

@@ -17,7 +17,7 @@ use super::keyframe::{
     self, FrameRecord, KeyframeError, KeyframeOptions, KeyframeParams, Segmenter, StartSpec,
 };
 use super::measure::{self, Band, FrameAnalysis, FrameError, MeasureContext, MeasureTimings};
-use super::uncertainty::{self, Interval};
+use super::uncertainty::{self, Interval, SpannedRange};
 use crate::io::calib::{self, CalibError, Calibration};
 use crate::io::onnx_depth::{OnnxDepth, OnnxError};
 use crate::io::{self as fio, Decoder, FrameSource, SourceError, SourceInfo};
@@ -514,13 +514,17 @@ pub fn analyze_with(
         };
         // The light models of the interval; a learned model has no light
         // parameters to perturb.
-        let perturbed = match (&req.depth, req.uncertainty) {
-            (DepthChoice::Photometric, true) => uncertainty::perturbations(
-                cal.light,
-                uncertainty::edge_half_angle(&camera, &out.fov),
-            ),
-            _ => Vec::new(),
+        let range = match (&req.depth, req.uncertainty) {
+            (DepthChoice::Photometric, true) => Some(SpannedRange::of(cal.light_range)),
+            _ => None,
         };
+        let perturbed = range.map_or_else(Vec::new, |r| {
+            uncertainty::perturbations(
+                cal.light,
+                &r.range,
+                uncertainty::edge_half_angle(&camera, &out.fov),
+            )
+        });
         // The keyframe, its band and its light readings, in one pass.
         progress(Stage::Measure, 0, 1);
         let t2 = Instant::now();
@@ -546,8 +550,11 @@ pub fn analyze_with(
             Ok(m) => {
                 let readings =
                     uncertainty::readings(&perturbed, around.again, &req.sections, &params);
-                measured.interval =
-                    Some(Interval::new(m.psa, m.psd, measured.band.as_ref(), readings));
+                let interval = Interval::new(m.psa, m.psd, measured.band.as_ref(), readings);
+                measured.interval = Some(match range {
+                    Some(r) => interval.spanning(r),
+                    None => interval,
+                });
             }
             // Sections given by hand that do not measure: no band either.
             Err(_) => measured.band = None,

@@ -39,6 +39,11 @@
 //! cases. The re-measurements are made in step 2's one pass
 //! ([`super::measure::measure_around`]) with [`estimators`] and read by
 //! [`readings`].
+//!
+//! That range ([`LightRange::UNCALIBRATED`]) is for a scope whose light was
+//! never measured. A photometric calibration knows its light better and can
+//! say by how much (`calib.json`, `light.range`); the corners are then that
+//! range's ([`SpannedRange`] records which was used).
 
 use serde::Serialize;
 
@@ -47,15 +52,8 @@ use crate::pipeline::camera::Camera;
 use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::grade::MyerCotton;
-use crate::pipeline::light::LightParams;
+use crate::pipeline::light::{LightParams, LightRange};
 use crate::pipeline::stenosis::{MeasureError, MeasureParams, Measurement, SectionOverride};
-
-/// The response exponents at the ends of the plausible range.
-pub const GAMMA_RANGE: [f64; 2] = [1.8, 2.6];
-/// The spot's μ at the ends of the plausible range, as factors of the declared μ.
-pub const SPOT_MU_FACTORS: [f64; 2] = [0.6, 1.4];
-/// The largest extra dimming at the edge of the view.
-pub const EDGE_FALLOFF: f64 = 0.35;
 
 /// One light model to re-measure with.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -66,35 +64,89 @@ pub struct Perturbation {
     pub light: LightParams,
 }
 
-/// The light models at the corners of the plausible range around `declared`:
-/// every combination of each parameter at one end of its range (γ at 1.8 or
-/// 2.6, μ at ×0.6 or ×1.4, the lens with or without the extra fall-off), eight
-/// in all; four when the view's edge gives no fall-off (an angle that is not a
-/// number).
+/// The light range an interval spans, and where it came from.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SpannedRange {
+    #[serde(flatten)]
+    pub range: LightRange,
+    /// Whether the calibration stated the range (`light.range`); else it is
+    /// [`LightRange::UNCALIBRATED`].
+    #[serde(serialize_with = "range_source")]
+    pub source: RangeSource,
+}
+
+/// Where the light range of an interval came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RangeSource {
+    /// The range of a scope whose light was never measured.
+    Uncalibrated,
+    /// The calibration's own `light.range`.
+    Calibration,
+}
+
+impl RangeSource {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Uncalibrated => "uncalibrated",
+            Self::Calibration => "calibration",
+        }
+    }
+}
+
+fn range_source<S: serde::Serializer>(s: &RangeSource, ser: S) -> Result<S::Ok, S::Error> {
+    ser.serialize_str(s.name())
+}
+
+impl SpannedRange {
+    /// The calibration's range, else the uncalibrated one.
+    pub fn of(stated: Option<LightRange>) -> Self {
+        match stated {
+            Some(range) => Self { range, source: RangeSource::Calibration },
+            None => Self { range: LightRange::UNCALIBRATED, source: RangeSource::Uncalibrated },
+        }
+    }
+}
+
+/// The light models at the corners of `range` around `declared`: every
+/// combination of each parameter at one end of its range (γ at its low or high
+/// end, μ at its low or high factor, the lens with or without the extra
+/// fall-off), eight in all with [`LightRange::UNCALIBRATED`]. An end that
+/// equals the other counts once, the lens has no fall-off to add when the
+/// range has none or the view's edge gives none (an angle that is not a
+/// number), and a corner that is the declared model itself is left out.
 /// `edge_half_angle` is the angle of the view's edge off the optical axis, radians.
-pub fn perturbations(declared: LightParams, edge_half_angle: f64) -> Vec<Perturbation> {
-    // cos(α_edge)^k_extra = 1 − EDGE_FALLOFF.
+pub fn perturbations(
+    declared: LightParams,
+    range: &LightRange,
+    edge_half_angle: f64,
+) -> Vec<Perturbation> {
+    // cos(α_edge)^k_extra = 1 − edge_falloff.
     let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
-    let k_extra = (1.0 - EDGE_FALLOFF).ln() / cos_edge.ln();
+    let k_extra = (1.0 - range.edge_falloff).ln() / cos_edge.ln();
     // The lens as declared and, where the edge gives one, with the fall-off added.
     let mut lenses = vec![(declared.vignetting_k, "no extra lens fall-off".to_string())];
     if k_extra.is_finite() && k_extra > 0.0 {
         lenses.push((
             declared.vignetting_k + k_extra,
-            format!("lens fall-off {:.0} % at the view's edge", EDGE_FALLOFF * 100.0),
+            format!("lens fall-off {:.0} % at the view's edge", range.edge_falloff * 100.0),
         ));
     }
+    let ends = |[lo, hi]: [f64; 2]| if lo == hi { vec![lo] } else { vec![lo, hi] };
     let mut out = Vec::new();
-    for g in GAMMA_RANGE {
-        for f in SPOT_MU_FACTORS {
+    for g in ends(range.gamma) {
+        for f in ends(range.spot_mu_factors) {
             let mu = declared.spot_mu * f;
             for (k, lens) in &lenses {
+                let light = LightParams { gamma: g, spot_mu: mu, vignetting_k: *k };
+                if light == declared {
+                    continue;
+                }
                 out.push(Perturbation {
                     what: format!(
                         "gamma {g}, spot mu {mu:.3} ({:+.0} %), {lens}",
                         (f - 1.0) * 100.0
                     ),
-                    light: LightParams { gamma: g, spot_mu: mu, vignetting_k: *k },
+                    light,
                 });
             }
         }
@@ -123,6 +175,9 @@ pub struct Interval {
     pub photometric: Vec<LightReading>,
     /// Whether the band's readings are inside.
     pub covers_band: bool,
+    /// The light range the photometric readings span (`None` for a learned
+    /// depth model, or with the light readings off).
+    pub light_range: Option<SpannedRange>,
 }
 
 impl Interval {
@@ -150,7 +205,12 @@ impl Interval {
             }
         }
         let grades = [MyerCotton::from_psa(a[0], true), MyerCotton::from_psa(a[1], true)];
-        Self { psa: a, psd: d, grades, photometric, covers_band: band.is_some() }
+        Self { psa: a, psd: d, grades, photometric, covers_band: band.is_some(), light_range: None }
+    }
+
+    /// The interval with the light range its readings span.
+    pub fn spanning(self, range: SpannedRange) -> Self {
+        Self { light_range: Some(range), ..self }
     }
 
     /// The grade as a clinician reads it: "II", or "II–III" when the interval
@@ -162,10 +222,14 @@ impl Interval {
 
     /// What the interval covers, in words.
     pub fn covers(&self) -> String {
+        let light = match self.light_range.map(|r| r.source) {
+            Some(RangeSource::Calibration) => "light-model sensitivity (the calibration's range)",
+            _ => "light-model sensitivity",
+        };
         match (self.covers_band, self.photometric.is_empty()) {
-            (true, false) => "repeatability band and light-model sensitivity".into(),
+            (true, false) => format!("repeatability band and {light}"),
             (true, true) => "repeatability band".into(),
-            (false, false) => "light-model sensitivity".into(),
+            (false, false) => light.into(),
             (false, true) => "the point estimate only".into(),
         }
     }
@@ -232,7 +296,7 @@ mod tests {
     #[test]
     fn the_range_is_the_documented_one() {
         let declared = LightParams::default();
-        let p = perturbations(declared, 55f64.to_radians());
+        let p = perturbations(declared, &LightRange::UNCALIBRATED, 55f64.to_radians());
         let whats: Vec<&str> = p.iter().map(|p| p.what.as_str()).collect();
         assert_eq!(p.len(), 8, "{whats:?}");
         // Every corner once: each parameter at one end of its range.
@@ -255,7 +319,35 @@ mod tests {
             assert!((edge - want).abs() < 1e-9, "{}: {edge}", p.what);
         }
         // Without a known edge there is no fall-off to add.
-        assert_eq!(perturbations(declared, f64::NAN).len(), 4);
+        assert_eq!(perturbations(declared, &LightRange::UNCALIBRATED, f64::NAN).len(), 4);
+    }
+
+    #[test]
+    fn a_stated_range_gives_its_own_corners() {
+        let declared = LightParams::default();
+        let edge = 55f64.to_radians();
+        let narrow =
+            LightRange { gamma: [2.1, 2.3], spot_mu_factors: [0.9, 1.1], edge_falloff: 0.05 };
+        let p = perturbations(declared, &narrow, edge);
+        assert_eq!(p.len(), 8);
+        for p in &p {
+            assert!(p.light.gamma == 2.1 || p.light.gamma == 2.3, "{}", p.what);
+            let edge_gain = p.light.vignetting(edge.cos());
+            assert!(
+                (edge_gain - 1.0).abs() < 1e-9 || (edge_gain - 0.95).abs() < 1e-9,
+                "{}",
+                p.what
+            );
+        }
+        // An end that equals the other counts once; no fall-off, no lens option;
+        // the declared model itself is not re-measured.
+        let gamma_only =
+            LightRange { gamma: [2.0, 2.2], spot_mu_factors: [1.0, 1.0], edge_falloff: 0.0 };
+        let p = perturbations(declared, &gamma_only, edge);
+        let whats: Vec<&str> = p.iter().map(|p| p.what.as_str()).collect();
+        assert_eq!(whats, ["gamma 2, spot mu 2.767 (+0 %), no extra lens fall-off"]);
+        let none = LightRange { gamma: [2.2, 2.2], spot_mu_factors: [1.0, 1.0], edge_falloff: 0.0 };
+        assert!(perturbations(declared, &none, edge).is_empty());
     }
 
     #[test]
@@ -270,7 +362,16 @@ mod tests {
             LightReading { what: "gamma 1.8".into(), psa: Some(73.5), psd: Some(48.0) },
             LightReading { what: "gamma 2.6".into(), psa: None, psd: None },
         ];
-        let i = Interval::new(66.5, 42.1, Some(&band), readings);
+        let i = Interval::new(66.5, 42.1, Some(&band), readings.clone());
+        assert_eq!(i.covers(), "repeatability band and light-model sensitivity");
+        let stated =
+            LightRange { gamma: [2.1, 2.3], spot_mu_factors: [0.9, 1.1], edge_falloff: 0.0 };
+        let calibrated = Interval::new(66.5, 42.1, Some(&band), readings)
+            .spanning(SpannedRange::of(Some(stated)));
+        assert_eq!(
+            calibrated.covers(),
+            "repeatability band and light-model sensitivity (the calibration's range)"
+        );
         assert_eq!(i.psa, [60.0, 73.5]);
         assert_eq!(i.psd, [37.0, 48.0]);
         assert_eq!(i.grades, [MyerCotton::II, MyerCotton::III]);

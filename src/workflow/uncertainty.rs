@@ -223,7 +223,7 @@ impl Interval {
     /// What the interval covers, in words.
     pub fn covers(&self) -> String {
         let light = match self.light_range.map(|r| r.source) {
-            Some(RangeSource::Calibration) => "light-model sensitivity (the calibration's range)",
+            Some(RangeSource::Calibration) => "light-model sensitivity (calibrated range)",
             _ => "light-model sensitivity",
         };
         match (self.covers_band, self.photometric.is_empty()) {
@@ -370,7 +370,7 @@ mod tests {
             .spanning(SpannedRange::of(Some(stated)));
         assert_eq!(
             calibrated.covers(),
-            "repeatability band and light-model sensitivity (the calibration's range)"
+            "repeatability band and light-model sensitivity (calibrated range)"
         );
         assert_eq!(i.psa, [60.0, 73.5]);
         assert_eq!(i.psd, [37.0, 48.0]);

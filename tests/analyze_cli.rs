@@ -115,32 +115,30 @@ fn demo_analysis_reports_every_field() {
     assert_eq!(j["keyframe"], 40);
 }
 
-/// The demo's calibration with `light.range` set to `range`, in `dir`.
-fn calib_with_range(dir: &Path, range: serde_json::Value) -> PathBuf {
+/// `analyze --band 0` of the demo with its calibration's `light.range` set
+/// to `range` (the calibration written in `dir`).
+fn analyze_with_range(dir: &Path, range: serde_json::Value) -> (bool, serde_json::Value, String) {
     let text = std::fs::read_to_string(root().join("assets/demo/calib.json")).unwrap();
     let mut cal: serde_json::Value = serde_json::from_str(&text).unwrap();
     cal["light"]["range"] = range;
     let path = dir.join("calib.json");
     std::fs::write(&path, cal.to_string()).unwrap();
-    path
+    analyze(&[demo().to_str().unwrap(), "--band", "0", "--calib", path.to_str().unwrap()])
 }
 
 #[test]
 fn a_calibrations_light_range_is_the_one_spanned() {
     let dir = tempfile::tempdir().unwrap();
-    let d = demo();
     let width = |j: &serde_json::Value| {
         j["psa_interval"][1].as_f64().unwrap() - j["psa_interval"][0].as_f64().unwrap()
     };
-    let (ok, wide, err) = analyze(&[d.to_str().unwrap(), "--band", "0"]);
+    let (ok, wide, err) = analyze(&[demo().to_str().unwrap(), "--band", "0"]);
     assert!(ok, "{err}");
     // A measured light, stated as known to ±0.1 in γ, ±10 % in μ and 5 % at the edge.
-    let narrow = calib_with_range(
+    let (ok, j, err) = analyze_with_range(
         dir.path(),
         serde_json::json!({"gamma": [2.1, 2.3], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0.05}),
     );
-    let (ok, j, err) =
-        analyze(&[d.to_str().unwrap(), "--band", "0", "--calib", narrow.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert_eq!(j["psa"], wide["psa"], "the point estimate does not depend on the range");
     let ranges = &j["uncertainty"]["ranges"];
@@ -155,22 +153,19 @@ fn a_calibrations_light_range_is_the_one_spanned() {
     }
     assert!(width(&j) < width(&wide), "{} against {}", width(&j), width(&wide));
     // A range of no width re-measures nothing: the interval is the point.
-    let exact = calib_with_range(
+    let (ok, j, err) = analyze_with_range(
         dir.path(),
         serde_json::json!({"gamma": [2.2, 2.2], "spot_mu_factors": [1.0, 1.0], "edge_falloff": 0.0}),
     );
-    let (ok, j, err) =
-        analyze(&[d.to_str().unwrap(), "--band", "0", "--calib", exact.to_str().unwrap()]);
     assert!(ok, "{err}");
     assert!(j["uncertainty"]["photometric"].as_array().unwrap().is_empty(), "{j}");
     assert_eq!(j["uncertainty"]["ranges"]["source"], "calibration");
     assert_eq!(j["psa_interval"], serde_json::json!([j["psa"], j["psa"]]));
     // A range that leaves out the declared light is refused, naming the field.
-    let off = calib_with_range(
+    let (ok, _, err) = analyze_with_range(
         dir.path(),
         serde_json::json!({"gamma": [2.3, 2.6], "spot_mu_factors": [0.9, 1.1], "edge_falloff": 0.05}),
     );
-    let (ok, _, err) = analyze(&[d.to_str().unwrap(), "--calib", off.to_str().unwrap()]);
     assert!(!ok && err.contains("light.range.gamma") && err.contains("calib.json"), "{err}");
 }
 

@@ -85,6 +85,7 @@ pub enum RangeSource {
 }
 
 impl RangeSource {
+    /// The name in the JSON and the CSV.
     pub fn name(self) -> &'static str {
         match self {
             Self::Uncalibrated => "uncalibrated",

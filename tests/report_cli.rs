@@ -51,6 +51,8 @@ fn report_renders_with_the_numbers_and_without_the_file_name() {
         "Dr Müller".to_string(),
         "Research use only".to_string(),
         "reference section lies above the stenosis".to_string(),
+        "light gamma 2.2, spot mu 2.767".to_string(),
+        "no light range stated".to_string(),
         env!("CARGO_PKG_VERSION").to_string(),
     ] {
         assert!(text.contains(&needle), "report text lacks '{needle}':\n{text}");

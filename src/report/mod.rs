@@ -52,9 +52,23 @@ pub fn calibration_summary(c: &Calibration) -> String {
             format!("Kannala-Brandt k = [{:.4}, {:.4}, {:.4}, {:.4}]", k[0], k[1], k[2], k[3])
         }
     };
+    let l = &c.light;
+    let range = c.light_range.map_or_else(
+        || "no light range stated".to_string(),
+        |r| {
+            format!(
+                "light range gamma {}–{}, spot mu ×{}–{}, edge fall-off up to {:.0} %",
+                r.gamma[0],
+                r.gamma[1],
+                r.spot_mu_factors[0],
+                r.spot_mu_factors[1],
+                r.edge_falloff * 100.0
+            )
+        },
+    );
     format!(
-        "{model}, {}x{}, fx {:.1}, fy {:.1}, cx {:.1}, cy {:.1}",
-        cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy
+        "{model}, {}x{}, fx {:.1}, fy {:.1}, cx {:.1}, cy {:.1}; light gamma {}, spot mu {:.3}, vignetting k {}; {range}",
+        cam.width, cam.height, cam.fx, cam.fy, cam.cx, cam.cy, l.gamma, l.spot_mu, l.vignetting_k
     )
 }
 

@@ -550,11 +550,9 @@ pub fn analyze_with(
             Ok(m) => {
                 let readings =
                     uncertainty::readings(&perturbed, around.again, &req.sections, &params);
-                let interval = Interval::new(m.psa, m.psd, measured.band.as_ref(), readings);
-                measured.interval = Some(match range {
-                    Some(r) => interval.spanning(r),
-                    None => interval,
-                });
+                let mut interval = Interval::new(m.psa, m.psd, measured.band.as_ref(), readings);
+                interval.light_range = range;
+                measured.interval = Some(interval);
             }
             // Sections given by hand that do not measure: no band either.
             Err(_) => measured.band = None,

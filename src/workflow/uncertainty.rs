@@ -71,31 +71,18 @@ pub struct SpannedRange {
     pub range: LightRange,
     /// Whether the calibration stated the range (`light.range`); else it is
     /// [`LightRange::UNCALIBRATED`].
-    #[serde(serialize_with = "range_source")]
     pub source: RangeSource,
 }
 
-/// Where the light range of an interval came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Where the light range of an interval came from; "uncalibrated" or
+/// "calibration" in the JSON and the CSV.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
 pub enum RangeSource {
     /// The range of a scope whose light was never measured.
     Uncalibrated,
     /// The calibration's own `light.range`.
     Calibration,
-}
-
-impl RangeSource {
-    /// The name in the JSON and the CSV.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Uncalibrated => "uncalibrated",
-            Self::Calibration => "calibration",
-        }
-    }
-}
-
-fn range_source<S: serde::Serializer>(s: &RangeSource, ser: S) -> Result<S::Ok, S::Error> {
-    ser.serialize_str(s.name())
 }
 
 impl SpannedRange {
@@ -207,11 +194,6 @@ impl Interval {
         }
         let grades = [MyerCotton::from_psa(a[0], true), MyerCotton::from_psa(a[1], true)];
         Self { psa: a, psd: d, grades, photometric, covers_band: band.is_some(), light_range: None }
-    }
-
-    /// The interval with the light range its readings span.
-    pub fn spanning(self, range: SpannedRange) -> Self {
-        Self { light_range: Some(range), ..self }
     }
 
     /// The grade as a clinician reads it: "II", or "II–III" when the interval
@@ -367,8 +349,8 @@ mod tests {
         assert_eq!(i.covers(), "repeatability band and light-model sensitivity");
         let stated =
             LightRange { gamma: [2.1, 2.3], spot_mu_factors: [0.9, 1.1], edge_falloff: 0.0 };
-        let calibrated = Interval::new(66.5, 42.1, Some(&band), readings)
-            .spanning(SpannedRange::of(Some(stated)));
+        let mut calibrated = Interval::new(66.5, 42.1, Some(&band), readings);
+        calibrated.light_range = Some(SpannedRange::of(Some(stated)));
         assert_eq!(
             calibrated.covers(),
             "repeatability band and light-model sensitivity (calibrated range)"

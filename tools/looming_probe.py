@@ -21,11 +21,15 @@ the backward track returns within 0.3 px) on a wall of radius R seen from
 near its axis move as cot psi' = cot psi - dD/R, psi the angle to the lumen
 axis (the ray to the dark region). dD/R is the mean over eight azimuth
 sectors of the median of cot psi - cot psi' over the corners beyond PSIMIN
-degrees from the axis. `--oracle` takes D from gt.json's camera path instead
+degrees from the axis. The corners are found and tracked on the gray image,
+or with `--highpass SIGMA` on the log image less its Gaussian blur of SIGMA
+px (normalised over the view, so that the black border does not bleed in):
+the shading moves with the light, which rides on the scope, so corners of
+shading move less than the wall. `--oracle` takes D from gt.json's camera path instead
 (the reference radius from gt.json too), to separate the two parts.
 
 Needs opencv-python and a release build. Usage:
-  tools/looming_probe.py SUITE [CASE ...] [--half 10] [--oracle]
+  tools/looming_probe.py SUITE [CASE ...] [--half 10] [--highpass SIGMA] [--oracle]
 prints one line per case: the ring's PSA, the estimator's PSA, the truth,
 the fitted motion range against the true one, and the fit's residual.
 """
@@ -90,7 +94,16 @@ def analyze(case_dir, frame, cache):
         return None
 
 
-def probe(suite, case, half, oracle):
+def highpass(gray, sigma):
+    """The log image less its Gaussian blur, the blur normalised over the
+    pixels inside the view (brighter than 8), scaled back to 8 bits."""
+    inside = (gray > 8).astype(np.float32)
+    log = np.log(gray.astype(np.float32) + 4.0)
+    smooth = cv2.GaussianBlur(log * inside, (0, 0), sigma) / np.maximum(cv2.GaussianBlur(inside, (0, 0), sigma), 1e-3)
+    return np.clip(128 + 200 * (log - smooth) * inside, 0, 255).astype(np.uint8)
+
+
+def probe(suite, case, half, oracle, sigma):
     d = os.path.join(suite, case)
     g = json.load(open(os.path.join(d, "gt.json")))
     cam = Camera(json.load(open(os.path.join(d, "calib.json"))))
@@ -107,6 +120,7 @@ def probe(suite, case, half, oracle):
         if not ok:
             break
         frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY))
+    tracked = [highpass(f, sigma) for f in frames] if sigma > 0 else frames
     W, H = cam.w, cam.h
     yy, xx = np.mgrid[0:H, 0:W].astype(float)
     uv_all = np.stack([xx.ravel(), yy.ravel()], 1)
@@ -129,11 +143,11 @@ def probe(suite, case, half, oracle):
         """dD/R from frame fa to fb."""
         ax, dark = axis_and_dark(fa)
         mask = cv2.erode((fov & ~dark).reshape(H, W).astype(np.uint8) * 255, np.ones((ERODE, ERODE), np.uint8))
-        p0 = cv2.goodFeaturesToTrack(frames[fa], 400, 0.005, 3, mask=mask)
+        p0 = cv2.goodFeaturesToTrack(tracked[fa], 400, 0.005, 3, mask=mask)
         if p0 is None:
             return float("nan")
-        p1, s1, _ = cv2.calcOpticalFlowPyrLK(frames[fa], frames[fb], p0, None, winSize=(9, 9), maxLevel=2)
-        p2, s2, _ = cv2.calcOpticalFlowPyrLK(frames[fb], frames[fa], p1, None, winSize=(9, 9), maxLevel=2)
+        p1, s1, _ = cv2.calcOpticalFlowPyrLK(tracked[fa], tracked[fb], p0, None, winSize=(9, 9), maxLevel=2)
+        p2, s2, _ = cv2.calcOpticalFlowPyrLK(tracked[fb], tracked[fa], p1, None, winSize=(9, 9), maxLevel=2)
         ok = (s1.ravel() == 1) & (s2.ravel() == 1) & (np.linalg.norm((p2 - p0).reshape(-1, 2), axis=1) < 0.3)
         ra, rb = cam.rays(p0.reshape(-1, 2)[ok]), cam.rays(p1.reshape(-1, 2)[ok])
         pa, pb = np.arccos(np.clip(ra @ ax, -1, 1)), np.arccos(np.clip(rb @ ax, -1, 1))
@@ -183,12 +197,13 @@ def main():
     ap.add_argument("suite")
     ap.add_argument("cases", nargs="*")
     ap.add_argument("--half", type=int, default=10)
+    ap.add_argument("--highpass", type=float, default=0.0, help="track corners on the log image less its blur of this sigma, px (0, the default: the gray image)")
     ap.add_argument("--oracle", action="store_true", help="the camera's advance from gt.json")
     a = ap.parse_args()
     cases = a.cases or sorted(c for c in os.listdir(a.suite) if os.path.exists(os.path.join(a.suite, c, "gt.json")))
     for c in cases:
         try:
-            print(probe(a.suite, c, a.half, a.oracle), flush=True)
+            print(probe(a.suite, c, a.half, a.oracle, a.highpass), flush=True)
         except (np.linalg.LinAlgError, ValueError, IndexError) as e:
             print(f"{c:30s} failed: {e}", flush=True)
 

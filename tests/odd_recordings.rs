@@ -1,6 +1,7 @@
 //! Odd but valid recordings, made by ffmpeg (which `.ci/run` installs): the
-//! moov atom at the end, B-frames with an edit list, variable frame rate, and
-//! 64-bit chunk offsets (`co64`, as files over 4 GiB use). Each opens with the
+//! moov atom at the end, B-frames with an edit list, variable frame rate,
+//! 64-bit chunk offsets (`co64`, as files over 4 GiB use) and intra refresh
+//! (sync samples that are not IDR pictures). Each opens with the
 //! frame count ffprobe reads, gives the same pictures by seeking as by
 //! streaming, and the same pictures as the ffmpeg CLI decodes.
 
@@ -60,10 +61,15 @@ fn reads_like_ffmpeg(path: &Path) {
     for &k in &[n - 1, n / 2, 3, n / 3] {
         assert!(jump.frame(k).unwrap() == seq[k], "{name}: frame {k} differs after a seek");
     }
-    // The same pictures as ffmpeg (their YUV→RGB rounding differs by a level or so).
-    for (k, ours) in seq.iter().enumerate().step_by(7) {
-        let d = diff(ours, &theirs.frame(k).unwrap());
-        assert!(d < 2.0, "{name}: frame {k} differs from ffmpeg's by {d:.2} levels");
+    // The same pictures as ffmpeg streams them (their YUV→RGB rounding
+    // differs by a level or so; ffmpeg's own seek may start at a keyframe it
+    // cannot decode from exactly).
+    for (k, ours) in seq.iter().enumerate() {
+        let theirs = theirs.frame(k).unwrap();
+        if k % 7 == 0 {
+            let d = diff(ours, &theirs);
+            assert!(d < 2.0, "{name}: frame {k} differs from ffmpeg's by {d:.2} levels");
+        }
     }
 }
 
@@ -119,6 +125,42 @@ fn variable_frame_rate() {
     reads_like_ffmpeg(&out);
     let s = io::open(&out).unwrap();
     assert!((s.info().fps - 25.0).abs() < 2.0, "{}", s.info().fps);
+}
+
+/// Intra refresh, as low-latency recorders write it: one IDR picture, then a
+/// column of intra blocks sweeping the image, and the muxer marks each
+/// recovery point (a P-picture) as a sync sample. Seeks start at the IDR
+/// picture instead, so that every frame decodes as it streams, and the pass
+/// over the frames splits the file only there.
+#[test]
+fn intra_refresh_recovery_points_are_not_taken_for_gop_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("refresh.mp4");
+    ffmpeg(&["-c:v", "libx264", "-bf", "0", "-x264-params", "intra-refresh=1:keyint=10"], &out);
+    let marked = Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", "v:0", "-show_entries", "packet=flags"])
+        .args(["-of", "csv=p=0"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let marked =
+        String::from_utf8_lossy(&marked.stdout).lines().filter(|l| l.contains('K')).count();
+    assert!(marked > 5, "the muxer should mark the recovery points: {marked} sync samples");
+    let source = io::mp4::open(&out).unwrap();
+    assert_eq!(source.chunk_starts(), vec![0], "only the first picture is an IDR");
+    assert!(source.has_non_idr_syncs());
+    reads_like_ffmpeg(&out);
+    // Through the ffmpeg CLI (as a file with B-frames is read), seeks start at
+    // the IDR picture too: ffmpeg's own would start at a recovery point and
+    // show the frames after it half refreshed.
+    let mut piped = io::open_with(&out, io::Decoder::Ffmpeg).unwrap();
+    let n = piped.info().frames;
+    let seq: Vec<RgbFrame> = (0..n).map(|i| piped.frame(i).unwrap()).collect();
+    let mut jump = piped.reopen().unwrap();
+    for k in [n / 2, 14, n - 1, 15, 3] {
+        let d = diff(&jump.frame(k).unwrap(), &seq[k]);
+        assert!(d == 0.0, "frame {k} differs by {d:.2} levels after a seek");
+    }
 }
 
 /// Rewrites a file's `stco` (32-bit chunk offsets) as `co64`; the moov must be

@@ -50,6 +50,10 @@ pub struct FfmpegSource {
     stream: Option<Stream>,
     /// Frames where decoding can start cheaply (keyframes), when known.
     chunks: Vec<usize>,
+    /// Frames where decoding starts exactly (IDR pictures), ascending, when the
+    /// file's keyframes include others: a seek then starts ffmpeg at the last
+    /// of them and reads on to the frame. Empty: ffmpeg's own seek.
+    exact_starts: Vec<usize>,
     /// The RGB frame [`FrameSource::gray_into`] reads into, reused.
     scratch: RgbFrame,
 }
@@ -138,6 +142,7 @@ impl FfmpegSource {
             keep: None,
             stream: None,
             chunks: vec![0],
+            exact_starts: Vec::new(),
             scratch: RgbFrame::default(),
         })
     }
@@ -163,6 +168,7 @@ impl FfmpegSource {
             keep: Some(keep),
             stream: None,
             chunks: vec![0],
+            exact_starts: Vec::new(),
             scratch: RgbFrame::default(),
         })
     }
@@ -203,6 +209,16 @@ impl FfmpegSource {
             }
         }
         self.chunks = kept;
+        self
+    }
+
+    /// Seeks start at the last of `starts` (frames where decoding starts
+    /// exactly, the first 0) at or before the frame, for a file whose
+    /// keyframes include pictures a decoder cannot start from exactly.
+    pub fn with_exact_starts(mut self, starts: Vec<usize>) -> Self {
+        if starts.first() == Some(&0) && self.seekable {
+            self.exact_starts = starts;
+        }
         self
     }
 
@@ -264,8 +280,13 @@ impl FrameSource for FfmpegSource {
         let next = self.stream.as_ref().map(|s| s.next);
         if next != Some(index) {
             let behind = next.is_some_and(|n| n < index);
-            if self.seekable || !behind {
-                self.start(index)?;
+            let exact = self.exact_starts.partition_point(|&s| s <= index).checked_sub(1);
+            match exact.map(|k| self.exact_starts[k]) {
+                // Reading on from where the stream is gets there too.
+                Some(from) if behind && next.is_some_and(|n| n >= from) => {}
+                Some(from) => self.start(from)?,
+                None if self.seekable || !behind => self.start(index)?,
+                None => {}
             }
             // A raw stream starts at frame 0: decode forward to `index`.
             while self.stream.as_ref().is_some_and(|s| s.next < index) {
@@ -298,6 +319,7 @@ impl FrameSource for FfmpegSource {
             keep: self.keep.clone(),
             stream: None,
             chunks: self.chunks.clone(),
+            exact_starts: self.exact_starts.clone(),
             scratch: RgbFrame::default(),
         }))
     }

@@ -112,17 +112,23 @@ fn through_ffmpeg(
         // the keyframes, so chunks decode in parallel, and a frame count that
         // honours the edit list, as ffmpeg's output does (the probe counts
         // packets, including frames the edit list hides).
+        let index = |m: &H264Source| (m.info().frames, m.chunk_starts(), m.has_non_idr_syncs());
         let index = match own {
-            Some(m) => Some((m.info().frames, m.chunk_starts())),
+            Some(m) => Some(index(m)),
             None => match mp4::open(path) {
-                Ok(m) => Some((m.info().frames, m.chunk_starts())),
+                Ok(m) => Some(index(&m)),
                 Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => None,
                 Err(e) => return Err(e),
             },
         };
         let ff = FfmpegSource::open(path)?;
         return Ok(Box::new(match index {
-            Some((frames, chunks)) => ff.with_frames(frames).with_chunks(chunks),
+            // ffmpeg's seek starts at any keyframe the container marks; where
+            // some are not IDR pictures, seeks start at our IDR pictures.
+            Some((frames, idr, true)) => {
+                ff.with_frames(frames).with_chunks(idr.clone()).with_exact_starts(idr)
+            }
+            Some((frames, chunks, false)) => ff.with_frames(frames).with_chunks(chunks),
             None => ff,
         }));
     }

@@ -6,6 +6,15 @@
 //! restarts at the last sync sample at or before it in decode order and decodes
 //! forward; with B-frames the decoder emits pictures in presentation order, so
 //! the k-th picture out is the k-th frame of the GOP.
+//!
+//! A GOP starts only at an IDR picture (and at the first sample). An MP4's
+//! sync-sample table may also list pictures a decoder cannot start from
+//! exactly: muxers mark the recovery points of intra refresh (P-pictures whose
+//! intra column sweeps the image over the following frames) and the I-pictures
+//! of an open GOP as sync samples. Started at such a point, openh264 stopped
+//! with an error on an intra-refresh recording, and where a decoder goes on
+//! it shows pictures it could not reconstruct; such a sync sample joins the
+//! GOP before it.
 
 pub mod annexb;
 pub(crate) mod bits;
@@ -141,6 +150,9 @@ pub struct H264Source {
     /// Per GOP (one entry a sync sample), whether its sync sample starts with
     /// an IDR picture (a decoder may be kept across a seek only to one), once read.
     idr: Vec<Option<bool>>,
+    /// The container marks as sync samples pictures that are not IDR (left
+    /// out of the GOP starts).
+    non_idr_syncs: bool,
 }
 
 impl H264Source {
@@ -155,11 +167,29 @@ impl H264Source {
     /// # Errors
     /// [`SourceError`] naming the file when it cannot be read, or decoded
     /// where the first frame is.
-    pub(crate) fn new(mut info: SourceInfo, index: Index) -> Result<Self, SourceError> {
-        let file = File::open(&info.path)
+    pub(crate) fn new(mut info: SourceInfo, mut index: Index) -> Result<Self, SourceError> {
+        let mut file = File::open(&info.path)
             .map_err(|e| SourceError::Io { path: info.path.clone(), source: e })?;
         info.frames = index.shown;
-        let idr = vec![None; index.syncs.len()];
+        let marked = index.syncs.len();
+        let idr = match index.packets {
+            Packets::LengthPrefixed(ls) => {
+                let first_is_idr = first_picture_nal(&mut file, &index, 0, ls) == Some(5);
+                let syncs = std::mem::take(&mut index.syncs);
+                index.syncs = syncs
+                    .into_iter()
+                    .filter(|&d| d == 0 || first_picture_nal(&mut file, &index, d, ls) == Some(5))
+                    .collect();
+                let mut idr = vec![Some(true); index.syncs.len()];
+                if let Some(first) = idr.first_mut() {
+                    *first = Some(first_is_idr);
+                }
+                idr
+            }
+            // An Annex-B index counts only IDR pictures as sync samples.
+            Packets::AnnexB(_) => vec![None; index.syncs.len()],
+        };
+        let non_idr_syncs = index.syncs.len() < marked;
         let mut source = Self {
             info,
             index: std::sync::Arc::new(index),
@@ -168,6 +198,7 @@ impl H264Source {
             buf: Vec::new(),
             spare: Vec::new(),
             idr,
+            non_idr_syncs,
         };
         let (width, height) = match source.index.size {
             Some(size) => size,
@@ -409,6 +440,29 @@ fn length_prefixed_to_annex_b(buf: &[u8], ls: usize) -> Option<Vec<u8>> {
     Some(out)
 }
 
+/// The type (1–5) of the first picture NAL unit of MP4 sample `i`, NAL units
+/// of `ls`-byte lengths, read one NAL header at a time (a sync sample's
+/// slices are most of its bytes, and a long recording has thousands); `None`
+/// when the sample holds none or cannot be read.
+fn first_picture_nal(reader: &mut File, index: &Index, i: usize, ls: usize) -> Option<u8> {
+    let s = index.samples.get(i)?;
+    let end = s.offset.checked_add(u64::from(s.size))?;
+    let mut head = [0u8; 5];
+    let head = head.get_mut(..ls + 1)?;
+    let mut at = s.offset;
+    while at.checked_add(head.len() as u64)? <= end {
+        reader.seek(SeekFrom::Start(at)).ok()?;
+        reader.read_exact(head).ok()?;
+        let len = head[..ls].iter().fold(0u64, |a, &b| (a << 8) | u64::from(b));
+        let t = head[ls] & 0x1f;
+        if (1..=5).contains(&t) {
+            return Some(t);
+        }
+        at = at.checked_add(ls as u64)?.checked_add(len)?;
+    }
+    None
+}
+
 /// True when the first picture NAL unit of an Annex-B access unit is an IDR slice.
 fn starts_with_idr(au: &[u8]) -> bool {
     let mut i = 0;
@@ -519,6 +573,16 @@ impl H264Source {
         self.index.b_frames
     }
 
+    /// Whether the container marks as sync samples pictures that are not IDR
+    /// (intra refresh's recovery points, an open GOP's I-pictures): a decoder
+    /// that starts at them, as the ffmpeg CLI's seek does, shows pictures it
+    /// could not reconstruct. [`FrameSource::chunk_starts`] holds only IDR
+    /// pictures.
+    #[must_use]
+    pub fn has_non_idr_syncs(&self) -> bool {
+        self.non_idr_syncs
+    }
+
     /// The YUV → RGB conversion applied to this stream's pictures.
     #[must_use]
     pub fn colour(&self) -> Colour {
@@ -591,6 +655,7 @@ impl FrameSource for H264Source {
             buf: Vec::new(),
             spare: Vec::new(),
             idr: self.idr.clone(),
+            non_idr_syncs: self.non_idr_syncs,
         }))
     }
 }

@@ -1,7 +1,8 @@
 //! Odd but valid recordings, made by ffmpeg (which `.ci/run` installs): the
 //! moov atom at the end, B-frames with an edit list, variable frame rate,
-//! 64-bit chunk offsets (`co64`, as files over 4 GiB use) and intra refresh
-//! (sync samples that are not IDR pictures). Each opens with the
+//! 64-bit chunk offsets (`co64`, as files over 4 GiB use), intra refresh
+//! (sync samples that are not IDR pictures), movie fragments, and an MPEG-TS
+//! that ffmpeg cannot seek in. Each opens with the
 //! frame count ffprobe reads, gives the same pictures by seeking as by
 //! streaming, and the same pictures as the ffmpeg CLI decodes.
 
@@ -160,6 +161,48 @@ fn intra_refresh_recovery_points_are_not_taken_for_gop_starts() {
     for k in [n / 2, 14, n - 1, 15, 3] {
         let d = diff(&jump.frame(k).unwrap(), &seq[k]);
         assert!(d == 0.0, "frame {k} differs by {d:.2} levels after a seek");
+    }
+}
+
+/// An MPEG-TS whose only keyframe is its first (x264's default GOP is longer
+/// than the clip), as a recorder's stream may be: ffmpeg's own seek into it
+/// gives no frame at all, so the source reads such a file forward from its
+/// start, and a seek gives the frame that streaming gives.
+#[test]
+fn an_mpeg_ts_that_ffmpeg_cannot_seek_is_read_forward() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("one_keyframe.ts");
+    ffmpeg(&["-c:v", "libx264", "-bf", "0"], &out);
+    let mut s = io::open(&out).unwrap();
+    let n = s.info().frames;
+    assert_eq!(n, 96);
+    let mut jump = s.reopen().unwrap();
+    let seq: Vec<RgbFrame> = (0..n).map(|i| s.frame(i).unwrap()).collect();
+    for k in [n / 2, 3, n - 1, 40] {
+        assert!(jump.frame(k).unwrap() == seq[k], "frame {k} differs after a seek");
+    }
+}
+
+/// A fragmented MP4 (movie fragments, as recorders write so that a crash
+/// leaves a readable file): the built-in reader says it does not index it,
+/// and `open` reads it through ffmpeg, every frame, seeks as streaming.
+#[test]
+fn a_fragmented_mp4_is_read_through_ffmpeg() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("fragments.mp4");
+    ffmpeg(
+        &["-c:v", "libx264", "-bf", "0", "-g", "25", "-movflags", "frag_keyframe+empty_moov"],
+        &out,
+    );
+    let e = io::mp4::open(&out).err().unwrap();
+    assert!(matches!(e, io::SourceError::FragmentedMp4 { .. }), "{e}");
+    assert!(e.to_string().contains("install ffmpeg"), "{e}");
+    let mut s = io::open(&out).unwrap();
+    assert_eq!((s.info().backend, s.info().frames), ("ffmpeg", 96));
+    let mut jump = s.reopen().unwrap();
+    let seq: Vec<RgbFrame> = (0..96).map(|i| s.frame(i).unwrap()).collect();
+    for k in [60, 3, 95, 30] {
+        assert!(jump.frame(k).unwrap() == seq[k], "frame {k} differs after a seek");
     }
 }
 

@@ -255,22 +255,27 @@ fn committed_calibration_samples_load() {
 }
 
 /// H.264 that openh264 cannot decode (4:2:2 and 4:4:4, 10-bit, odd sizes with
-/// 4:4:4): the MP4 reader says so clearly, and `open` reads it through ffmpeg
+/// 4:4:4, field-coded interlaced video): the MP4 reader says so clearly, and `open` reads it through ffmpeg
 /// with every frame, frame-exact.
 #[test]
 fn h264_beyond_8_bit_4_2_0_is_read_through_ffmpeg_or_refused_clearly() {
     assert!(io::ffmpeg::available(), "ffmpeg must be installed for this test (see .ci/run)");
     let dir = tempfile::tempdir().unwrap();
-    for (name, pix_fmt, vf, format, size) in [
-        ("p422_10.mp4", "yuv422p10le", "null", "4:2:2 10-bit", (160, 128)),
-        ("p422.mp4", "yuv422p", "null", "4:2:2 8-bit", (160, 128)),
-        ("odd444.mp4", "yuv444p", "scale=161:127", "4:4:4 8-bit", (161, 127)),
+    let progressive: &[&str] = &[];
+    // Field-coded, as recorders of interlaced video write it.
+    let interlaced: &[&str] = &["-flags", "+ilme+ildct", "-x264-params", "tff=1"];
+    for (name, pix_fmt, vf, extra, format, size) in [
+        ("p422_10.mp4", "yuv422p10le", "null", progressive, "4:2:2 10-bit", (160, 128)),
+        ("p422.mp4", "yuv422p", "null", progressive, "4:2:2 8-bit", (160, 128)),
+        ("odd444.mp4", "yuv444p", "scale=161:127", progressive, "4:4:4 8-bit", (161, 127)),
+        ("fields.mp4", "yuv420p", "null", interlaced, "interlaced 4:2:0 8-bit", (160, 128)),
     ] {
         let out = dir.path().join(name);
         let ok = std::process::Command::new("ffmpeg")
             .args(["-v", "error", "-y", "-i"])
             .arg(data("bframes_high.mp4"))
             .args(["-vf", vf, "-c:v", "libx264", "-pix_fmt", pix_fmt])
+            .args(extra)
             .arg(&out)
             .status()
             .unwrap()

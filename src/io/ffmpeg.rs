@@ -30,6 +30,8 @@ struct Stream {
     child: Child,
     stdout: ChildStdout,
     next: usize,
+    /// The frame ffmpeg was started at (0: without a seek).
+    from: usize,
 }
 
 impl Drop for Stream {
@@ -259,7 +261,7 @@ impl FfmpegSource {
             reason: "no output pipe".into(),
         })?;
         widen_pipe(&stdout);
-        self.stream = Some(Stream { child, stdout, next: index });
+        self.stream = Some(Stream { child, stdout, next: index, from: index });
         Ok(())
     }
 }
@@ -277,24 +279,17 @@ impl FrameSource for FfmpegSource {
 
     fn frame_into(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
         self.check_index(index)?;
-        let next = self.stream.as_ref().map(|s| s.next);
-        if next != Some(index) {
-            let behind = next.is_some_and(|n| n < index);
-            let exact = self.exact_starts.partition_point(|&s| s <= index).checked_sub(1);
-            match exact.map(|k| self.exact_starts[k]) {
-                // Reading on from where the stream is gets there too.
-                Some(from) if behind && next.is_some_and(|n| n >= from) => {}
-                Some(from) => self.start(from)?,
-                None if self.seekable || !behind => self.start(index)?,
-                None => {}
+        match self.seek_and_read(index, dst) {
+            // ffmpeg's seek gave no frame at all (an MPEG-TS whose only
+            // keyframe is its first, for one): from now on the file is read
+            // forward from its start, as a raw stream is.
+            Err(ReadError { seek_failed: true, .. }) => {
+                self.seekable = false;
+                self.exact_starts.clear();
+                self.seek_and_read(index, dst).map_err(|e| e.error)
             }
-            // A raw stream starts at frame 0: decode forward to `index`.
-            while self.stream.as_ref().is_some_and(|s| s.next < index) {
-                let n = self.stream.as_ref().map_or(0, |s| s.next);
-                self.read_next(n, dst)?;
-            }
+            r => r.map_err(|e| e.error),
         }
-        self.read_next(index, dst)
     }
 
     fn gray_into(&mut self, index: usize, dst: &mut GrayPlane) -> Result<(), SourceError> {
@@ -325,23 +320,55 @@ impl FrameSource for FfmpegSource {
     }
 }
 
+/// A failed read, and whether it was the first after a seek (ffmpeg then
+/// found nothing to decode from there).
+struct ReadError {
+    error: SourceError,
+    seek_failed: bool,
+}
+
 impl FfmpegSource {
+    /// Frame `index` into `dst`: read on, or restart ffmpeg where the frame
+    /// can be reached from.
+    fn seek_and_read(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), ReadError> {
+        let next = self.stream.as_ref().map(|s| s.next);
+        if next != Some(index) {
+            let behind = next.is_some_and(|n| n < index);
+            let exact = self.exact_starts.partition_point(|&s| s <= index).checked_sub(1);
+            let started = match exact.map(|k| self.exact_starts[k]) {
+                // Reading on from where the stream is gets there too.
+                Some(from) if behind && next.is_some_and(|n| n >= from) => Ok(()),
+                Some(from) => self.start(from),
+                None if self.seekable || !behind => self.start(index),
+                None => Ok(()),
+            };
+            started.map_err(|error| ReadError { error, seek_failed: false })?;
+            // A raw stream starts at frame 0: decode forward to `index`.
+            while self.stream.as_ref().is_some_and(|s| s.next < index) {
+                let n = self.stream.as_ref().map_or(0, |s| s.next);
+                self.read_next(n, dst)?;
+            }
+        }
+        self.read_next(index, dst)
+    }
+
     /// Reads the stream's next frame, which is frame `index`, into `dst`.
-    fn read_next(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), SourceError> {
+    fn read_next(&mut self, index: usize, dst: &mut RgbFrame) -> Result<(), ReadError> {
         let (w, h) = (self.info.width, self.info.height);
         dst.width = w;
         dst.height = h;
         dst.data.resize(w * h * 3, 0);
-        let stream = self.stream.as_mut().ok_or_else(|| SourceError::Ffmpeg {
-            path: self.info.path.clone(),
-            reason: "ffmpeg did not start".into(),
-        })?;
+        let Some(stream) = self.stream.as_mut() else {
+            let reason = "ffmpeg did not start".into();
+            let error = SourceError::Ffmpeg { path: self.info.path.clone(), reason };
+            return Err(ReadError { error, seek_failed: false });
+        };
         if let Err(e) = stream.stdout.read_exact(&mut dst.data) {
+            let seek_failed = stream.from > 0 && stream.next == stream.from;
             self.stream = None;
-            return Err(SourceError::Ffmpeg {
-                path: self.info.path.clone(),
-                reason: format!("stream ended before frame {index}: {e}"),
-            });
+            let reason = format!("stream ended before frame {index}: {e}");
+            let error = SourceError::Ffmpeg { path: self.info.path.clone(), reason };
+            return Err(ReadError { error, seek_failed });
         }
         stream.next += 1;
         Ok(())

@@ -252,10 +252,7 @@ pub fn open(path: &Path) -> Result<H264Source, SourceError> {
     let mut reader = BufReader::new(file);
     let movie = mp4_boxes::read_movie(&mut reader, size).map_err(|e| bad(path, e))?;
     if movie.fragmented {
-        return Err(bad(
-            path,
-            "fragmented MP4 is not supported; remux it with `ffmpeg -i IN -c copy OUT.mp4`",
-        ));
+        return Err(SourceError::FragmentedMp4 { path: path.to_path_buf() });
     }
     let mut tracks: Vec<&Track> = movie.tracks.iter().collect();
     tracks.sort_by_key(|t| t.id);

@@ -79,7 +79,7 @@ fn open_h264(path: &Path) -> Result<Option<H264Source>, SourceError> {
     }
     match mp4::open(path) {
         Ok(s) => Ok(Some(s)),
-        Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => Ok(None),
+        Err(e) if for_ffmpeg(&e) => Ok(None),
         Err(e) => Err(e),
     }
 }
@@ -117,7 +117,7 @@ fn through_ffmpeg(
             Some(m) => Some(index(m)),
             None => match mp4::open(path) {
                 Ok(m) => Some(index(&m)),
-                Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. }) => None,
+                Err(e) if for_ffmpeg(&e) => None,
                 Err(e) => return Err(e),
             },
         };
@@ -160,14 +160,23 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
     if mp4::looks_like_mp4(path)? {
         match mp4::open(path) {
             Ok(s) => return Ok(Box::new(s)),
-            // An MP4 whose video is not H.264 (HEVC, MPEG-4 part 2, …) goes to ffmpeg.
-            // … and so does H.264 that openh264 cannot decode (4:2:2, 4:4:4, 10-bit).
-            Err(SourceError::NoVideoTrack { .. } | SourceError::UnsupportedH264 { .. })
-                if ffmpeg::available() => {}
+            Err(e) if for_ffmpeg(&e) && ffmpeg::available() => {}
             Err(e) => return Err(e),
         }
     }
     Ok(Box::new(FfmpegSource::open(path)?))
+}
+
+/// An MP4 that the built-in reader leaves to the ffmpeg CLI: video that is
+/// not H.264 (HEVC, MPEG-4 part 2, …), H.264 that openh264 cannot decode
+/// (4:2:2, 4:4:4, 10-bit, interlaced), and movie fragments.
+fn for_ffmpeg(e: &SourceError) -> bool {
+    matches!(
+        e,
+        SourceError::NoVideoTrack { .. }
+            | SourceError::UnsupportedH264 { .. }
+            | SourceError::FragmentedMp4 { .. }
+    )
 }
 
 /// The video file that a DICOMDIR, or a folder of DICOM files (and no image

@@ -34,9 +34,13 @@ pub enum SourceError {
     #[error("{path}: no H.264 video track ({reason})")]
     NoVideoTrack { path: PathBuf, reason: String },
     #[error(
-        "{path}: the video is {format} H.264, which openh264 cannot decode (it reads 8-bit 4:2:0 only); install ffmpeg (e.g. `apt-get install ffmpeg`) to read it, or re-encode it as 8-bit 4:2:0"
+        "{path}: the video is {format} H.264, which openh264 cannot decode (it reads progressive 8-bit 4:2:0 only); install ffmpeg (e.g. `apt-get install ffmpeg`) to read it, or re-encode it as progressive 8-bit 4:2:0"
     )]
     UnsupportedH264 { path: PathBuf, format: String },
+    #[error(
+        "{path}: a fragmented MP4 (movie fragments, as recorders write to survive a crash), which the built-in reader does not index; install ffmpeg (e.g. `apt-get install ffmpeg`) to read it, or remux it with `ffmpeg -i IN -c copy OUT.mp4`"
+    )]
+    FragmentedMp4 { path: PathBuf },
     #[error("{path}: H.264 decoding failed at frame {frame}: {reason}")]
     Decode { path: PathBuf, frame: usize, reason: String },
     #[error("{path}: the folder holds no PNG or JPEG frames")]

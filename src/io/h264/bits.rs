@@ -198,11 +198,26 @@ fn parse_vui_colour(sps: &[u8]) -> Option<VuiColour> {
     Some(colour)
 }
 
-/// The format of an SPS that openh264 cannot decode ("High 4:2:2 10-bit"), or
-/// `None` for 8-bit 4:2:0 (or an SPS too short to tell: the decoder then says).
+/// The format of an SPS that openh264 cannot decode ("4:2:2 10-bit",
+/// "interlaced 4:2:0 8-bit"), or `None` for progressive 8-bit 4:2:0 (or an SPS
+/// too short to tell: the decoder then says). openh264 decodes frames only:
+/// field pictures and MBAFF (frame_mbs_only_flag 0, as recorders of
+/// interlaced video write) it stops at with an error on the first picture.
+pub(crate) fn unsupported_format(sps: &[u8]) -> Option<String> {
+    let interlaced = seq_head(&mut Bits::new(sps.get(1..)?)) == Some(None);
+    match (sampling(sps), interlaced) {
+        (None, false) => None,
+        (None, true) => Some("interlaced 4:2:0 8-bit".into()),
+        (Some(f), false) => Some(f),
+        (Some(f), true) => Some(format!("interlaced {f}")),
+    }
+}
+
+/// The sampling and bit depth of an SPS other than 8-bit 4:2:0 ("4:2:2
+/// 10-bit"), or `None` for 8-bit 4:2:0 (or an SPS too short to tell: the decoder then says).
 /// H.264 §7.3.2.1.1: profile_idc, constraint flags, level_idc, seq_parameter_set_id,
 /// then for the high profiles chroma_format_idc and the luma and chroma bit depths.
-pub(crate) fn unsupported_format(sps: &[u8]) -> Option<String> {
+fn sampling(sps: &[u8]) -> Option<String> {
     let mut b = Bits::new(sps.get(1..)?);
     let profile = b.bits(8)?;
     b.bits(16)?;

@@ -210,3 +210,24 @@ fn calibration_whose_projection_folds_or_collapses_is_refused_naming_the_field()
     let (ok, err) = keyframe_with_calibration(&kb("[-0.035, 0.004, -0.0003, 0]"));
     assert!(ok, "{err}");
 }
+
+/// An error that names its cause says it once: the message of an unreadable
+/// calibration and of an unwritable mesh each hold the system's reason a
+/// single time.
+#[test]
+fn a_cause_is_said_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = data("bframes_high.mp4");
+    let calib = dir.path().join("calib.json");
+    std::fs::create_dir(&calib).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+        .arg("analyze")
+        .arg(&clip)
+        .arg("--calib")
+        .arg(&calib)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("calib.json: cannot read"), "{err}");
+    assert_eq!(err.matches("os error").count(), 1, "{err}");
+}

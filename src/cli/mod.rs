@@ -74,10 +74,7 @@ pub fn main() -> ExitCode {
     let Some(command) = &cli.command else {
         return match review(cli.file.clone()) {
             Ok(()) => ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("error: {e:#}");
-                ExitCode::FAILURE
-            }
+            Err(e) => fail(&e),
         };
     };
     let result = match command {
@@ -93,9 +90,26 @@ pub fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+        Err(e) => fail(&e),
+    }
+}
+
+/// Prints the error with each of its causes once (most of the project's
+/// errors already name their cause in their own message: "cannot read: Is a
+/// directory" would otherwise repeat it after a colon).
+fn fail(e: &anyhow::Error) -> ExitCode {
+    eprintln!("error: {}", message(e));
+    ExitCode::FAILURE
+}
+
+fn message(e: &anyhow::Error) -> String {
+    let mut text = e.to_string();
+    for cause in e.chain().skip(1) {
+        let cause = cause.to_string();
+        if !text.contains(&cause) {
+            text.push_str(": ");
+            text.push_str(&cause);
         }
     }
+    text
 }

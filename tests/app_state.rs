@@ -326,3 +326,19 @@ fn the_report_export_files_dicom_when_the_name_ends_in_dcm() {
     .unwrap();
     assert!(std::fs::read(&pdf).unwrap().starts_with(b"%PDF-"));
 }
+
+/// A video with no calibration beside it: the app says where to choose one
+/// (the command line's `--calib` means nothing in the window).
+#[test]
+fn a_video_without_calibration_says_how_to_choose_one_in_the_app() {
+    let (dir, video) = demo_copy();
+    std::fs::remove_file(dir.path().join("calib.json")).unwrap();
+    let review = Review::open(&video, 120, 25.0).unwrap();
+    let e = jobs::analyse(video.clone(), review.annotations.clone(), Default::default())
+        .wait()
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("video.mp4") && e.contains("Choose calibration"), "{e}");
+    assert!(!e.contains("--calib"), "{e}");
+}

@@ -18,6 +18,15 @@ use crate::workflow::analyze::{AnalysisError, DepthChoice, Stage};
 use crate::workflow::keyframe::KeyframeParams;
 use crate::workflow::{ProcedureAnalysis, Request, TrackingStart};
 
+impl From<AnalysisError> for JobError {
+    fn from(e: AnalysisError) -> Self {
+        match e {
+            AnalysisError::NoCalibration { input } => Self::NoCalibration { input },
+            e => Self::Analysis(e),
+        }
+    }
+}
+
 /// Half-width of the repeatability band, frames.
 pub const BAND_HALF: usize = 10;
 
@@ -25,7 +34,13 @@ pub const BAND_HALF: usize = 10;
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
     #[error(transparent)]
-    Analysis(#[from] AnalysisError),
+    Analysis(AnalysisError),
+    /// The analysis's own message tells the command line's flag.
+    #[error(
+        "{}: no calibration: choose one under Settings (Choose calibration…), or put calib.json beside the video (calib.json or vicalib XML)",
+        .input.display()
+    )]
+    NoCalibration { input: PathBuf },
     #[error(transparent)]
     Report(#[from] ReportError),
     #[error(transparent)]

@@ -1,8 +1,8 @@
 //! Odd but valid recordings, made by ffmpeg (which `.ci/run` installs): the
 //! moov atom at the end, B-frames with an edit list, variable frame rate,
 //! 64-bit chunk offsets (`co64`, as files over 4 GiB use), intra refresh
-//! (sync samples that are not IDR pictures), movie fragments, and an MPEG-TS
-//! that ffmpeg cannot seek in. Each opens with the
+//! (sync samples that are not IDR pictures), movie fragments, HEVC with open
+//! GOPs, and an MPEG-TS that ffmpeg cannot seek in. Each opens with the
 //! frame count ffprobe reads, gives the same pictures by seeking as by
 //! streaming, and the same pictures as the ffmpeg CLI decodes.
 
@@ -203,6 +203,26 @@ fn a_fragmented_mp4_is_read_through_ffmpeg() {
     let seq: Vec<RgbFrame> = (0..96).map(|i| s.frame(i).unwrap()).collect();
     for k in [60, 3, 95, 30] {
         assert!(jump.frame(k).unwrap() == seq[k], "frame {k} differs after a seek");
+    }
+}
+
+/// HEVC with open GOPs (x265's default: CRA keyframes whose leading
+/// pictures refer to the GOP before): ffmpeg's own seek to a frame just
+/// after a CRA drops the leading pictures and gives a later frame, so a seek
+/// starts at the keyframe itself, and every frame reads as it streams.
+#[test]
+fn hevc_open_gops_seek_to_the_frame_asked_for() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("open_gop.mp4");
+    let x265 = "keyint=24:min-keyint=24:open-gop=1:log-level=error";
+    ffmpeg(&["-c:v", "libx265", "-x265-params", x265], &out);
+    let mut s = io::open(&out).unwrap();
+    assert_eq!((s.info().backend, s.info().frames), ("ffmpeg", 96));
+    let seq: Vec<RgbFrame> = (0..96).map(|i| s.frame(i).unwrap()).collect();
+    for (k, streamed) in seq.iter().enumerate() {
+        let mut jump = s.reopen().unwrap();
+        let d = diff(&jump.frame(k).unwrap(), streamed);
+        assert!(d == 0.0, "frame {k} differs by {d:.2} levels after a seek");
     }
 }
 

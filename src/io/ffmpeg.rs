@@ -60,13 +60,15 @@ pub struct FfmpegSource {
     scratch: RgbFrame,
 }
 
-/// Probes `input`, naming `path` (the user's file) in errors and in the info.
-fn probe(path: &Path, input: &Path) -> Result<SourceInfo, SourceError> {
+/// Probes `input`, naming `path` (the user's file) in errors and in the info;
+/// also the frames a seek must start at to give every frame after it (see
+/// [`open_gop_starts`]).
+fn probe(path: &Path, input: &Path) -> Result<(SourceInfo, Vec<usize>), SourceError> {
     let out = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v:0", "-count_packets"])
         .args([
             "-show_entries",
-            "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets:stream_side_data=rotation",
+            "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets:stream_side_data=rotation:packet=pts,flags",
         ])
         .args(["-of", "default=noprint_wrappers=1"])
         .arg(input)
@@ -102,7 +104,7 @@ fn probe(path: &Path, input: &Path) -> Result<SourceInfo, SourceError> {
     if frames == 0 {
         return Err(SourceError::NoVideoFrames { path: path.to_path_buf() });
     }
-    Ok(SourceInfo {
+    let info = SourceInfo {
         path: path.to_path_buf(),
         frames,
         fps,
@@ -110,7 +112,52 @@ fn probe(path: &Path, input: &Path) -> Result<SourceInfo, SourceError> {
         height,
         backend: "ffmpeg",
         study: None,
-    })
+    };
+    Ok((info, open_gop_starts(&text)))
+}
+
+/// Where a file has open GOPs (pictures after a keyframe in decode order but
+/// shown before it, which refer to the GOP before: HEVC's CRA with its RASL
+/// pictures, x264's open GOP), the frame index of every keyframe; else none.
+/// ffmpeg's own seek to a frame shortly after such a keyframe starts at the
+/// keyframe, cannot decode its leading pictures and drops them, and the first
+/// frame out is a later one (frame 72 for 70 on an HEVC file with keyint 24).
+/// Started at the keyframe's own time instead, every frame from it on decodes.
+/// `text` is ffprobe's packets, `pts=` and `flags=` lines in decode order.
+fn open_gop_starts(text: &str) -> Vec<usize> {
+    let mut packets: Vec<(i64, bool)> = Vec::new();
+    let mut pts = None;
+    for line in text.lines() {
+        if let Some(v) = line.strip_prefix("pts=") {
+            pts = Some(v.trim().parse::<i64>().ok());
+        } else if let Some(flags) = line.strip_prefix("flags=") {
+            match pts.take() {
+                Some(Some(p)) => packets.push((p, flags.starts_with('K'))),
+                // A packet without a time: frames cannot be told apart by it.
+                _ => return Vec::new(),
+            }
+        }
+    }
+    let mut key_pts = None;
+    let open = packets.iter().any(|&(p, key)| {
+        if key {
+            key_pts = Some(p);
+        }
+        key_pts.is_some_and(|k| p < k)
+    });
+    if !open {
+        return Vec::new();
+    }
+    let mut shown: Vec<i64> = packets.iter().map(|p| p.0).collect();
+    shown.sort_unstable();
+    let mut starts: Vec<usize> =
+        packets.iter().filter(|p| p.1).map(|p| shown.partition_point(|&s| s < p.0)).collect();
+    starts.sort_unstable();
+    starts.dedup();
+    if starts.first() != Some(&0) {
+        starts.insert(0, 0);
+    }
+    starts
 }
 
 /// Raises the pipe buffer from 64 KiB to 1 MiB: whole frames then cross in a
@@ -137,14 +184,15 @@ impl FfmpegSource {
         if !available() {
             return Err(SourceError::FfmpegMissing { path: path.to_path_buf() });
         }
+        let (info, exact_starts) = probe(path, path)?;
         Ok(Self {
-            info: probe(path, path)?,
+            info,
             input: path.to_path_buf(),
             seekable: true,
             keep: None,
             stream: None,
             chunks: vec![0],
-            exact_starts: Vec::new(),
+            exact_starts,
             scratch: RgbFrame::default(),
         })
     }
@@ -164,7 +212,7 @@ impl FfmpegSource {
             return Err(SourceError::FfmpegMissing { path: path.to_path_buf() });
         }
         Ok(Self {
-            info: probe(path, &input)?,
+            info: probe(path, &input)?.0,
             input,
             seekable: false,
             keep: Some(keep),
@@ -372,5 +420,36 @@ impl FfmpegSource {
         }
         stream.next += 1;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::open_gop_starts;
+
+    fn packets(list: &[(&str, &str)]) -> String {
+        list.iter().map(|(p, f)| format!("pts={p}\nflags={f}\n")).collect()
+    }
+
+    #[test]
+    fn keyframes_are_seek_starts_only_where_a_gop_is_open() {
+        // Closed GOPs with B-frames: nothing after a keyframe is shown before it.
+        let closed = packets(&[("0", "K_"), ("3", "__"), ("1", "__"), ("2", "__"), ("4", "K_")]);
+        assert!(open_gop_starts(&closed).is_empty());
+        // A CRA at 6 whose leading pictures 4 and 5 follow it in decode order.
+        let open = packets(&[
+            ("0", "K_"),
+            ("3", "__"),
+            ("1", "__"),
+            ("2", "__"),
+            ("6", "K_"),
+            ("4", "__"),
+            ("5", "__"),
+            ("7", "__"),
+        ]);
+        assert_eq!(open_gop_starts(&open), vec![0, 6]);
+        // Packets without times cannot be ranked.
+        let untimed = packets(&[("0", "K_"), ("N/A", "__"), ("2", "K_"), ("1", "__")]);
+        assert!(open_gop_starts(&untimed).is_empty());
     }
 }

@@ -212,8 +212,8 @@ fn calibration_whose_projection_folds_or_collapses_is_refused_naming_the_field()
 }
 
 /// An error that names its cause says it once: the message of an unreadable
-/// calibration and of an unwritable mesh each hold the system's reason a
-/// single time.
+/// calibration (a folder named calib.json) holds the system's reason a single
+/// time.
 #[test]
 fn a_cause_is_said_once() {
     let dir = tempfile::tempdir().unwrap();

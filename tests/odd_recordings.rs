@@ -206,6 +206,40 @@ fn a_fragmented_mp4_is_read_through_ffmpeg() {
     }
 }
 
+/// A fragmented MP4 cut off inside its last fragment, as a recorder that
+/// stopped mid-write leaves it: every frame that is whole reads, and only
+/// those are counted (ffprobe counts the partial packet too).
+#[test]
+fn a_fragmented_mp4_cut_short_reads_its_whole_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let whole = dir.path().join("fragments.mp4");
+    ffmpeg(
+        &["-c:v", "libx264", "-bf", "0", "-g", "25", "-movflags", "frag_keyframe+empty_moov"],
+        &whole,
+    );
+    let bytes = std::fs::read(&whole).unwrap();
+    let cut = dir.path().join("cut.mp4");
+    std::fs::write(&cut, &bytes[..bytes.len() * 19 / 20]).unwrap();
+    let decoded = Command::new("ffprobe")
+        .args(["-v", "quiet", "-select_streams", "v:0", "-count_frames"])
+        .args(["-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
+        .arg(&cut)
+        .output()
+        .unwrap();
+    let decoded: usize = String::from_utf8_lossy(&decoded.stdout).trim().parse().unwrap();
+    assert!(
+        decoded > 75 && decoded < 96,
+        "the cut should fall inside the last fragment: {decoded}"
+    );
+    let mut s = io::open(&cut).unwrap();
+    assert_eq!((s.info().backend, s.info().frames), ("ffmpeg", decoded));
+    let mut jump = s.reopen().unwrap();
+    let seq: Vec<RgbFrame> = (0..decoded).map(|i| s.frame(i).unwrap()).collect();
+    for k in [decoded - 1, 80, 3] {
+        assert!(jump.frame(k).unwrap() == seq[k], "frame {k} differs after a seek");
+    }
+}
+
 /// HEVC with open GOPs (x265's default: CRA keyframes whose leading
 /// pictures refer to the GOP before): ffmpeg's own seek to a frame just
 /// after a CRA drops the leading pictures and gives a later frame, so a seek

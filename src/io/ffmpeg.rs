@@ -52,6 +52,9 @@ pub struct FfmpegSource {
     stream: Option<Stream>,
     /// Frames where decoding can start cheaply (keyframes), when known.
     chunks: Vec<usize>,
+    /// Packets whose bytes run to the file's last byte (a cut-short file's
+    /// partial packet is one of them).
+    at_end: usize,
     /// Frames where decoding starts exactly (IDR pictures), ascending, when the
     /// file's keyframes include others: a seek then starts ffmpeg at the last
     /// of them and reads on to the frame. Empty: ffmpeg's own seek.
@@ -63,12 +66,12 @@ pub struct FfmpegSource {
 /// Probes `input`, naming `path` (the user's file) in errors and in the info;
 /// also the frames a seek must start at to give every frame after it (see
 /// [`open_gop_starts`]).
-fn probe(path: &Path, input: &Path) -> Result<(SourceInfo, Vec<usize>), SourceError> {
+fn probe(path: &Path, input: &Path) -> Result<(SourceInfo, Vec<usize>, usize), SourceError> {
     let out = Command::new("ffprobe")
         .args(["-v", "error", "-select_streams", "v:0", "-count_packets"])
         .args([
             "-show_entries",
-            "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets:stream_side_data=rotation:packet=pts,flags",
+            "stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets:stream_side_data=rotation:packet=pts,flags,pos,size",
         ])
         .args(["-of", "default=noprint_wrappers=1"])
         .arg(input)
@@ -113,7 +116,28 @@ fn probe(path: &Path, input: &Path) -> Result<(SourceInfo, Vec<usize>), SourceEr
         backend: "ffmpeg",
         study: None,
     };
-    Ok((info, open_gop_starts(&text)))
+    let len = std::fs::metadata(input).map_or(0, |m| m.len());
+    Ok((info, open_gop_starts(&text), packets_ending_at(&text, len)))
+}
+
+/// How many of ffprobe's packets (`pos=` and `size=` lines, each packet's
+/// ending with its `flags=` line) run to byte `len`.
+fn packets_ending_at(text: &str, len: u64) -> usize {
+    let (mut pos, mut size) = (None, None);
+    let mut n = 0;
+    for line in text.lines() {
+        if let Some(v) = line.strip_prefix("pos=") {
+            pos = v.trim().parse::<u64>().ok();
+        } else if let Some(v) = line.strip_prefix("size=") {
+            size = v.trim().parse::<u64>().ok();
+        } else if line.starts_with("flags=") {
+            if pos.zip(size).is_some_and(|(p, s)| p.saturating_add(s) == len) {
+                n += 1;
+            }
+            (pos, size) = (None, None);
+        }
+    }
+    n
 }
 
 /// Where a file has open GOPs (pictures after a keyframe in decode order but
@@ -184,7 +208,7 @@ impl FfmpegSource {
         if !available() {
             return Err(SourceError::FfmpegMissing { path: path.to_path_buf() });
         }
-        let (info, exact_starts) = probe(path, path)?;
+        let (info, exact_starts, at_end) = probe(path, path)?;
         Ok(Self {
             info,
             input: path.to_path_buf(),
@@ -192,6 +216,7 @@ impl FfmpegSource {
             keep: None,
             stream: None,
             chunks: vec![0],
+            at_end,
             exact_starts,
             scratch: RgbFrame::default(),
         })
@@ -218,6 +243,7 @@ impl FfmpegSource {
             keep: Some(keep),
             stream: None,
             chunks: vec![0],
+            at_end: 0,
             exact_starts: Vec::new(),
             scratch: RgbFrame::default(),
         })
@@ -259,6 +285,17 @@ impl FfmpegSource {
             }
         }
         self.chunks = kept;
+        self
+    }
+
+    /// The file was cut short while it was written: ffprobe counts the
+    /// partial packet that runs to its last byte, but ffmpeg decodes no frame
+    /// from it, so the count leaves it out (at worst one whole frame, should
+    /// the cut fall between two).
+    pub fn cut_short(mut self) -> Self {
+        if self.info.frames > self.at_end {
+            self.info.frames -= self.at_end;
+        }
         self
     }
 
@@ -362,6 +399,7 @@ impl FrameSource for FfmpegSource {
             keep: self.keep.clone(),
             stream: None,
             chunks: self.chunks.clone(),
+            at_end: self.at_end,
             exact_starts: self.exact_starts.clone(),
             scratch: RgbFrame::default(),
         }))
@@ -425,7 +463,16 @@ impl FfmpegSource {
 
 #[cfg(test)]
 mod tests {
-    use super::open_gop_starts;
+    use super::{open_gop_starts, packets_ending_at};
+
+    #[test]
+    fn the_packet_that_runs_to_the_last_byte_is_found() {
+        let text = "pts=0\nsize=100\npos=48\nflags=K_\npts=1\nsize=52\npos=148\nflags=__\n";
+        assert_eq!(packets_ending_at(text, 200), 1);
+        assert_eq!(packets_ending_at(text, 201), 0);
+        // A packet without a position (a raw stream's) never counts.
+        assert_eq!(packets_ending_at("pts=0\nsize=200\npos=N/A\nflags=K_\n", 200), 0);
+    }
 
     fn packets(list: &[(&str, &str)]) -> String {
         list.iter().map(|(p, f)| format!("pts={p}\nflags={f}\n")).collect()

@@ -252,7 +252,10 @@ pub fn open(path: &Path) -> Result<H264Source, SourceError> {
     let mut reader = BufReader::new(file);
     let movie = mp4_boxes::read_movie(&mut reader, size).map_err(|e| bad(path, e))?;
     if movie.fragmented {
-        return Err(SourceError::FragmentedMp4 { path: path.to_path_buf() });
+        return Err(SourceError::FragmentedMp4 {
+            path: path.to_path_buf(),
+            cut_short: movie.cut_short,
+        });
     }
     let mut tracks: Vec<&Track> = movie.tracks.iter().collect();
     tracks.sort_by_key(|t| t.id);

@@ -23,6 +23,9 @@ pub struct Movie {
     pub timescale: u32,
     /// A `moof` or `mvex` box was seen: the samples are in movie fragments.
     pub fragmented: bool,
+    /// The file ends inside a box after a movie fragment: a recording that
+    /// stopped while it was being written, its last fragment partial.
+    pub cut_short: bool,
     pub tracks: Vec<Track>,
 }
 
@@ -188,6 +191,7 @@ pub fn read_movie(reader: &mut BufReader<File>, len: u64) -> Result<Movie, Strin
     let mut pos = 0u64;
     let mut moov: Option<Vec<u8>> = None;
     let mut fragmented = false;
+    let mut cut_short = false;
     let io = |e: std::io::Error| format!("cannot read: {e}");
     while pos < len {
         if len - pos < 8 {
@@ -212,6 +216,10 @@ pub fn read_movie(reader: &mut BufReader<File>, len: u64) -> Result<Movie, Strin
         };
         if size < header {
             return Err(format!("the '{name}' box at byte {pos} has an impossible size {size}"));
+        }
+        if size > len - pos && fragmented && moov.is_some() {
+            cut_short = true;
+            break;
         }
         if size > len - pos {
             return Err(format!(
@@ -239,6 +247,7 @@ pub fn read_movie(reader: &mut BufReader<File>, len: u64) -> Result<Movie, Strin
     let moov = moov.ok_or("no 'moov' box (the index); the file may be truncated or damaged")?;
     let mut movie = parse_moov(&moov)?;
     movie.fragmented |= fragmented;
+    movie.cut_short = cut_short;
     Ok(movie)
 }
 

@@ -113,15 +113,16 @@ fn through_ffmpeg(
         // honours the edit list, as ffmpeg's output does (the probe counts
         // packets, including frames the edit list hides).
         let index = |m: &H264Source| (m.info().frames, m.chunk_starts(), m.has_non_idr_syncs());
-        let index = match own {
-            Some(m) => Some(index(m)),
+        let (index, cut) = match own {
+            Some(m) => (Some(index(m)), false),
             None => match mp4::open(path) {
-                Ok(m) => Some(index(&m)),
-                Err(e) if for_ffmpeg(&e) => None,
+                Ok(m) => (Some(index(&m)), false),
+                Err(e) if for_ffmpeg(&e) => (None, cut_short(&e)),
                 Err(e) => return Err(e),
             },
         };
         let ff = FfmpegSource::open(path)?;
+        let ff = if cut { ff.cut_short() } else { ff };
         return Ok(Box::new(match index {
             // ffmpeg's seek starts at any keyframe the container marks; where
             // some are not IDR pictures, seeks start at our IDR pictures.
@@ -160,7 +161,10 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
     if mp4::looks_like_mp4(path)? {
         match mp4::open(path) {
             Ok(s) => return Ok(Box::new(s)),
-            Err(e) if for_ffmpeg(&e) && ffmpeg::available() => {}
+            Err(e) if for_ffmpeg(&e) && ffmpeg::available() => {
+                let ff = FfmpegSource::open(path)?;
+                return Ok(Box::new(if cut_short(&e) { ff.cut_short() } else { ff }));
+            }
             Err(e) => return Err(e),
         }
     }
@@ -177,6 +181,11 @@ fn for_ffmpeg(e: &SourceError) -> bool {
             | SourceError::UnsupportedH264 { .. }
             | SourceError::FragmentedMp4 { .. }
     )
+}
+
+/// A fragmented MP4 that ends inside its last fragment.
+fn cut_short(e: &SourceError) -> bool {
+    matches!(e, SourceError::FragmentedMp4 { cut_short: true, .. })
 }
 
 /// The video file that a DICOMDIR, or a folder of DICOM files (and no image

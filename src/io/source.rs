@@ -40,7 +40,8 @@ pub enum SourceError {
     #[error(
         "{path}: a fragmented MP4 (movie fragments, as recorders write to survive a crash), which the built-in reader does not index; install ffmpeg (e.g. `apt-get install ffmpeg`) to read it, or remux it with `ffmpeg -i IN -c copy OUT.mp4`"
     )]
-    FragmentedMp4 { path: PathBuf },
+    /// `cut_short`: the file ends inside its last fragment.
+    FragmentedMp4 { path: PathBuf, cut_short: bool },
     #[error("{path}: H.264 decoding failed at frame {frame}: {reason}")]
     Decode { path: PathBuf, frame: usize, reason: String },
     #[error("{path}: the folder holds no PNG or JPEG frames")]

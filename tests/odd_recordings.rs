@@ -173,14 +173,27 @@ fn an_mpeg_ts_that_ffmpeg_cannot_seek_is_read_forward() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("one_keyframe.ts");
     ffmpeg(&["-c:v", "libx264", "-bf", "0"], &out);
-    let mut s = io::open(&out).unwrap();
-    let n = s.info().frames;
-    assert_eq!(n, 96);
+    seeks_as_it_streams(&out, 96);
+}
+
+/// Opens `path` through the opener: ffmpeg reads it, with `frames` frames,
+/// and frames sought (the last, and some before) are the frames streamed.
+fn seeks_as_it_streams(path: &Path, frames: usize) {
+    let mut s = io::open(path).unwrap();
+    assert_eq!((s.info().backend, s.info().frames), ("ffmpeg", frames));
     let mut jump = s.reopen().unwrap();
-    let seq: Vec<RgbFrame> = (0..n).map(|i| s.frame(i).unwrap()).collect();
-    for k in [n / 2, 3, n - 1, 40] {
+    let seq: Vec<RgbFrame> = (0..frames).map(|i| s.frame(i).unwrap()).collect();
+    for k in [frames / 2, 3, frames - 1, frames * 5 / 6, frames / 3] {
         assert!(jump.frame(k).unwrap() == seq[k], "frame {k} differs after a seek");
     }
+}
+
+/// The committed clip as a fragmented MP4 (a fragment every 25 frames).
+fn fragmented(out: &Path) {
+    ffmpeg(
+        &["-c:v", "libx264", "-bf", "0", "-g", "25", "-movflags", "frag_keyframe+empty_moov"],
+        out,
+    );
 }
 
 /// A fragmented MP4 (movie fragments, as recorders write so that a crash
@@ -190,20 +203,11 @@ fn an_mpeg_ts_that_ffmpeg_cannot_seek_is_read_forward() {
 fn a_fragmented_mp4_is_read_through_ffmpeg() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("fragments.mp4");
-    ffmpeg(
-        &["-c:v", "libx264", "-bf", "0", "-g", "25", "-movflags", "frag_keyframe+empty_moov"],
-        &out,
-    );
+    fragmented(&out);
     let e = io::mp4::open(&out).err().unwrap();
-    assert!(matches!(e, io::SourceError::FragmentedMp4 { .. }), "{e}");
+    assert!(matches!(e, io::SourceError::FragmentedMp4 { cut_short: false, .. }), "{e}");
     assert!(e.to_string().contains("install ffmpeg"), "{e}");
-    let mut s = io::open(&out).unwrap();
-    assert_eq!((s.info().backend, s.info().frames), ("ffmpeg", 96));
-    let mut jump = s.reopen().unwrap();
-    let seq: Vec<RgbFrame> = (0..96).map(|i| s.frame(i).unwrap()).collect();
-    for k in [60, 3, 95, 30] {
-        assert!(jump.frame(k).unwrap() == seq[k], "frame {k} differs after a seek");
-    }
+    seeks_as_it_streams(&out, 96);
 }
 
 /// A fragmented MP4 cut off inside its last fragment, as a recorder that
@@ -213,31 +217,18 @@ fn a_fragmented_mp4_is_read_through_ffmpeg() {
 fn a_fragmented_mp4_cut_short_reads_its_whole_frames() {
     let dir = tempfile::tempdir().unwrap();
     let whole = dir.path().join("fragments.mp4");
-    ffmpeg(
-        &["-c:v", "libx264", "-bf", "0", "-g", "25", "-movflags", "frag_keyframe+empty_moov"],
-        &whole,
-    );
+    fragmented(&whole);
     let bytes = std::fs::read(&whole).unwrap();
     let cut = dir.path().join("cut.mp4");
     std::fs::write(&cut, &bytes[..bytes.len() * 19 / 20]).unwrap();
-    let decoded = Command::new("ffprobe")
-        .args(["-v", "quiet", "-select_streams", "v:0", "-count_frames"])
-        .args(["-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
-        .arg(&cut)
-        .output()
-        .unwrap();
-    let decoded: usize = String::from_utf8_lossy(&decoded.stdout).trim().parse().unwrap();
+    let e = io::mp4::open(&cut).err().unwrap();
+    assert!(matches!(e, io::SourceError::FragmentedMp4 { cut_short: true, .. }), "{e}");
+    let decoded = ffprobe_frames(&cut);
     assert!(
         decoded > 75 && decoded < 96,
         "the cut should fall inside the last fragment: {decoded}"
     );
-    let mut s = io::open(&cut).unwrap();
-    assert_eq!((s.info().backend, s.info().frames), ("ffmpeg", decoded));
-    let mut jump = s.reopen().unwrap();
-    let seq: Vec<RgbFrame> = (0..decoded).map(|i| s.frame(i).unwrap()).collect();
-    for k in [decoded - 1, 80, 3] {
-        assert!(jump.frame(k).unwrap() == seq[k], "frame {k} differs after a seek");
-    }
+    seeks_as_it_streams(&cut, decoded);
 }
 
 /// HEVC with open GOPs (x265's default: CRA keyframes whose leading

@@ -116,28 +116,42 @@ fn probe(path: &Path, input: &Path) -> Result<(SourceInfo, Vec<usize>, usize), S
         backend: "ffmpeg",
         study: None,
     };
+    let packets = packets(&text);
     let len = std::fs::metadata(input).map_or(0, |m| m.len());
-    Ok((info, open_gop_starts(&text), packets_ending_at(&text, len)))
+    let at_end = packets.iter().filter(|p| p.end == Some(len)).count();
+    Ok((info, open_gop_starts(&packets), at_end))
 }
 
-/// How many of ffprobe's packets (`pos=` and `size=` lines, each packet's
-/// ending with its `flags=` line) run to byte `len`.
-fn packets_ending_at(text: &str, len: u64) -> usize {
-    let (mut pos, mut size) = (None, None);
-    let mut n = 0;
+/// One of ffprobe's packets, in decode order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Packet {
+    /// The presentation time (`None`: not given).
+    pts: Option<i64>,
+    key: bool,
+    /// The byte after the packet's last (`None`: no position given).
+    end: Option<u64>,
+}
+
+/// ffprobe's packets from its `pts=`, `size=`, `pos=` and `flags=` lines,
+/// each packet's ending with its `flags=` line.
+fn packets(text: &str) -> Vec<Packet> {
+    let (mut pts, mut pos, mut size) = (None, None, None);
+    let mut out = Vec::new();
     for line in text.lines() {
-        if let Some(v) = line.strip_prefix("pos=") {
-            pos = v.trim().parse::<u64>().ok();
-        } else if let Some(v) = line.strip_prefix("size=") {
-            size = v.trim().parse::<u64>().ok();
-        } else if line.starts_with("flags=") {
-            if pos.zip(size).is_some_and(|(p, s)| p.saturating_add(s) == len) {
-                n += 1;
-            }
-            (pos, size) = (None, None);
+        let number = |prefix: &str| line.strip_prefix(prefix).map(str::trim);
+        if let Some(v) = number("pts=") {
+            pts = v.parse::<i64>().ok();
+        } else if let Some(v) = number("pos=") {
+            pos = v.parse::<u64>().ok();
+        } else if let Some(v) = number("size=") {
+            size = v.parse::<u64>().ok();
+        } else if let Some(flags) = line.strip_prefix("flags=") {
+            let end = pos.zip(size).map(|(p, s): (u64, u64)| p.saturating_add(s));
+            out.push(Packet { pts, key: flags.starts_with('K'), end });
+            (pts, pos, size) = (None, None, None);
         }
     }
-    n
+    out
 }
 
 /// Where a file has open GOPs (pictures after a keyframe in decode order but
@@ -147,23 +161,14 @@ fn packets_ending_at(text: &str, len: u64) -> usize {
 /// keyframe, cannot decode its leading pictures and drops them, and the first
 /// frame out is a later one (frame 72 for 70 on an HEVC file with keyint 24).
 /// Started at the keyframe's own time instead, every frame from it on decodes.
-/// `text` is ffprobe's packets, `pts=` and `flags=` lines in decode order.
-fn open_gop_starts(text: &str) -> Vec<usize> {
-    let mut packets: Vec<(i64, bool)> = Vec::new();
-    let mut pts = None;
-    for line in text.lines() {
-        if let Some(v) = line.strip_prefix("pts=") {
-            pts = Some(v.trim().parse::<i64>().ok());
-        } else if let Some(flags) = line.strip_prefix("flags=") {
-            match pts.take() {
-                Some(Some(p)) => packets.push((p, flags.starts_with('K'))),
-                // A packet without a time: frames cannot be told apart by it.
-                _ => return Vec::new(),
-            }
-        }
-    }
+/// A packet without a time leaves the frames' order unknown: none then.
+fn open_gop_starts(packets: &[Packet]) -> Vec<usize> {
+    let Some(timed) = packets.iter().map(|p| p.pts.map(|t| (t, p.key))).collect::<Option<Vec<_>>>()
+    else {
+        return Vec::new();
+    };
     let mut key_pts = None;
-    let open = packets.iter().any(|&(p, key)| {
+    let open = timed.iter().any(|&(p, key)| {
         if key {
             key_pts = Some(p);
         }
@@ -172,10 +177,10 @@ fn open_gop_starts(text: &str) -> Vec<usize> {
     if !open {
         return Vec::new();
     }
-    let mut shown: Vec<i64> = packets.iter().map(|p| p.0).collect();
+    let mut shown: Vec<i64> = timed.iter().map(|p| p.0).collect();
     shown.sort_unstable();
     let mut starts: Vec<usize> =
-        packets.iter().filter(|p| p.1).map(|p| shown.partition_point(|&s| s < p.0)).collect();
+        timed.iter().filter(|p| p.1).map(|p| shown.partition_point(|&s| s < p.0)).collect();
     starts.sort_unstable();
     starts.dedup();
     if starts.first() != Some(&0) {
@@ -463,40 +468,45 @@ impl FfmpegSource {
 
 #[cfg(test)]
 mod tests {
-    use super::{open_gop_starts, packets_ending_at};
+    use super::{Packet, open_gop_starts, packets};
 
     #[test]
-    fn the_packet_that_runs_to_the_last_byte_is_found() {
-        let text = "pts=0\nsize=100\npos=48\nflags=K_\npts=1\nsize=52\npos=148\nflags=__\n";
-        assert_eq!(packets_ending_at(text, 200), 1);
-        assert_eq!(packets_ending_at(text, 201), 0);
-        // A packet without a position (a raw stream's) never counts.
-        assert_eq!(packets_ending_at("pts=0\nsize=200\npos=N/A\nflags=K_\n", 200), 0);
+    fn packets_are_read_with_their_end() {
+        let text = "pts=0\nsize=100\npos=48\nflags=K_\npts=N/A\nsize=52\npos=N/A\nflags=__\n";
+        assert_eq!(
+            packets(text),
+            [
+                Packet { pts: Some(0), key: true, end: Some(148) },
+                Packet { pts: None, key: false, end: None },
+            ]
+        );
     }
 
-    fn packets(list: &[(&str, &str)]) -> String {
-        list.iter().map(|(p, f)| format!("pts={p}\nflags={f}\n")).collect()
+    /// Packets of these presentation times and key flags, in decode order.
+    fn timed(list: &[(i64, bool)]) -> Vec<Packet> {
+        list.iter().map(|&(t, key)| Packet { pts: Some(t), key, end: None }).collect()
     }
 
     #[test]
     fn keyframes_are_seek_starts_only_where_a_gop_is_open() {
         // Closed GOPs with B-frames: nothing after a keyframe is shown before it.
-        let closed = packets(&[("0", "K_"), ("3", "__"), ("1", "__"), ("2", "__"), ("4", "K_")]);
+        let closed = timed(&[(0, true), (3, false), (1, false), (2, false), (4, true)]);
         assert!(open_gop_starts(&closed).is_empty());
         // A CRA at 6 whose leading pictures 4 and 5 follow it in decode order.
-        let open = packets(&[
-            ("0", "K_"),
-            ("3", "__"),
-            ("1", "__"),
-            ("2", "__"),
-            ("6", "K_"),
-            ("4", "__"),
-            ("5", "__"),
-            ("7", "__"),
+        let open = timed(&[
+            (0, true),
+            (3, false),
+            (1, false),
+            (2, false),
+            (6, true),
+            (4, false),
+            (5, false),
+            (7, false),
         ]);
         assert_eq!(open_gop_starts(&open), vec![0, 6]);
         // Packets without times cannot be ranked.
-        let untimed = packets(&[("0", "K_"), ("N/A", "__"), ("2", "K_"), ("1", "__")]);
+        let mut untimed = open.clone();
+        untimed[2].pts = None;
         assert!(open_gop_starts(&untimed).is_empty());
     }
 }

@@ -113,16 +113,15 @@ fn through_ffmpeg(
         // honours the edit list, as ffmpeg's output does (the probe counts
         // packets, including frames the edit list hides).
         let index = |m: &H264Source| (m.info().frames, m.chunk_starts(), m.has_non_idr_syncs());
-        let (index, cut) = match own {
-            Some(m) => (Some(index(m)), false),
+        let (index, refused) = match own {
+            Some(m) => (Some(index(m)), None),
             None => match mp4::open(path) {
-                Ok(m) => (Some(index(&m)), false),
-                Err(e) if for_ffmpeg(&e) => (None, cut_short(&e)),
+                Ok(m) => (Some(index(&m)), None),
+                Err(e) if for_ffmpeg(&e) => (None, Some(e)),
                 Err(e) => return Err(e),
             },
         };
-        let ff = FfmpegSource::open(path)?;
-        let ff = if cut { ff.cut_short() } else { ff };
+        let ff = ffmpeg_after(path, refused.as_ref())?;
         return Ok(Box::new(match index {
             // ffmpeg's seek starts at any keyframe the container marks; where
             // some are not IDR pictures, seeks start at our IDR pictures.
@@ -162,8 +161,7 @@ pub fn open(path: &Path) -> Result<Box<dyn FrameSource>, SourceError> {
         match mp4::open(path) {
             Ok(s) => return Ok(Box::new(s)),
             Err(e) if for_ffmpeg(&e) && ffmpeg::available() => {
-                let ff = FfmpegSource::open(path)?;
-                return Ok(Box::new(if cut_short(&e) { ff.cut_short() } else { ff }));
+                return Ok(Box::new(ffmpeg_after(path, Some(&e))?));
             }
             Err(e) => return Err(e),
         }
@@ -183,9 +181,13 @@ fn for_ffmpeg(e: &SourceError) -> bool {
     )
 }
 
-/// A fragmented MP4 that ends inside its last fragment.
-fn cut_short(e: &SourceError) -> bool {
-    matches!(e, SourceError::FragmentedMp4 { cut_short: true, .. })
+/// The ffmpeg CLI's source for an MP4, counted as the built-in reader's
+/// refusal (`refused`, if it refused) says: a fragmented MP4 that ends inside
+/// its last fragment leaves out its partial packet.
+fn ffmpeg_after(path: &Path, refused: Option<&SourceError>) -> Result<FfmpegSource, SourceError> {
+    let ff = FfmpegSource::open(path)?;
+    let cut = matches!(refused, Some(SourceError::FragmentedMp4 { cut_short: true, .. }));
+    Ok(if cut { ff.cut_short() } else { ff })
 }
 
 /// The video file that a DICOMDIR, or a folder of DICOM files (and no image

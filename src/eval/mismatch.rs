@@ -227,10 +227,15 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
         md += &row(k, &with);
     }
     md += &row("**all**", &cases.iter().collect::<Vec<_>>());
-    md += "\n| case | perturbed | keyframe | PSA GT | PSA | interval | PSD GT | PSD | note |\n|---|---|---|---|---|---|---|---|---|\n";
+    md += "\n| case | perturbed | keyframe | PSA GT | PSA | interval | PSD GT | PSD | depth error by bin (%) | note |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for c in cases {
+        let depth: Vec<String> = c
+            .depth_errors
+            .iter()
+            .map(|e| median(&mut e.clone()).map_or("—".into(), |m| format!("{:.1}", 100.0 * m)))
+            .collect();
         md += &format!(
-            "| {} | {} | {}{} | {:.2} | {} | {} | {:.2} | {} | {} |\n",
+            "| {} | {} | {}{} | {:.2} | {} | {} | {:.2} | {} | {} | {} |\n",
             c.name,
             if c.perturbed.is_empty() { "—".into() } else { c.perturbed.join(", ") },
             c.keyframe.map_or("—".into(), |k| k.to_string()),
@@ -240,6 +245,7 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
             c.psa_interval.map_or("—".into(), |[lo, hi]| format!("{lo:.1}–{hi:.1}")),
             c.psd_gt,
             num(c.psd),
+            depth.join(" / "),
             c.note.as_deref().unwrap_or(""),
         );
     }
@@ -322,5 +328,28 @@ mod tests {
         let bins = depth_errors(&est, &truth);
         assert_eq!(bins.each_ref().map(Vec::len), [1, 1, 1, 1]);
         assert!(bins.iter().flatten().all(|e| *e < 1e-6));
+    }
+
+    /// Each case's row gives its own median depth error in every bin, "—"
+    /// for a bin it has no pixels in (a healthy airway has none beyond a stenosis).
+    #[test]
+    fn a_case_row_gives_its_depth_error_per_bin() {
+        let case = CaseResult {
+            name: "healthy_x".into(),
+            perturbed: vec!["falloff".into()],
+            healthy: true,
+            psa_gt: 0.0,
+            psd_gt: 0.0,
+            psa: Some(1.0),
+            psd: Some(0.5),
+            psa_interval: Some([0.0, 6.0]),
+            keyframe: Some(40),
+            keyframe_correct: true,
+            note: None,
+            depth_errors: [vec![0.01, 0.03, 0.02], vec![0.05], vec![0.2, 0.1, 0.125], Vec::new()],
+        };
+        let md = markdown("t", std::slice::from_ref(&case), &["falloff"]);
+        let row = md.lines().find(|l| l.starts_with("| healthy_x |"));
+        assert!(row.is_some_and(|r| r.contains("| 2.0 / 5.0 / 12.5 / — |")), "{md}");
     }
 }

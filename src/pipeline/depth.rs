@@ -18,7 +18,11 @@
 //! default ([`Cosine::Solved`]) solves for cos θ from the depth's own gradient,
 //! cos θ = 1/√(1 + |∇_S ln d|²), by near-light shape from shading: an eikonal
 //! equation propagated from the rim of the view inwards (see [`super::sfs`] for
-//! the equations and why it is stable in that direction).
+//! the equations and why it is stable in that direction). On a frame twice
+//! [`SOLVE_WIDTH`] wide or more the equation is solved on blocks of pixels
+//! (at least that many across) and its solution read back at every pixel: the
+//! front's cost falls with the square of the block's side, and the depth and
+//! PSA stay within the figures the README gives.
 //!
 //! Albedo: the red channel is used, where haemoglobin's vessels and the whiter
 //! cords differ least from the mucosa; a median filter removes thin vessels that
@@ -131,9 +135,20 @@ pub struct Photometric {
     /// shading cancels. Whiter tissue (cords, cartilage rings) has a higher G/R
     /// and a higher red albedo; vessels a lower one. 0 turns it off.
     pub albedo_exponent: f64,
+    /// The cosine is solved on a grid of at least this many cells across: on
+    /// the pixels themselves up to twice this width, else on blocks of
+    /// ⌊width / solve_width⌋² pixels ([`SOLVE_WIDTH`] by default).
+    pub solve_width: usize,
     /// What depends only on the camera and the light, kept from frame to frame.
     view: Option<Arc<View>>,
 }
+
+/// The default [`Photometric::solve_width`]. The cosine is a property of the
+/// surface's orientation, smooth but at the lip; a grid 320 cells across
+/// samples the view every 0.35° (110° pinhole), and solving it on the pixels
+/// of a 640×512 frame instead changes PSA by under a point on the phantoms
+/// at over twice the cost (see the README's figures).
+pub const SOLVE_WIDTH: usize = 320;
 
 /// The per-pixel terms of the inversion that depend only on the camera and the
 /// light: the same for every frame of a video, so computed once.
@@ -148,12 +163,14 @@ struct View {
     linear: [f64; 256],
     /// spot(ψ)·V(ψ) of every pixel.
     falloff: Vec<f64>,
+    /// The grid the cosine is solved on, where coarser than the pixels.
+    coarse: Option<Arc<Coarse>>,
 }
 
 impl View {
     /// The view of `camera` under `light`, with the grid of `same_camera` when
     /// that view is of this camera too.
-    fn new(camera: &Camera, light: LightParams, same_camera: Option<&View>) -> Self {
+    fn new(camera: &Camera, light: LightParams, factor: usize, same_camera: Option<&View>) -> Self {
         let grid = match same_camera {
             Some(v) if v.camera == *camera => Arc::clone(&v.grid),
             _ => {
@@ -177,7 +194,16 @@ impl View {
             })
             .collect();
         let linear = std::array::from_fn(|v| light.inverse_response(v as f64 / 255.0));
-        Self { camera: *camera, light, grid, linear, falloff }
+        let coarse = match same_camera {
+            Some(v) if v.camera == *camera && v.factor() == factor => v.coarse.clone(),
+            _ => (factor > 1).then(|| Arc::new(Coarse::new(&grid, factor))),
+        };
+        Self { camera: *camera, light, grid, linear, falloff, coarse }
+    }
+
+    /// The side of the blocks the cosine is solved on (1: the pixels).
+    fn factor(&self) -> usize {
+        self.coarse.as_ref().map_or(1, |c| c.factor)
     }
 }
 
@@ -189,6 +215,7 @@ impl Photometric {
             dark_floor: 6,
             cosine: Cosine::Solved,
             albedo_exponent: 0.45,
+            solve_width: SOLVE_WIDTH,
             view: None,
         }
     }
@@ -217,17 +244,20 @@ impl Photometric {
             if v.light == light {
                 Arc::clone(v)
             } else {
-                Arc::new(View::new(&v.camera, light, Some(v)))
+                Arc::new(View::new(&v.camera, light, v.factor(), Some(v)))
             }
         });
         Self { light, view, ..self.clone() }
     }
 
     fn view(&mut self, camera: &Camera) -> Arc<View> {
+        let factor = (camera.width / self.solve_width.max(1)).max(1);
         match &self.view {
-            Some(v) if v.camera == *camera && v.light == self.light => Arc::clone(v),
+            Some(v) if v.camera == *camera && v.light == self.light && v.factor() == factor => {
+                Arc::clone(v)
+            }
             _ => {
-                let v = Arc::new(View::new(camera, self.light, self.view.as_deref()));
+                let v = Arc::new(View::new(camera, self.light, factor, self.view.as_deref()));
                 self.view = Some(Arc::clone(&v));
                 v
             }
@@ -304,24 +334,28 @@ fn lumen_axis(frame: &RgbFrame, fov: &FovMask, rays: &[[f32; 3]]) -> Option<[f32
     (n > 0.0).then(|| [(s[0] / n) as f32, (s[1] / n) as f32, (s[2] / n) as f32])
 }
 
+/// The closed form `closed` of a pixel on `ray` under the tube prior
+/// cos θ = sin(angle to the lumen `axis`), clamped to [0.2, 1].
+fn tube_prior(ray: [f32; 3], axis: [f32; 3], closed: f32) -> f32 {
+    let c = (ray[0] * axis[0] + ray[1] * axis[1] + ray[2] * axis[2]).clamp(-1.0, 1.0);
+    closed + 0.5 * (1.0 - c * c).sqrt().clamp(0.2, 1.0).ln()
+}
+
 /// Replaces the closed form's ln d = −½ ln q by the shape-from-shading solution
-/// ([`super::sfs`]), started on the rim of the field of view with the tube prior
-/// cos θ = sin(angle to the lumen axis), clamped to [0.2, 1].
-fn solve_cosine(frame: &RgbFrame, fov: &FovMask, grid: &sfs::Grid, closed: &[f32]) -> Vec<f32> {
-    let (w, h) = (frame.width, frame.height);
+/// ([`super::sfs`]) on `grid`, started on the rim of `inside` with the tube
+/// prior cos θ = sin(angle to the lumen `axis`), clamped to [0.2, 1].
+fn solve_cosine(grid: &sfs::Grid, inside: &[bool], axis: [f32; 3], closed: &[f32]) -> Vec<f32> {
+    let (w, h) = (grid.width, grid.height);
     let rays = &grid.rays;
     let log_q: Vec<f32> = closed.iter().map(|&d| -2.0 * d).collect();
-    let axis = lumen_axis(frame, fov, rays).unwrap_or([0.0, 0.0, 1.0]);
-    let tube = |i: usize| {
-        let r = rays[i];
-        let c = (r[0] * axis[0] + r[1] * axis[1] + r[2] * axis[2]).clamp(-1.0, 1.0);
-        closed[i] + 0.5 * (1.0 - c * c).sqrt().clamp(0.2, 1.0).ln()
-    };
-    let inside = fov.to_bitmap();
+    let tube = |i: usize| tube_prior(rays[i], axis, closed[i]);
     let mut seeds = Vec::new();
     for y in 0..h {
-        for x in fov.xs(y) {
+        for x in 0..w {
             let i = y * w + x;
+            if !inside[i] {
+                continue;
+            }
             let rim = x == 0
                 || x + 1 == w
                 || y == 0
@@ -343,6 +377,116 @@ fn solve_cosine(frame: &RgbFrame, fov: &FovMask, grid: &sfs::Grid, closed: &[f32
         }
     }
     out
+}
+
+/// The grid the cosine is solved on at `factor`× fewer cells a side than the
+/// frame has pixels: each cell a block of factor×factor pixels (fewer at the
+/// right and lower edges), its ray the block's mean ray.
+#[derive(Debug)]
+struct Coarse {
+    factor: usize,
+    grid: sfs::Grid,
+}
+
+impl Coarse {
+    fn new(fine: &sfs::Grid, factor: usize) -> Self {
+        let (w, h) = (fine.width, fine.height);
+        let cw = w.div_ceil(factor);
+        let mut rays = vec![[0f32; 3]; cw * h.div_ceil(factor)];
+        for (i, r) in fine.rays.iter().enumerate().take(w * h) {
+            let c = &mut rays[(i / w / factor) * cw + i % w / factor];
+            for k in 0..3 {
+                c[k] += r[k];
+            }
+        }
+        for r in &mut rays {
+            let n = (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt();
+            if n > 0.0 {
+                r.iter_mut().for_each(|v| *v /= n);
+            }
+        }
+        Self { factor, grid: sfs::Grid::new(cw, h.div_ceil(factor), rays) }
+    }
+
+    /// [`solve_cosine`] on the cells, and its solution read back at every
+    /// pixel that has a closed form, bilinear between the centres of the cells
+    /// that have one. A cell is inside the FOV where half its pixels are, and
+    /// has the mean closed form of its pixels where half of those inside have
+    /// one. A pixel with no such cell around keeps its closed form under the
+    /// tube prior (`rays`: the pixels' own).
+    ///
+    /// It is the solution that is interpolated, not a correction to the
+    /// pixels' closed form: the solution integrates the brightness's slope and
+    /// is smooth where the surface is, while the closed form carries each
+    /// pixel's noise. (Adding a coarse ½ ln cos θ to the closed form made the
+    /// sections of a healthy 640×512 phantom ragged, and it read PSA 4.5
+    /// instead of 0.2.)
+    fn solve(&self, fov: &FovMask, rays: &[[f32; 3]], axis: [f32; 3], closed: &[f32]) -> Vec<f32> {
+        let f = self.factor;
+        let (w, h) = (fov.width, fov.height);
+        let (cw, ch) = (self.grid.width, self.grid.height);
+        // Per cell: pixels, pixels inside, pixels with a closed form, their sum.
+        let mut count = vec![(0u32, 0u32, 0u32, 0f64); cw * ch];
+        for y in 0..h {
+            for x in 0..w {
+                count[(y / f) * cw + x / f].0 += 1;
+            }
+            for x in fov.xs(y) {
+                let c = &mut count[(y / f) * cw + x / f];
+                c.1 += 1;
+                let v = closed[y * w + x];
+                if v.is_finite() {
+                    c.2 += 1;
+                    c.3 += f64::from(v);
+                }
+            }
+        }
+        let inside: Vec<bool> = count.iter().map(|c| 2 * c.1 >= c.0).collect();
+        let cells: Vec<f32> = count
+            .iter()
+            .zip(&inside)
+            .map(|(&(_, n_in, n, sum), &inside)| {
+                if inside && n > 0 && 2 * n >= n_in {
+                    (sum / f64::from(n)) as f32
+                } else {
+                    f32::NAN
+                }
+            })
+            .collect();
+        let solved = solve_cosine(&self.grid, &inside, axis, &cells);
+        let mut out = vec![f32::NAN; w * h];
+        // Pixel x lies at (x − (f − 1)/2) / f in cell centres.
+        let centre = |x: usize, n: usize| {
+            let u = ((x as f32 - (f as f32 - 1.0) / 2.0) / f as f32).clamp(0.0, (n - 1) as f32);
+            let c0 = u as usize;
+            (c0, (c0 + 1).min(n - 1), u - c0 as f32)
+        };
+        for y in 0..h {
+            let (y0, y1, ty) = centre(y, ch);
+            for x in fov.xs(y) {
+                let i = y * w + x;
+                if !closed[i].is_finite() {
+                    continue;
+                }
+                let (x0, x1, tx) = centre(x, cw);
+                let (mut sum, mut weight) = (0f32, 0f32);
+                for (c, wt) in [
+                    (y0 * cw + x0, (1.0 - tx) * (1.0 - ty)),
+                    (y0 * cw + x1, tx * (1.0 - ty)),
+                    (y1 * cw + x0, (1.0 - tx) * ty),
+                    (y1 * cw + x1, tx * ty),
+                ] {
+                    if solved[c].is_finite() && wt > 0.0 {
+                        sum += wt * solved[c];
+                        weight += wt;
+                    }
+                }
+                out[i] =
+                    if weight > 0.0 { sum / weight } else { tube_prior(rays[i], axis, closed[i]) };
+            }
+        }
+        out
+    }
 }
 
 impl DepthEstimator for Photometric {
@@ -397,7 +541,11 @@ impl DepthEstimator for Photometric {
         fill_holes(w, h, &mut logd, &saturated);
         median5(w, h, &mut logd);
         if self.cosine == Cosine::Solved {
-            logd = solve_cosine(frame, fov, &view.grid, &logd);
+            let axis = lumen_axis(frame, fov, rays).unwrap_or([0.0, 0.0, 1.0]);
+            logd = match &view.coarse {
+                Some(c) => c.solve(fov, rays, axis, &logd),
+                None => solve_cosine(&view.grid, &fov.to_bitmap(), axis, &logd),
+            };
         }
         let z = logd
             .iter()
@@ -504,6 +652,12 @@ mod tests {
         let naive = error(&mut Photometric::closed_form(light));
         assert!(solved < 0.04, "90th-percentile relative error {solved}");
         assert!(naive > 0.15, "the closed form should bend the tube: {naive}");
+        // Solved on blocks of 2×2 and of 3×3 pixels (96 = 32·3: none partial),
+        // and of 5×5 (the last row and column of blocks partial).
+        for cells in [48, 32, 19] {
+            let coarse = error(&mut Photometric { solve_width: cells, ..Photometric::new(light) });
+            assert!(coarse < 0.04, "on {cells} cells across: 90th-percentile error {coarse}");
+        }
     }
 
     /// Another light through `with_light` shares the camera's grid and gives

@@ -297,3 +297,43 @@ fn band_over_threads_matches_one_thread() {
     let again: Vec<f64> = alone.again.into_iter().map(|m| m.unwrap().psa).collect();
     assert_eq!(again, [key.psa, closed.measurement.unwrap().psa]);
 }
+
+/// A 640×512 frame's shape from shading runs on 2×2 blocks (the default
+/// grid of 320 cells across): on phantoms rendered at that size, a stenosis
+/// and a healthy airway, PSA stays within a point of solving on every pixel
+/// and within two of the truth, and the depth's relative error between 5 and
+/// 40 mm within half a point of the full solve's.
+#[test]
+fn blocks_of_a_large_frame_measure_as_its_pixels_do() {
+    use stenoscope::pipeline::cloud::Cloud;
+    use stenoscope::pipeline::segment;
+    use stenoscope::pipeline::stenosis::{self, DarkRegion};
+    use stenoscope::synth::SynthParams;
+    let healthy = SynthParams { stenosis: None, seed: 8, ..SynthParams::default() };
+    for params in [SynthParams::default(), healthy] {
+        let params = SynthParams { width: 640, height: 512, frames: 120, ..params };
+        let ph = Phantom::plan(&params).unwrap();
+        let fov = FovMask::full(640, 512);
+        let r = ph.render(50, &render::rays(&ph.camera));
+        let lumen = segment::lumen(&r.frame, &fov, &SegmentParams::default()).unwrap();
+        let truth: Vec<f32> =
+            r.depth.iter().map(|v| if v.is_finite() { *v } else { f32::NAN }).collect();
+        let measured = |solve_width: usize| {
+            let mut est = Photometric::new(ph.optics.light);
+            est.solve_width = solve_width;
+            let d = est.estimate(&r.frame, &ph.camera, &fov).unwrap();
+            let cloud = Cloud::from_depth(&d, &ph.camera);
+            let dark = DarkRegion { runs: lumen.lumen_runs.clone() };
+            let m = stenosis::measure(&cloud, &dark, &ph.camera, &MeasureParams::default());
+            (m.unwrap().psa, relative_error(&d, &truth).0)
+        };
+        let (blocks, pixels) = (measured(320), measured(usize::MAX));
+        let what = format!(
+            "{:?}: blocks {blocks:?}, pixels {pixels:?}, truth {}",
+            params.stenosis,
+            ph.psa()
+        );
+        assert!((blocks.0 - pixels.0).abs() <= 1.0 && (blocks.0 - ph.psa()).abs() <= 2.0, "{what}");
+        assert!((blocks.1 - pixels.1).abs() <= 0.005, "{what}");
+    }
+}

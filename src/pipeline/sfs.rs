@@ -242,8 +242,10 @@ fn padded(width: usize, i: usize) -> usize {
 /// right side is (e − 1) − 4e·u + 8e·u² − R(u), R ≤ (32/3)·e·u³ (the
 /// exponential's series). Without R the equation is a quadratic in u, solved
 /// exactly ([`start`]); leaving R out moves the root by R divided by the
-/// slope of both sides, at least 2·g₀²·u + 4e·(1 − 4u). A pixel's step is
-/// small (about 0.006 rad at 640×512), so that bound is about 3e−8: below
+/// slope of both sides, at least 2·g₀²·u + 4e·(1 − 4u). A step between
+/// neighbours is small (about 0.006 rad on a grid 320 cells across a 110°
+/// view, the grid `depth` solves a 640×512 frame on), so that bound is
+/// about 3e−8: below
 /// 1e−7 the quadratic's root is the answer, one exponential a pixel. A larger
 /// step goes on by Halley's method kept in a bracket until two iterates agree
 /// to 1e−7. Over the few hundred steps from the rim to the lumen the errors

@@ -490,10 +490,15 @@ impl Coarse {
 }
 
 impl DepthEstimator for Photometric {
+    /// Which inversion, and once a frame has been seen, the blocks its
+    /// cosine was solved on where they are larger than a pixel.
     fn name(&self) -> String {
         match self.cosine {
             Cosine::One => "photometric (closed form)".into(),
-            Cosine::Solved => "photometric (shape from shading)".into(),
+            Cosine::Solved => match self.view.as_ref().map_or(1, |v| v.factor()) {
+                1 => "photometric (shape from shading)".into(),
+                f => format!("photometric (shape from shading on {f}×{f}-pixel blocks)"),
+            },
         }
     }
 
@@ -654,10 +659,17 @@ mod tests {
         assert!(naive > 0.15, "the closed form should bend the tube: {naive}");
         // Solved on blocks of 2×2 and of 3×3 pixels (96 = 32·3: none partial),
         // and of 5×5 (the last row and column of blocks partial).
-        for cells in [48, 32, 19] {
-            let coarse = error(&mut Photometric { solve_width: cells, ..Photometric::new(light) });
+        for (cells, side) in [(48, 2), (32, 3), (19, 5)] {
+            let mut est = Photometric { solve_width: cells, ..Photometric::new(light) };
+            let coarse = error(&mut est);
             assert!(coarse < 0.04, "on {cells} cells across: 90th-percentile error {coarse}");
+            assert!(
+                est.name().ends_with(&format!("on {side}×{side}-pixel blocks)")),
+                "{}",
+                est.name()
+            );
         }
+        assert_eq!(Photometric::new(light).name(), "photometric (shape from shading)");
     }
 
     /// Another light through `with_light` shares the camera's grid and gives

@@ -66,7 +66,9 @@ pub fn depth_estimator(
     cal: &Calibration,
 ) -> Result<Box<dyn DepthEstimator>, OnnxError> {
     Ok(match choice {
-        DepthChoice::Photometric => Box::new(Photometric::new(cal.light)),
+        // With its camera's terms (and the grid its name tells) from the start,
+        // shared by the forks that measure the band.
+        DepthChoice::Photometric => Box::new(Photometric::for_camera(cal.light, &cal.camera)),
         DepthChoice::Onnx(path) => Box::new(OnnxDepth::load(path)?),
     })
 }

@@ -425,27 +425,28 @@ impl Coarse {
         let f = self.factor;
         let (w, h) = (fov.width, fov.height);
         let (cw, ch) = (self.grid.width, self.grid.height);
-        // Per cell: pixels, pixels inside, pixels with a closed form, their sum.
-        let mut count = vec![(0u32, 0u32, 0u32, 0f64); cw * ch];
+        // Per cell: pixels inside, pixels with a closed form, their sum.
+        let mut count = vec![(0u32, 0u32, 0f64); cw * ch];
         for y in 0..h {
-            for x in 0..w {
-                count[(y / f) * cw + x / f].0 += 1;
-            }
             for x in fov.xs(y) {
                 let c = &mut count[(y / f) * cw + x / f];
-                c.1 += 1;
+                c.0 += 1;
                 let v = closed[y * w + x];
                 if v.is_finite() {
-                    c.2 += 1;
-                    c.3 += f64::from(v);
+                    c.1 += 1;
+                    c.2 += f64::from(v);
                 }
             }
         }
-        let inside: Vec<bool> = count.iter().map(|c| 2 * c.1 >= c.0).collect();
+        // A block's pixels: f a side, fewer in the last column and row.
+        let side = |c: usize, n: usize| f.min(n - c * f);
+        let inside: Vec<bool> = (0..cw * ch)
+            .map(|c| 2 * count[c].0 as usize >= side(c % cw, w) * side(c / cw, h))
+            .collect();
         let cells: Vec<f32> = count
             .iter()
             .zip(&inside)
-            .map(|(&(_, n_in, n, sum), &inside)| {
+            .map(|(&(n_in, n, sum), &inside)| {
                 if inside && n > 0 && 2 * n >= n_in {
                     (sum / f64::from(n)) as f32
                 } else {

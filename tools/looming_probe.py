@@ -79,12 +79,16 @@ class Camera:
 
 
 def analyze(case_dir, frame, cache):
-    out = os.path.join(cache, f"{frame}.json")
+    args = ["--keyframe", str(frame), "--band", "0"] if frame is not None else []
+    return run_analyze(case_dir, os.path.join(cache, f"{frame}.json"), args)
+
+
+def run_analyze(case_dir, out, args, calib=None):
+    """`stenoscope analyze` of the case's video with ARGS (and CALIB, else the
+    case's calib.json), its JSON cached in OUT; None when it gave none."""
     if not os.path.exists(out):
-        args = [BIN, "analyze", os.path.join(case_dir, "video.mp4"), "--calib", os.path.join(case_dir, "calib.json")]
-        if frame is not None:
-            args += ["--keyframe", str(frame), "--band", "0"]
-        r = subprocess.run(args, capture_output=True)
+        calib = calib or os.path.join(case_dir, "calib.json")
+        r = subprocess.run([BIN, "analyze", os.path.join(case_dir, "video.mp4"), "--calib", calib, *args], capture_output=True)
         with open(out, "wb") as f:
             f.write(r.stdout)
     try:
@@ -92,6 +96,32 @@ def analyze(case_dir, frame, cache):
             return json.load(f)
     except ValueError:
         return None
+
+
+def gray_frames(path):
+    """Every frame of a video, as 8-bit gray."""
+    cap = cv2.VideoCapture(path)
+    frames = []
+    while True:
+        ok, im = cap.read()
+        if not ok:
+            return frames
+        frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY))
+
+
+def lumen_axis(frame, fov, rays_all):
+    """The lumen's direction (the mean ray of the dark region holding the
+    darkest pixel, thresholded as step 1 does) and that region's mask."""
+    H, W = frame.shape
+    gray = frame.astype(float).ravel()
+    lo, hi = gray[fov].min(), gray[fov].max()
+    m = ((gray - lo) / max(hi - lo, 1) * 255 <= 50) & fov
+    _, lab = cv2.connectedComponents(m.reshape(H, W).astype(np.uint8), connectivity=8)
+    i = int(np.argmin(np.where(fov, gray, 1e9)))
+    l = lab.ravel()[i]
+    dark = lab.ravel() == l if l > 0 else np.eye(1, H * W, i, dtype=bool).ravel()
+    a = rays_all[dark].sum(0)
+    return a / np.linalg.norm(a), dark
 
 
 def highpass(gray, sigma):
@@ -113,13 +143,7 @@ def probe(suite, case, half, oracle, sigma):
     if not base or base.get("psa") is None:
         return f"{case:30s} not measured"
     kf = base["keyframe"]
-    cap = cv2.VideoCapture(os.path.join(d, "video.mp4"))
-    frames = []
-    while True:
-        ok, im = cap.read()
-        if not ok:
-            break
-        frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY))
+    frames = gray_frames(os.path.join(d, "video.mp4"))
     tracked = [highpass(f, sigma) for f in frames] if sigma > 0 else frames
     W, H = cam.w, cam.h
     yy, xx = np.mgrid[0:H, 0:W].astype(float)
@@ -129,15 +153,7 @@ def probe(suite, case, half, oracle, sigma):
     fov = np.ones(H * W, bool) if not circle else np.hypot(uv_all[:, 0] - circle[0], uv_all[:, 1] - circle[1]) <= circle[2]
 
     def axis_and_dark(f):
-        gray = frames[f].astype(float).ravel()
-        lo, hi = gray[fov].min(), gray[fov].max()
-        m = ((gray - lo) / max(hi - lo, 1) * 255 <= 50) & fov
-        _, lab = cv2.connectedComponents(m.reshape(H, W).astype(np.uint8), connectivity=8)
-        i = int(np.argmin(np.where(fov, gray, 1e9)))
-        l = lab.ravel()[i]
-        dark = lab.ravel() == l if l > 0 else np.eye(1, H * W, i, dtype=bool).ravel()
-        a = rays_all[dark].sum(0)
-        return a / np.linalg.norm(a), dark
+        return lumen_axis(frames[f], fov, rays_all)
 
     def advance(fa, fb):
         """dD/R from frame fa to fb."""

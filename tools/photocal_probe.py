@@ -28,7 +28,7 @@ photometry, and written as the estimator's light (gamma, spot_mu,
 vignetting_k fitted to F over the view), so that `--analyze` measures PSA
 with it.
 
-Options by environment: PSIMIN (degrees, 25), BEFORE/AFTER (frames about
+Options by environment: PSIMIN (degrees, 35), BEFORE/AFTER (frames about
 the keyframe, 25/10), SPAN (frames a patch is followed, 8), HP (the sigma of
 the high-pass image the patches are tracked on, 2; 0 for the gray image),
 OFFSETS=1 (a lateral camera offset per frame: ln G gains 2 e.(cos phi, sin phi)/R),
@@ -50,15 +50,17 @@ import argparse
 import json
 import math
 import os
-import subprocess
 
 import cv2
 import numpy as np
 
+import looming_probe  # noqa: E402 (tools/, the script's own folder)
+from looming_probe import gray_frames, highpass, lumen_axis, run_analyze
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "stenoscope")
 ERODE = 9
-PSIMIN = math.radians(float(os.environ.get("PSIMIN", "25")))
+PSIMIN = math.radians(float(os.environ.get("PSIMIN", "35")))
 BEFORE = int(os.environ.get("BEFORE", "25"))
 AFTER = int(os.environ.get("AFTER", "10"))
 SPAN = int(os.environ.get("SPAN", "8"))
@@ -67,35 +69,7 @@ ORACLE = bool(os.environ.get("ORACLE"))
 OFFSETS = bool(os.environ.get("OFFSETS"))
 
 
-def highpass(gray, sigma):
-    """The log image less its Gaussian blur (normalised over the view), as 8 bits."""
-    inside = (gray > 8).astype(np.float32)
-    log = np.log(gray.astype(np.float32) + 4.0)
-    smooth = cv2.GaussianBlur(log * inside, (0, 0), sigma) / np.maximum(cv2.GaussianBlur(inside, (0, 0), sigma), 1e-3)
-    return np.clip(128 + 200 * (log - smooth) * inside, 0, 255).astype(np.uint8)
-
-
-class Camera:
-    def __init__(self, c):
-        self.c = c
-        self.w, self.h = c["width"], c["height"]
-
-    def normalised(self, uv):
-        c = self.c
-        x = (uv[:, 0] - c["cx"]) / c["fx"]
-        y = (uv[:, 1] - c["cy"]) / c["fy"]
-        if c["model"] == "pinhole":
-            return np.stack([x, y], 1)
-        k = c["distortion"]
-        rd = np.hypot(x, y)
-        th = rd.copy()
-        for _ in range(30):
-            f = th * (1 + k[0] * th**2 + k[1] * th**4 + k[2] * th**6 + k[3] * th**8) - rd
-            fp = 1 + 3 * k[0] * th**2 + 5 * k[1] * th**4 + 7 * k[2] * th**6 + 9 * k[3] * th**8
-            th = th - f / fp
-        s = np.where(rd > 0, np.tan(th) / np.maximum(rd, 1e-12), 1.0)
-        return np.stack([x * s, y * s], 1)
-
+class Camera(looming_probe.Camera):
     def project(self, pc):
         """Camera-frame points -> pixels."""
         c = self.c
@@ -110,23 +84,6 @@ class Camera:
             s = np.where(rr > 0, td / np.maximum(rr, 1e-12), 0.0)
             nx, ny = x * s, y * s
         return np.stack([c["fx"] * nx + c["cx"], c["fy"] * ny + c["cy"]], 1)
-
-    def rays(self, uv):
-        n = self.normalised(uv)
-        r = np.concatenate([n, np.ones((len(n), 1))], 1)
-        return r / np.linalg.norm(r, axis=1, keepdims=True)
-
-
-def run_analyze(case_dir, calib, out):
-    if not os.path.exists(out):
-        r = subprocess.run([BIN, "analyze", os.path.join(case_dir, "video.mp4"), "--calib", calib, "--band", "0"], capture_output=True)
-        with open(out, "wb") as f:
-            f.write(r.stdout)
-    try:
-        with open(out) as f:
-            return json.load(f)
-    except ValueError:
-        return None
 
 
 def huber_lstsq(A, y, iters=15, k=1.345):
@@ -149,17 +106,11 @@ def probe(suite, case, fix_gamma, analyze):
     cam = Camera(calib)
     cache = os.path.join(suite, ".photocal", case)
     os.makedirs(cache, exist_ok=True)
-    base = run_analyze(d, os.path.join(d, "calib.json"), os.path.join(cache, "base.json"))
+    base = run_analyze(d, os.path.join(cache, "base.json"), ["--band", "0"])
     if not base or base.get("keyframe") is None:
         return None, f"{case:30s} no keyframe"
     kf = base["keyframe"]
-    cap = cv2.VideoCapture(os.path.join(d, "video.mp4"))
-    frames = []
-    while True:
-        ok, im = cap.read()
-        if not ok:
-            break
-        frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY))
+    frames = gray_frames(os.path.join(d, "video.mp4"))
     W, H = cam.w, cam.h
     yy, xx = np.mgrid[0:H, 0:W].astype(float)
     uv_all = np.stack([xx.ravel(), yy.ravel()], 1)
@@ -172,23 +123,12 @@ def probe(suite, case, fix_gamma, analyze):
     # alpha at the visible edge: the view's largest angle
     u_edge = float(1 - rays_all[fov][:, 2].min())
 
-    def axis_and_dark(f):
-        gray = frames[f].astype(float).ravel()
-        lo, hi = gray[fov].min(), gray[fov].max()
-        m = ((gray - lo) / max(hi - lo, 1) * 255 <= 50) & fov
-        _, lab = cv2.connectedComponents(m.reshape(H, W).astype(np.uint8), connectivity=8)
-        i = int(np.argmin(np.where(fov, gray, 1e9)))
-        l = lab.ravel()[i]
-        dark = lab.ravel() == l if l > 0 else np.eye(1, H * W, i, dtype=bool).ravel()
-        a = rays_all[dark].sum(0)
-        return a / np.linalg.norm(a), dark
-
     lo_f, hi_f = max(0, kf - BEFORE), min(len(frames) - 1, kf + AFTER)
     tracked = {t: highpass(frames[t], HP) if HP > 0 else frames[t] for t in range(lo_f, hi_f + 1)}
     smooth = {t: cv2.GaussianBlur(frames[t].astype(np.float32), (0, 0), 1.0) for t in range(lo_f, hi_f + 1)}
     info = {}
     for t in range(lo_f, hi_f + 1):
-        ax, dark = axis_and_dark(t)
+        ax, dark = lumen_axis(frames[t], fov, rays_all)
         dd = cv2.dilate(dark.reshape(H, W).astype(np.uint8), np.ones((7, 7), np.uint8))
         ok = cv2.erode((fov.reshape(H, W) & (dd == 0)).astype(np.uint8), np.ones((ERODE, ERODE), np.uint8))
         info[t] = (ax, ok)
@@ -331,7 +271,7 @@ def probe(suite, case, fix_gamma, analyze):
         tag = "fixg" if fix_gamma else "free"
         path = os.path.join(cache, f"calib-{tag}.json")
         json.dump(c2j, open(path, "w"))
-        j = run_analyze(d, path, os.path.join(cache, f"cal-{tag}.json"))
+        j = run_analyze(d, os.path.join(cache, f"cal-{tag}.json"), ["--band", "0"], calib=path)
         psa = j.get("psa") if j else None
         result["psa_cal"] = psa
         line += f"  PSA base {base.get('psa') or float('nan'):6.1f} cal {psa if psa is not None else float('nan'):6.1f} truth {g['psa']:5.1f}"

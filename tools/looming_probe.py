@@ -98,6 +98,42 @@ def run_analyze(case_dir, out, args, calib=None):
         return None
 
 
+def suite_parser(doc):
+    """The probes' command line: SUITE [CASE ...], described by DOC's first line."""
+    ap = argparse.ArgumentParser(description=doc.split("\n")[0])
+    ap.add_argument("suite")
+    ap.add_argument("cases", nargs="*")
+    return ap
+
+
+def open_case(suite, case, tag):
+    """The case's folder, gt.json, calib.json, a cache folder .TAG/CASE in the
+    suite, and its `analyze --band 0` at the automatic keyframe (None when it
+    found no keyframe)."""
+    d = os.path.join(suite, case)
+    g = json.load(open(os.path.join(d, "gt.json")))
+    calib = json.load(open(os.path.join(d, "calib.json")))
+    cache = os.path.join(suite, f".{tag}", case)
+    os.makedirs(cache, exist_ok=True)
+    base = run_analyze(d, os.path.join(cache, "base.json"), ["--band", "0"])
+    if not base or base.get("keyframe") is None:
+        base = None
+    return d, g, calib, cache, base
+
+
+def run_suite(suite, cases, probe):
+    """probe(case) -> (result, line) over CASES, or every case of SUITE with a
+    gt.json when none are given, printing each line; the results not None."""
+    cases = cases or sorted(c for c in os.listdir(suite) if os.path.exists(os.path.join(suite, c, "gt.json")))
+    out = []
+    for c in cases:
+        r, line = probe(c)
+        print(line, flush=True)
+        if r is not None:
+            out.append(r)
+    return out
+
+
 def gray_frames(path):
     """Every frame of a video, as 8-bit gray."""
     cap = cv2.VideoCapture(path)
@@ -209,9 +245,7 @@ def probe(suite, case, half, oracle, sigma):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("suite")
-    ap.add_argument("cases", nargs="*")
+    ap = suite_parser(__doc__)
     ap.add_argument("--half", type=int, default=10)
     ap.add_argument("--highpass", type=float, default=0.0, help="track corners on the log image less its blur of this sigma, px (0, the default: the gray image)")
     ap.add_argument("--oracle", action="store_true", help="the camera's advance from gt.json")

@@ -46,7 +46,6 @@ Needs opencv-python and a release build. Usage:
   tools/photocal_probe.py SUITE [CASE ...] [--analyze] [--fix-gamma]
 """
 
-import argparse
 import json
 import math
 import os
@@ -55,7 +54,7 @@ import cv2
 import numpy as np
 
 import looming_probe  # noqa: E402 (tools/, the script's own folder)
-from looming_probe import gray_frames, highpass, lumen_axis, run_analyze
+from looming_probe import gray_frames, highpass, lumen_axis, open_case, run_analyze, run_suite, suite_parser
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(os.environ.get("CARGO_TARGET_DIR", os.path.join(ROOT, "target")), "release", "stenoscope")
@@ -100,15 +99,10 @@ def huber_lstsq(A, y, iters=15, k=1.345):
 
 
 def probe(suite, case, fix_gamma, analyze):
-    d = os.path.join(suite, case)
-    g = json.load(open(os.path.join(d, "gt.json")))
-    calib = json.load(open(os.path.join(d, "calib.json")))
-    cam = Camera(calib)
-    cache = os.path.join(suite, ".photocal", case)
-    os.makedirs(cache, exist_ok=True)
-    base = run_analyze(d, os.path.join(cache, "base.json"), ["--band", "0"])
-    if not base or base.get("keyframe") is None:
+    d, g, calib, cache, base = open_case(suite, case, "photocal")
+    if base is None:
         return None, f"{case:30s} no keyframe"
+    cam = Camera(calib)
     kf = base["keyframe"]
     frames = gray_frames(os.path.join(d, "video.mp4"))
     W, H = cam.w, cam.h
@@ -279,19 +273,11 @@ def probe(suite, case, fix_gamma, analyze):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("suite")
-    ap.add_argument("cases", nargs="*")
+    ap = suite_parser(__doc__)
     ap.add_argument("--analyze", action="store_true")
     ap.add_argument("--fix-gamma", action="store_true")
     a = ap.parse_args()
-    cases = a.cases or sorted(c for c in os.listdir(a.suite) if os.path.exists(os.path.join(a.suite, c, "gt.json")))
-    res = []
-    for c in cases:
-        r, line = probe(a.suite, c, a.fix_gamma, a.analyze)
-        print(line, flush=True)
-        if r:
-            res.append(r)
+    res = run_suite(a.suite, a.cases, lambda c: probe(a.suite, c, a.fix_gamma, a.analyze))
     e = np.array([r["edge_err"] for r in res])
     e0 = np.array([r["edge_err_decl"] for r in res])
     print(f"edge ln error: fit {np.mean(np.abs(e)):.3f} (mean {np.mean(e):+.3f}), declared {np.mean(np.abs(e0)):.3f}")

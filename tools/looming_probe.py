@@ -134,15 +134,15 @@ def run_suite(suite, cases, probe):
     return out
 
 
-def gray_frames(path):
-    """Every frame of a video, as 8-bit gray."""
+def gray_frames(path, colour=False):
+    """Every frame of a video, as 8-bit gray (or BGR with COLOUR)."""
     cap = cv2.VideoCapture(path)
     frames = []
     while True:
         ok, im = cap.read()
         if not ok:
             return frames
-        frames.append(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY))
+        frames.append(im if colour else cv2.cvtColor(im, cv2.COLOR_BGR2GRAY))
 
 
 def lumen_axis(frame, fov, rays_all):

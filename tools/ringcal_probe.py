@@ -17,10 +17,12 @@ where it lies inside the plausible range of the effective mu (the declared mu
 x0.6-1.4 plus what a lens fall-off of up to 35 % at the edge, in r^2 or r^4,
 adds over the fitted rays: the uncalibrated range of `pipeline::light`), else
 the declared mu stays. With `--analyze` the case is measured again with the
-mu found (`stenoscope analyze --band 0`).
+mu found (`stenoscope analyze --band 0`). With `--rg` the rings are read
+off R - G, each channel linearised with the declared gamma: a highlight has
+the light's colour (white) and cancels, the mucosa's diffuse red does not.
 
 Needs opencv-python and a release build. Usage:
-  tools/ringcal_probe.py SUITE [CASE ...] [--analyze]
+  tools/ringcal_probe.py SUITE [CASE ...] [--analyze] [--rg]
 prints one line per case (mu fitted, the truth's effective mu over the same
 rays, the declared one, the range) and the PSA MAE over the stenoses.
 """
@@ -40,8 +42,9 @@ BIN = math.radians(2.5)
 SECTORS = 8
 
 
-def rings(frame, fov, rays, gamma):
-    """(u, value) per ring of psi with at least 6 of the 8 sectors seen."""
+def rings(frame, fov, rays, gamma, colour=None):
+    """(u, value) per ring of psi with at least 6 of the 8 sectors seen; with
+    COLOUR (the frame in BGR) the value is taken from R - G, linearised."""
     ax, dark = lumen_axis(frame, fov, rays)
     psi = np.arccos(np.clip(rays @ ax, -1, 1))
     sm = cv2.GaussianBlur(frame.astype(np.float32), (0, 0), 1.0).ravel()
@@ -51,7 +54,14 @@ def rings(frame, fov, rays, gamma):
     e2 = np.cross(ax, e1)
     sector = (((np.arctan2(rays @ e2, rays @ e1) + math.pi) / (2 * math.pi) * SECTORS).astype(int)) % SECTORS
     ring = ((psi - PS0) / BIN).astype(int)
-    val = gamma * np.log(np.maximum(sm, 1)) - 3 * np.log(np.maximum(np.sin(psi), 1e-6))
+    if colour is None:
+        ln_l = gamma * np.log(np.maximum(sm, 1))
+    else:
+        lin = (cv2.GaussianBlur(colour.astype(np.float32), (0, 0), 1.0) / 255.0) ** gamma
+        diff = (lin[:, :, 2] - lin[:, :, 1]).ravel()
+        m &= diff > 1e-4
+        ln_l = np.log(np.maximum(diff, 1e-6))
+    val = ln_l - 3 * np.log(np.maximum(np.sin(psi), 1e-6))
     u = 1 - rays[:, 2]
     out = []
     for b in range(int((PS1 - PS0) / BIN) + 1):
@@ -66,13 +76,14 @@ def rings(frame, fov, rays, gamma):
     return out
 
 
-def probe(suite, case, analyze):
+def probe(suite, case, analyze, rg):
     d, g, calib, cache, base = open_case(suite, case, "ringcal")
     if base is None:
         return None, f"{case:30s} no keyframe"
     kf = base["keyframe"]
     cam = Camera(calib)
     frames = gray_frames(os.path.join(d, "video.mp4"))
+    colours = gray_frames(os.path.join(d, "video.mp4"), colour=True) if rg else None
     H, W = frames[0].shape
     yy, xx = np.mgrid[0:H, 0:W].astype(float)
     uv = np.stack([xx.ravel(), yy.ravel()], 1)
@@ -83,7 +94,7 @@ def probe(suite, case, analyze):
     mu_d = light["spot_mu"]
     rows, frame_of = [], []
     for t in range(max(0, kf + FR[0]), min(len(frames) - 1, kf + FR[1]) + 1):
-        for r in rings(frames[t], fov, rays, light["gamma"]):
+        for r in rings(frames[t], fov, rays, light["gamma"], colours[t] if rg else None):
             rows.append(r)
             frame_of.append(t)
     if len(rows) < 10:
@@ -126,8 +137,9 @@ def probe(suite, case, analyze):
 def main():
     ap = suite_parser(__doc__)
     ap.add_argument("--analyze", action="store_true")
+    ap.add_argument("--rg", action="store_true", help="rings of R - G (linear) instead of gray: a white highlight cancels")
     a = ap.parse_args()
-    out = run_suite(a.suite, a.cases, lambda c: probe(a.suite, c, a.analyze))
+    out = run_suite(a.suite, a.cases, lambda c: probe(a.suite, c, a.analyze, a.rg))
     if a.analyze:
         both = [r for r in out if r["base"] is not None and r.get("cal") is not None]
         st = [r for r in both if not r["healthy"]]

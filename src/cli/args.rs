@@ -9,7 +9,7 @@ use stenoscope::pipeline::fov::FovSpec;
 use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::stenosis::Reading;
 use stenoscope::pipeline::track::TrackParams;
-use stenoscope::workflow::analyze::DepthChoice;
+use stenoscope::workflow::analyze::{DepthChoice, LightChoice};
 use stenoscope::workflow::keyframe::KeyframeParams;
 use stenoscope::workflow::{Request, TrackingStart};
 
@@ -127,6 +127,10 @@ pub(crate) struct AnalyzeArgs {
     /// Depth: photometric (training-free, default) or an ONNX model file.
     #[arg(long, default_value = "photometric")]
     pub(crate) depth: String,
+    /// The light the photometric depth inverts: self (the calibration's, with the
+    /// spot's μ found from the frames up to the keyframe; the default) or declared.
+    #[arg(long, value_enum, default_value = "self")]
+    pub(crate) light: LightArg,
     /// profile (robust, default) or paper (plane through the dark region's contour).
     #[arg(long, value_enum, default_value = "profile")]
     pub(crate) reading: ReadingArg,
@@ -139,6 +143,27 @@ pub(crate) struct AnalyzeArgs {
     /// Write the keyframe's 3D model as a PLY mesh coloured by the image.
     #[arg(long)]
     pub(crate) mesh: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub(crate) enum LightArg {
+    #[value(name = "self")]
+    SelfCalibrated,
+    Declared,
+}
+
+#[derive(Args)]
+pub(crate) struct CalibrateLightArgs {
+    /// An MP4 (H.264), a folder of PNG/JPEG frames, or any video ffmpeg reads.
+    pub(crate) input: PathBuf,
+    #[command(flatten)]
+    pub(crate) pass: PassArgs,
+    /// Fit up to this frame instead of the automatic keyframe.
+    #[arg(long)]
+    pub(crate) keyframe: Option<usize>,
+    /// Where the calibration with the light found goes (it may be the --calib file itself).
+    #[arg(long)]
+    pub(crate) out: PathBuf,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -314,6 +339,20 @@ impl PassArgs {
     }
 }
 
+impl CalibrateLightArgs {
+    /// The keyframe pass and the self-calibration, with no band and no light readings.
+    pub(crate) fn request(&self) -> anyhow::Result<Request> {
+        Ok(Request {
+            measure: true,
+            keyframe: self.keyframe,
+            band: 0,
+            uncertainty: false,
+            light: LightChoice::SelfCalibrated,
+            ..self.pass.request(&self.input)?
+        })
+    }
+}
+
 impl AnalyzeArgs {
     pub(crate) fn request(&self) -> anyhow::Result<Request> {
         Ok(Request {
@@ -325,6 +364,10 @@ impl AnalyzeArgs {
                 ReadingArg::Paper => Reading::Paper,
             },
             band: self.band,
+            light: match self.light {
+                LightArg::SelfCalibrated => LightChoice::SelfCalibrated,
+                LightArg::Declared => LightChoice::Declared,
+            },
             ..self.pass.request(&self.input)?
         })
     }

@@ -9,7 +9,8 @@ use stenoscope::workflow::analyze::DepthChoice;
 use stenoscope::workflow::{ProcedureAnalysis, Request};
 
 use super::args::{
-    AnalyzeArgs, BatchArgs, BenchArgs, KeyframeArgs, MergeArgs, ReportArgs, SeriesArgs,
+    AnalyzeArgs, BatchArgs, BenchArgs, CalibrateLightArgs, KeyframeArgs, MergeArgs, ReportArgs,
+    SeriesArgs,
 };
 use super::output::{progress_bar, run, write_json};
 
@@ -54,6 +55,43 @@ fn analysis(args: &AnalyzeArgs) -> anyhow::Result<(ProcedureAnalysis, serde_json
 pub(crate) fn analyze(args: &AnalyzeArgs) -> anyhow::Result<()> {
     let (_, json) = analysis(args)?;
     write_json(&json, args.json.as_deref())
+}
+
+/// `calibrate-light`: the spot's μ found from the procedure, written into a
+/// copy of the calibration (at its own size; only `light.spot_mu` changes).
+pub(crate) fn calibrate_light(args: &CalibrateLightArgs) -> anyhow::Result<()> {
+    let a = run(&args.request()?)?;
+    let Some((path, _)) = &a.calibration else {
+        anyhow::bail!("{}: no calibration: pass --calib FILE", args.input.display());
+    };
+    let measured = a.measured.as_ref().context("not measured")?;
+    if measured.keyframe.is_none() {
+        anyhow::bail!(
+            "{}: no keyframe: the track never ended; pass --keyframe N (the fit uses the frames up to it)",
+            args.input.display()
+        );
+    }
+    let Some(found) = measured.light else {
+        anyhow::bail!(
+            "{}: no light found: no window of {} frames up to the keyframe shows enough of the wall              (rings of 35-60 degrees around the lumen); {} is unchanged",
+            args.input.display(),
+            stenoscope::pipeline::selfcal::RingParams::default().window,
+            path.display()
+        );
+    };
+    let mut cal = stenoscope::io::calib::load(path)?;
+    cal.light = found.light(cal.light);
+    let text = serde_json::to_string_pretty(&stenoscope::io::calib::to_json(&cal))?;
+    std::fs::write(&args.out, text + "\n")
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    let json = json!({
+        "input": args.input,
+        "calibration": path,
+        "out": args.out,
+        "light_calibration": found,
+        "light": cal.light,
+    });
+    write_json(&json, None)
 }
 
 pub(crate) fn report(args: &ReportArgs) -> anyhow::Result<()> {

@@ -11,7 +11,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 use args::{
-    AnalyzeArgs, BatchArgs, BenchArgs, KeyframeArgs, MergeArgs, ReportArgs, SeriesArgs, SynthArgs,
+    AnalyzeArgs, BatchArgs, BenchArgs, CalibrateLightArgs, KeyframeArgs, MergeArgs, ReportArgs,
+    SeriesArgs, SynthArgs,
 };
 
 #[derive(Parser)]
@@ -43,6 +44,8 @@ enum Command {
     Analyze(AnalyzeArgs),
     /// Benchmark keyframe-selection methods on a dataset: the paper's Tables 2 and 3.
     Bench(BenchArgs),
+    /// Find the spot's μ from a procedure and write it into a copy of the calibration.
+    CalibrateLight(CalibrateLightArgs),
     /// Measure and write a one-page PDF report a clinician can file.
     Report(ReportArgs),
     /// Analyse many procedures (inputs or a manifest) into one JSON line each; shards for clusters.
@@ -83,6 +86,7 @@ pub fn main() -> ExitCode {
         Command::Synth(a) => synth::synth(a),
         Command::Analyze(a) => commands::analyze(a),
         Command::Bench(a) => commands::bench(a),
+        Command::CalibrateLight(a) => commands::calibrate_light(a),
         Command::Report(a) => commands::report(a),
         Command::Batch(a) => commands::batch(a),
         Command::Merge(a) => commands::merge(a),

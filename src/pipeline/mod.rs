@@ -12,6 +12,7 @@ pub mod light;
 pub mod median;
 pub mod section;
 pub mod segment;
+pub mod selfcal;
 pub mod sfs;
 pub mod slic;
 pub mod start;

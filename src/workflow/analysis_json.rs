@@ -10,6 +10,7 @@ use super::measure::{Band, MeasureTimings};
 use super::uncertainty::{Interval, LightReading, SpannedRange};
 use crate::pipeline::fov::FovReport;
 use crate::pipeline::section::Plane;
+use crate::pipeline::selfcal::SelfCalibration;
 use crate::pipeline::stenosis::{ChosenSection, MeasureParams, Reading};
 
 #[derive(Serialize)]
@@ -75,6 +76,9 @@ struct MeasuredWire<'a> {
     auto_keyframe: Option<usize>,
     keyframe_source: &'static str,
     depth_model: &'a str,
+    /// Where the light came from: "self" (found from the procedure, with what
+    /// was found) or "declared" (the calibration's).
+    light_calibration: LightCalibrationWire,
     units: &'static str,
     reading: Reading,
     timings_ms: Timings,
@@ -83,6 +87,13 @@ struct MeasuredWire<'a> {
     reason: Option<String>,
     #[serde(flatten)]
     result: Option<ResultWire<'a>>,
+}
+
+#[derive(Serialize)]
+struct LightCalibrationWire {
+    source: &'static str,
+    #[serde(flatten)]
+    calibration: Option<SelfCalibration>,
 }
 
 #[derive(Serialize)]
@@ -198,6 +209,10 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
         auto_keyframe: a.auto_keyframe,
         keyframe_source: source.name(),
         depth_model: &m.depth_model,
+        light_calibration: LightCalibrationWire {
+            source: if m.light.is_some() { "self" } else { "declared" },
+            calibration: m.light,
+        },
         units: "relative",
         reading: m.params.reading,
         timings_ms,

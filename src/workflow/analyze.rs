@@ -21,9 +21,14 @@ use super::uncertainty::{self, Interval, SpannedRange};
 use crate::io::calib::{self, CalibError, Calibration};
 use crate::io::onnx_depth::{OnnxDepth, OnnxError};
 use crate::io::{self as fio, Decoder, FrameSource, SourceError, SourceInfo};
+use crate::pipeline::camera::Camera;
 use crate::pipeline::camera::CameraError;
 use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::{FovMask, FovSpec};
+use crate::pipeline::frame::RgbFrame;
+use crate::pipeline::light::LightRange;
+use crate::pipeline::segment::{self, SegmentParams};
+use crate::pipeline::selfcal::{self, RingParams, SelfCalibration};
 use crate::pipeline::start::{StartParams, StartReason};
 use crate::pipeline::stenosis::{MeasureParams, Measurement, Reading, SectionOverride};
 
@@ -55,6 +60,18 @@ impl DepthChoice {
         }
         Ok(Self::Onnx(path.to_path_buf()))
     }
+}
+
+/// Which light the photometric depth inverts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LightChoice {
+    /// The calibration's light as declared.
+    Declared,
+    /// The calibration's light with the spot's μ found from the procedure
+    /// ([`crate::pipeline::selfcal`]); the declared light where it finds none.
+    #[default]
+    SelfCalibrated,
 }
 
 /// Builds the depth estimator for `choice` with the calibration's light model.
@@ -189,6 +206,8 @@ pub struct Request {
     pub params: KeyframeParams,
     pub segmenter: Segmenter,
     pub depth: DepthChoice,
+    /// The light the photometric depth inverts (a learned model has none).
+    pub light: LightChoice,
     pub reading: Reading,
     /// The clinician's section choices.
     pub sections: SectionOverride,
@@ -221,6 +240,7 @@ impl Request {
             params: KeyframeParams::default(),
             segmenter: Segmenter::Intensity,
             depth: DepthChoice::Photometric,
+            light: LightChoice::default(),
             reading: Reading::Profile,
             sections: SectionOverride::default(),
             band: 10,
@@ -299,6 +319,8 @@ pub struct Measured {
     /// The measured frame and where it came from; `None` when the track never ended.
     pub keyframe: Option<(usize, KeyframeSource)>,
     pub depth_model: String,
+    /// The light found from the procedure, when it was self-calibrated.
+    pub light: Option<SelfCalibration>,
     pub params: MeasureParams,
     /// The frame, its segmentation, depth, 3D model and measurement.
     pub frame: Option<FrameAnalysis>,
@@ -502,6 +524,7 @@ pub fn analyze_with(
     let mut measured = Measured {
         keyframe,
         depth_model: depth.name(),
+        light: None,
         params,
         frame: None,
         band: None,
@@ -514,6 +537,22 @@ pub fn analyze_with(
             segment: &req.params.segment,
             measure: &params,
         };
+        // The light, found from the frames up to the keyframe where asked.
+        let mut light = cal.light;
+        if req.light == LightChoice::SelfCalibrated && req.depth == DepthChoice::Photometric {
+            let found = self_calibrate(
+                frames.as_mut(),
+                &Calibrated { camera: &camera, fov: &out.fov, segment: &req.params.segment, cal },
+                out.tracking_start.min(k)..=k,
+                cancel,
+            )?;
+            if let Some(sc) = found {
+                light = sc.light(cal.light);
+                *depth = Box::new(Photometric::for_camera(light, &camera));
+                measured.depth_model = format!("{}; {}", depth.name(), sc.describe());
+                measured.light = Some(sc);
+            }
+        }
         // The light models of the interval; a learned model has no light
         // parameters to perturb.
         let range = match (&req.depth, req.uncertainty) {
@@ -522,7 +561,7 @@ pub fn analyze_with(
         };
         let perturbed = range.map_or_else(Vec::new, |r| {
             uncertainty::perturbations(
-                cal.light,
+                light,
                 &r.range,
                 uncertainty::edge_half_angle(&camera, &out.fov),
             )
@@ -564,4 +603,44 @@ pub fn analyze_with(
     out.timings = timings;
     out.measured = Some(measured);
     Ok(out)
+}
+
+/// What the self-calibration reads the frames with.
+struct Calibrated<'a> {
+    camera: &'a Camera,
+    fov: &'a FovMask,
+    segment: &'a SegmentParams,
+    cal: &'a Calibration,
+}
+
+/// The spot's μ from the rings of `frames` ([`selfcal`]); `None` when no
+/// window of frames has enough rings. A frame that does not decode counts as
+/// one without rings.
+///
+/// # Errors
+/// [`AnalysisError::Cancelled`] only.
+fn self_calibrate(
+    source: &mut dyn FrameSource,
+    c: &Calibrated<'_>,
+    frames: std::ops::RangeInclusive<usize>,
+    cancel: &AtomicBool,
+) -> Result<Option<SelfCalibration>, AnalysisError> {
+    let p = RingParams::default();
+    let first = *frames.start();
+    let mut buf = RgbFrame::filled(1, 1, [0; 3]);
+    let mut rings = Vec::new();
+    for i in frames {
+        if cancel.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(AnalysisError::Cancelled);
+        }
+        let found = source.frame_into(i, &mut buf).ok().map(|()| {
+            let dark =
+                segment::lumen(&buf, c.fov, c.segment).map(|s| s.darkest_runs).unwrap_or_default();
+            selfcal::rings(&buf, c.camera, c.fov, &dark, &c.cal.light, &p)
+        });
+        rings.push(found.unwrap_or_default());
+    }
+    let range = c.cal.light_range.unwrap_or(LightRange::UNCALIBRATED);
+    let edge = uncertainty::edge_half_angle(c.camera, c.fov);
+    Ok(selfcal::calibrate(&rings, first, &c.cal.light, &range, edge, &p))
 }

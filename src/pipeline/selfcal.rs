@@ -1,0 +1,484 @@
+//! Self-calibration of the spot's μ from the procedure (issue 12): the near
+//! wall's rings, one frame at a time, on the frames where they agree.
+//!
+//! For a camera on the axis of a straight airway of radius R, the wall seen at
+//! angle ψ from the axis lies at R / sin ψ and is seen at incidence sin ψ, so
+//! its linear radiance is ρ F(α) sin³ψ / R² · g, with F the radial light (the
+//! spot times the lens, α the ray's angle to the optical axis) and g the
+//! frame's exposure. Within one frame, then,
+//!
+//! ln L − 3 ln sin ψ − k ln cos α = −μ (1 − cos α) + c + ln ρ,
+//!
+//! with k the declared vignetting. Two things would spoil it, and each is
+//! taken out:
+//!
+//! * **The albedo and the scope's lateral offset.** They vary around the
+//!   axis, and the offset only as a first harmonic. So each ring of ψ
+//!   (2.5° wide, 35–60°, off the dark region) takes the mean, over eight
+//!   azimuth sectors, of each sector's median.
+//! * **Highlights.** L is read off R − G, each channel linearised with the
+//!   declared γ. A highlight has the light's colour (white), so it cancels;
+//!   the mucosa's diffuse red does not.
+//!
+//! **Which frames.** A frame's slope μ_t is the light's μ only where the wall
+//! in view is a straight stretch. Geometry moves it:
+//!
+//! * the cords' passage makes it chaotic;
+//! * a narrowing ahead raises it, since its wall faces the camera and
+//!   brightens the small-ψ rings well before the radius changes.
+//!
+//! The light, by contrast, is the same in every frame. So the fit takes the
+//! window of [`RingParams::window`] consecutive frames up to the keyframe
+//! where μ_t varies least, and fits one μ there, with one constant per frame.
+//!
+//! **The prior.** The μ found is clamped to the range the calibration allows
+//! (its `light.range`, else the uncalibrated one): its μ factors, plus what
+//! the range's lens fall-off at the view's edge adds over the rays fitted.
+//!
+//! Measured on the mismatch suite (README, "Self-calibration of the light"):
+//! on a straight stretch it finds the truth's effective μ within about 0.2.
+//! It is off where the only frames before the keyframe look at a narrowing:
+//! the camera stopped in front of it, or a long stenosis.
+
+use super::camera::Camera;
+use super::fov::FovMask;
+use super::frame::RgbFrame;
+use super::label::Run;
+use super::light::{LightParams, LightRange};
+
+/// The ring fit's constants (the geometry's, not fitted to any suite).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RingParams {
+    /// The rings span ψ from this (degrees from the lumen's axis)...
+    pub psi_min_deg: f64,
+    /// ...to this: the near wall, off the far lumen and inside most views.
+    pub psi_max_deg: f64,
+    pub ring_deg: f64,
+    pub sectors: usize,
+    /// Pixels a sector needs for its median.
+    pub min_pixels: usize,
+    /// Sectors a ring needs: most of the way round, so that a first harmonic cancels.
+    pub min_sectors: usize,
+    /// Rings a frame needs for its slope.
+    pub min_rings: usize,
+    /// Frames in the window the fit is made on (half a second at 30 fps).
+    pub window: usize,
+    /// Pixels kept off the view's edge (the edge is blurred and often labelled).
+    pub edge_px: usize,
+}
+
+impl Default for RingParams {
+    fn default() -> Self {
+        Self {
+            psi_min_deg: 35.0,
+            psi_max_deg: 60.0,
+            ring_deg: 2.5,
+            sectors: 8,
+            min_pixels: 5,
+            min_sectors: 6,
+            min_rings: 4,
+            window: 15,
+            edge_px: 3,
+        }
+    }
+}
+
+/// One ring of a frame: its mean 1 − cos α and its mean value.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ring {
+    pub u: f64,
+    pub value: f64,
+}
+
+/// What the self-calibration found.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SelfCalibration {
+    /// The spot's μ used: the fit, clamped to `bounds`.
+    pub spot_mu: f64,
+    /// The fit before the clamp.
+    pub fitted_spot_mu: f64,
+    /// The declared μ it replaces.
+    pub declared_spot_mu: f64,
+    /// The range the calibration allows for μ.
+    pub bounds: [f64; 2],
+    /// The frames fitted, first and last (inclusive).
+    pub frames: [usize; 2],
+    /// The standard deviation of the frames' own slopes in that window.
+    pub spread: f64,
+}
+
+impl SelfCalibration {
+    /// `declared` with the spot's μ found.
+    pub fn light(&self, declared: LightParams) -> LightParams {
+        LightParams { spot_mu: self.spot_mu, ..declared }
+    }
+
+    /// One line for the depth model's name and the report.
+    pub fn describe(&self) -> String {
+        let clamp = if self.spot_mu == self.fitted_spot_mu {
+            String::new()
+        } else {
+            format!(
+                ", fitted {:.2} and held to the range {:.2}–{:.2}",
+                self.fitted_spot_mu, self.bounds[0], self.bounds[1]
+            )
+        };
+        format!(
+            "light self-calibrated: spot μ {:.2} (declared {:.2}{clamp}) from frames {}–{}",
+            self.spot_mu, self.declared_spot_mu, self.frames[0], self.frames[1]
+        )
+    }
+}
+
+/// The rings of one frame (see the module doc); `dark` is the dark region
+/// (step 1's component of the darkest pixel), whose mean ray is the lumen's
+/// axis. Empty when the frame has no dark region or no ring qualifies.
+pub fn rings(
+    frame: &RgbFrame,
+    camera: &Camera,
+    fov: &FovMask,
+    dark: &[Run],
+    light: &LightParams,
+    p: &RingParams,
+) -> Vec<Ring> {
+    let (w, h) = (frame.width, frame.height);
+    let rays = camera.rays();
+    if rays.len() != w * h || fov.check_size(w, h).is_err() {
+        return Vec::new();
+    }
+    let mut is_dark = vec![false; w * h];
+    let mut axis = [0.0; 3];
+    for r in dark {
+        for x in r.x0..=r.x1 {
+            let i = r.y as usize * w + x as usize;
+            if i >= w * h {
+                continue;
+            }
+            is_dark[i] = true;
+            if let Some(d) = rays[i] {
+                (0..3).for_each(|k| axis[k] += d[k]);
+            }
+        }
+    }
+    let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
+    if n == 0.0 {
+        return Vec::new();
+    }
+    let axis = axis.map(|a| a / n);
+    // Two directions across the axis, for the azimuth.
+    let e1 = normalised(cross(axis, [0.0, 1.0, 0.0]));
+    let e2 = cross(axis, e1);
+    let linear: Vec<f64> = (0..256).map(|v| light.inverse_response(v as f64 / 255.0)).collect();
+    let (psi0, psi1, step) =
+        (p.psi_min_deg.to_radians(), p.psi_max_deg.to_radians(), p.ring_deg.to_radians());
+    let n_rings = ((psi1 - psi0) / step).ceil() as usize;
+    let mut cells: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n_rings * p.sectors];
+    let e = p.edge_px;
+    let inside = |x: usize, y: usize| {
+        x >= e && y >= e && x + e < w && y + e < h && {
+            fov.contains(x - e, y)
+                && fov.contains(x + e, y)
+                && fov.contains(x, y - e)
+                && fov.contains(x, y + e)
+        }
+    };
+    for y in 0..h {
+        for x in fov.xs(y) {
+            let i = y * w + x;
+            let Some(ray) = rays[i] else { continue };
+            if is_dark[i] || !inside(x, y) {
+                continue;
+            }
+            let [r, g, b] = frame.get(x, y).unwrap_or([0, 0, 0]);
+            let gray = super::segment::gray_pixel(r, g, b);
+            if !(13..235).contains(&gray) {
+                continue;
+            }
+            let diff = linear[r as usize] - linear[g as usize];
+            let cos_psi = dot(ray, axis).clamp(-1.0, 1.0);
+            let psi = cos_psi.acos();
+            if diff <= 1e-4 || psi <= psi0 || psi >= psi1 {
+                continue;
+            }
+            let ring = ((psi - psi0) / step) as usize;
+            let phi = dot(ray, e2).atan2(dot(ray, e1));
+            let sector = (((phi + std::f64::consts::PI) / std::f64::consts::TAU * p.sectors as f64)
+                as usize)
+                % p.sectors;
+            let value =
+                diff.ln() - 3.0 * psi.sin().ln() - light.vignetting_k * ray[2].max(1e-6).ln();
+            if let Some(c) = cells.get_mut(ring * p.sectors + sector) {
+                c.push((1.0 - ray[2], value));
+            }
+        }
+    }
+    cells
+        .chunks_mut(p.sectors)
+        .filter_map(|sectors| {
+            let meds: Vec<(f64, f64)> = sectors
+                .iter_mut()
+                .filter(|c| c.len() >= p.min_pixels)
+                .map(|c| {
+                    let mut us: Vec<f64> = c.iter().map(|v| v.0).collect();
+                    let mut vs: Vec<f64> = c.iter().map(|v| v.1).collect();
+                    (median(&mut us), median(&mut vs))
+                })
+                .collect();
+            (meds.len() >= p.min_sectors).then(|| {
+                let k = meds.len() as f64;
+                Ring {
+                    u: meds.iter().map(|m| m.0).sum::<f64>() / k,
+                    value: meds.iter().map(|m| m.1).sum::<f64>() / k,
+                }
+            })
+        })
+        .collect()
+}
+
+/// A frame's own μ: minus the least-squares slope of its rings' values on u.
+pub fn frame_slope(rings: &[Ring], p: &RingParams) -> Option<f64> {
+    if rings.len() < p.min_rings {
+        return None;
+    }
+    slope(&[rings.to_vec()]).map(|s| -s)
+}
+
+/// The window of `p.window` consecutive frames (indices into `slopes`) whose
+/// slopes vary least, among those missing at most a third; with the spread.
+pub fn steadiest_window(slopes: &[Option<f64>], p: &RingParams) -> Option<(usize, f64)> {
+    let n = p.window.max(2);
+    if slopes.len() < n {
+        return None;
+    }
+    let mut best: Option<(usize, f64)> = None;
+    for a in 0..=slopes.len() - n {
+        let v: Vec<f64> = slopes[a..a + n].iter().flatten().copied().collect();
+        if v.len() < n - n / 3 {
+            continue;
+        }
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+        if best.is_none_or(|b| sd < b.1) {
+            best = Some((a, sd));
+        }
+    }
+    best
+}
+
+/// The least-squares slope of value on u with one intercept per frame.
+fn slope(frames: &[Vec<Ring>]) -> Option<f64> {
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for rings in frames {
+        if rings.len() < 2 {
+            continue;
+        }
+        let k = rings.len() as f64;
+        let mu = rings.iter().map(|r| r.u).sum::<f64>() / k;
+        let mv = rings.iter().map(|r| r.value).sum::<f64>() / k;
+        for r in rings {
+            sxy += (r.u - mu) * (r.value - mv);
+            sxx += (r.u - mu) * (r.u - mu);
+        }
+    }
+    (sxx > 0.0).then_some(sxy / sxx)
+}
+
+/// The range of μ that `range` allows around `declared`, over rays with
+/// 1 − cos α in `[u0, u1]`: its μ factors, the upper end raised by what the
+/// range's lens fall-off (cos(α)^k dimming the view's edge, at half-angle
+/// `edge_half_angle`, by `range.edge_falloff`) adds to the slope there.
+pub fn bounds(
+    declared: &LightParams,
+    range: &LightRange,
+    edge_half_angle: f64,
+    [u0, u1]: [f64; 2],
+) -> [f64; 2] {
+    let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
+    let k = ((1.0 - range.edge_falloff).ln() / cos_edge.ln()).max(0.0);
+    // −k ln(1 − u) against u over [u0, u1], sampled evenly.
+    let samples: Vec<Ring> = (0..=32)
+        .map(|i| {
+            let u = u0 + (u1 - u0) * i as f64 / 32.0;
+            Ring { u, value: k * (1.0 - u).max(1e-6).ln() }
+        })
+        .collect();
+    let lens = slope(&[samples]).map_or(0.0, |s| -s).max(0.0);
+    let [f0, f1] = range.spot_mu_factors;
+    [declared.spot_mu * f0, declared.spot_mu * f1 + lens]
+}
+
+/// The self-calibration from the rings of consecutive frames `first..`
+/// (`frames[i]` is frame `first + i`): the steadiest window, one μ fitted
+/// there, clamped to `bounds`. `None` when no window has enough rings.
+pub fn calibrate(
+    frames: &[Vec<Ring>],
+    first: usize,
+    declared: &LightParams,
+    range: &LightRange,
+    edge_half_angle: f64,
+    p: &RingParams,
+) -> Option<SelfCalibration> {
+    let slopes: Vec<Option<f64>> = frames.iter().map(|r| frame_slope(r, p)).collect();
+    let (a, spread) = steadiest_window(&slopes, p)?;
+    let window = &frames[a..a + p.window];
+    let fitted = -slope(window)?;
+    let us = window.iter().flatten().map(|r| r.u);
+    let u0 = us.clone().fold(f64::INFINITY, f64::min);
+    let u1 = us.fold(f64::NEG_INFINITY, f64::max);
+    let b = bounds(declared, range, edge_half_angle, [u0, u1]);
+    Some(SelfCalibration {
+        spot_mu: fitted.clamp(b[0], b[1]),
+        fitted_spot_mu: fitted,
+        declared_spot_mu: declared.spot_mu,
+        bounds: b,
+        frames: [first + a, first + a + p.window - 1],
+        spread,
+    })
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_unstable_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+fn normalised(a: [f64; 3]) -> [f64; 3] {
+    let n = dot(a, a).sqrt();
+    if n == 0.0 { [1.0, 0.0, 0.0] } else { a.map(|v| v / n) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::camera::LensModel;
+
+    /// A 160×128 pinhole camera seeing 126° across its diagonal.
+    fn camera() -> Camera {
+        Camera {
+            model: LensModel::Pinhole,
+            width: 160,
+            height: 128,
+            fx: 52.0,
+            fy: 52.0,
+            cx: 79.5,
+            cy: 63.5,
+        }
+    }
+
+    /// A straight airway seen from its axis, shaded here and not by
+    /// `pipeline::light`: a spot exp(−μ (1 − cos α)), Lambert on a
+    /// reddish mucosa with a ±10 % albedo pattern, a white highlight
+    /// lobe (cos θ)^10 of strength `glint`, the response (·)^(1/γ). The lumen
+    /// is the disk within 12° of the axis.
+    fn tube(mu: f64, gamma: f64, glint: f64) -> (RgbFrame, Vec<Run>) {
+        let cam = camera();
+        let rays = cam.rays();
+        let mut frame = RgbFrame::filled(cam.width, cam.height, [0, 0, 0]);
+        let mut dark = Vec::new();
+        for y in 0..cam.height {
+            let mut run: Option<(u32, u32)> = None;
+            for x in 0..cam.width {
+                let Some(r) = rays[y * cam.width + x] else { continue };
+                let psi = r[2].acos();
+                if psi < 12f64.to_radians() {
+                    run = Some(run.map_or((x as u32, x as u32), |(a, _)| (a, x as u32)));
+                    continue;
+                }
+                let (s, cos_t) = (psi.sin(), psi.sin());
+                let e = (-mu * (1.0 - r[2])).exp() * s * s; // spot / d², R = 1
+                let pattern = 1.0 + 0.1 * ((x as f64 * 0.9).sin() * (y as f64 * 0.7).cos());
+                let px = [0.66, 0.34, 0.31].map(|rho: f64| {
+                    let l = 0.9 * (rho * pattern * e * cos_t + glint * cos_t.powi(10) * e);
+                    (255.0 * l.clamp(0.0, 1.0).powf(1.0 / gamma)).round() as u8
+                });
+                frame.set(x, y, px);
+            }
+            if let Some((x0, x1)) = run {
+                dark.push(Run { y: y as u32, x0, x1 });
+            }
+        }
+        (frame, dark)
+    }
+
+    fn slope_of(mu: f64, gamma: f64, glint: f64) -> f64 {
+        let (frame, dark) = tube(mu, gamma, glint);
+        let cam = camera();
+        let fov = FovMask::full(cam.width, cam.height);
+        let light = LightParams { gamma, ..LightParams::default() };
+        let p = RingParams::default();
+        let rings = rings(&frame, &cam, &fov, &dark, &light, &p);
+        assert!(rings.len() >= 8, "{} rings", rings.len());
+        frame_slope(&rings, &p).expect("a slope")
+    }
+
+    #[test]
+    fn the_rings_of_a_straight_airway_give_its_spot() {
+        for mu in [1.7, 2.77, 3.9] {
+            let got = slope_of(mu, 2.2, 0.0);
+            assert!((got - mu).abs() < 0.15, "mu {mu}: fitted {got:.3}");
+        }
+    }
+
+    #[test]
+    fn a_white_highlight_cancels_in_the_red_less_green() {
+        // A broad lobe three times the default strength: smooth in ψ, as the
+        // light is, so a gray reading would take it for a weaker spot.
+        let got = slope_of(2.77, 2.2, 0.36);
+        assert!((got - 2.77).abs() < 0.15, "fitted {got:.3}");
+    }
+
+    #[test]
+    fn the_steadiest_window_is_the_straight_stretch() {
+        // Chaos at the cords, a plateau, then the rise towards a narrowing.
+        let mut slopes: Vec<Option<f64>> =
+            [8.0, -1.0, 5.0, 1.0, 4.5].iter().map(|&v| Some(v)).collect();
+        slopes.extend((0..20).map(|i| Some(3.0 + 0.02 * (i % 3) as f64)));
+        slopes.extend((0..20).map(|i| Some(3.2 + 0.15 * i as f64)));
+        slopes[12] = None;
+        let p = RingParams::default();
+        let (a, spread) = steadiest_window(&slopes, &p).expect("a window");
+        assert!((5..=10).contains(&a), "window at {a}");
+        assert!(spread < 0.05, "spread {spread}");
+        // A window may miss a third of its frames, not more.
+        let sparse: Vec<Option<f64>> = (0..20).map(|i| (i % 2 == 0).then_some(3.0)).collect();
+        assert_eq!(steadiest_window(&sparse, &p), None);
+    }
+
+    #[test]
+    fn the_fit_is_held_to_the_calibrations_range() {
+        let declared = LightParams::default();
+        let range = LightRange::UNCALIBRATED;
+        let [lo, hi] = bounds(&declared, &range, 60f64.to_radians(), [0.18, 0.5]);
+        assert!((lo - 0.6 * declared.spot_mu).abs() < 1e-12);
+        // The lens fall-off raises the upper end beyond μ × 1.4.
+        assert!(hi > 1.4 * declared.spot_mu + 0.3, "upper {hi}");
+        let none = LightRange { edge_falloff: 0.0, ..range };
+        let [_, hi0] = bounds(&declared, &none, 60f64.to_radians(), [0.18, 0.5]);
+        assert!((hi0 - 1.4 * declared.spot_mu).abs() < 1e-9);
+        // Frames of a very dim edge: the fit is clamped, and says so.
+        let rings: Vec<Vec<Ring>> = (0..15)
+            .map(|t| {
+                (0..8)
+                    .map(|i| {
+                        let u = 0.2 + 0.04 * i as f64;
+                        Ring { u, value: t as f64 * 0.01 - 20.0 * u }
+                    })
+                    .collect()
+            })
+            .collect();
+        let sc =
+            calibrate(&rings, 30, &declared, &none, 1.0, &RingParams::default()).expect("a fit");
+        assert!((sc.fitted_spot_mu - 20.0).abs() < 1e-9);
+        assert!((sc.spot_mu - hi0).abs() < 1e-9);
+        assert_eq!(sc.frames, [30, 44]);
+        assert!(sc.describe().contains("held to the range"), "{}", sc.describe());
+    }
+}

@@ -263,3 +263,50 @@ fn missing_calibration_is_a_clear_error() {
     assert!(!ok && err.contains("--calib") && err.contains("clip.mp4"), "{err}");
     let _ = Path::new("");
 }
+
+/// `calibrate-light` writes the μ it found into a copy of the calibration,
+/// and nothing else changes; measuring with that file as declared gives the
+/// same PSA as the self-calibrated default, which says what it used.
+#[test]
+fn calibrate_light_writes_the_light_that_analyze_finds() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("calib.json");
+    let d = demo();
+    let run = Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+        .args(["calibrate-light", d.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let said: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    let mu = said["light_calibration"]["spot_mu"].as_f64().unwrap();
+    let [lo, hi] = [0, 1].map(|i| said["light_calibration"]["bounds"][i].as_f64().unwrap());
+    assert!(lo <= mu && mu <= hi, "{said}");
+    let read = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let (before, after) = (read(&root().join("assets/demo/calib.json")), read(&out));
+    assert_eq!(after["light"]["spot_mu"].as_f64(), Some(mu));
+    for key in ["model", "width", "height", "fx", "fy", "cx", "cy"] {
+        assert_eq!(before[key], after[key], "{key}");
+    }
+    assert_eq!(before["light"]["gamma"], after["light"]["gamma"]);
+
+    let (ok, found, err) = analyze(&[d.to_str().unwrap(), "--band", "0"]);
+    assert!(ok, "{err}");
+    assert_eq!(found["light_calibration"]["source"], "self");
+    assert_eq!(found["light_calibration"]["spot_mu"].as_f64(), Some(mu));
+    assert!(found["depth_model"].as_str().unwrap().contains("light self-calibrated"), "{found}");
+    let (ok, declared, err) = analyze(&[
+        d.to_str().unwrap(),
+        "--band",
+        "0",
+        "--light",
+        "declared",
+        "--calib",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(declared["light_calibration"]["source"], "declared");
+    let (a, b) = (found["psa"].as_f64().unwrap(), declared["psa"].as_f64().unwrap());
+    assert!((a - b).abs() < 1e-9, "self {a} against the written light {b}");
+}

@@ -24,8 +24,14 @@ use stenoscope::synth::mismatch::{self as sm, Kind, SeedSet, SuiteCase};
 
 /// The suite's phantoms, rendered once into the fixture cache.
 fn built(seeds: SeedSet) -> Vec<(SuiteCase, PathBuf)> {
+    built_where(seeds, |_| true)
+}
+
+/// The suite's phantoms that `keep` keeps, rendered once into the fixture cache.
+fn built_where(seeds: SeedSet, keep: impl Fn(&SuiteCase) -> bool) -> Vec<(SuiteCase, PathBuf)> {
     sm::suite(seeds)
         .into_iter()
+        .filter(|c| keep(c))
         .map(|c| {
             let name = format!("mismatch-{}-{}", seeds.name(), c.name);
             let what = format!("{:?} {:?}", c.params, c.perturbation);
@@ -112,4 +118,64 @@ fn accuracy_targets_working_seeds() {
 #[ignore = "the issue's accuracy targets on the unseen seeds: run once, at the end"]
 fn accuracy_targets_unseen_seeds() {
     targets(SeedSet::Unseen);
+}
+
+/// The light found from the procedure where only the light is off: the spot's
+/// μ (×0.6, ×1.4) or a lens fall-off the calibration does not declare, and a
+/// control. Self-calibrated, each reads PSA within the 5 points of the truth,
+/// and the spot cases come much closer than with the light as declared
+/// (`mu_low` reads 16 against 27.75 with the declared light).
+#[test]
+fn the_light_found_from_the_procedure_corrects_a_wrong_spot() {
+    use std::sync::atomic::AtomicBool;
+    use stenoscope::workflow::analyze::LightChoice;
+    let want = ["control_pinhole", "mu_low", "mu_high", "falloff_r2"];
+    let cases: Vec<(SuiteCase, PathBuf)> = built_only(SeedSet::Working, &want);
+    assert_eq!(cases.len(), want.len());
+    for (c, dir) in &cases {
+        let gt = common::gt(dir)["psa"].as_f64().unwrap();
+        let read = |light| {
+            let req = stenoscope::workflow::Request {
+                calibration: Some(dir.join("calib.json")),
+                light,
+                band: 0,
+                uncertainty: false,
+                ..stenoscope::workflow::Request::new(&dir.join("video.mp4"))
+            };
+            let a = stenoscope::workflow::analyze(&req, &|_, _, _| {}, &AtomicBool::new(false))
+                .unwrap_or_else(|e| panic!("{}: {e}", c.name));
+            let m = a.measured.as_ref().unwrap();
+            (a.measurement().unwrap().psa, m.light, m.depth_model.clone())
+        };
+        let (declared, none, _) = read(LightChoice::Declared);
+        assert!(none.is_none(), "{}: the declared light was self-calibrated", c.name);
+        let (found, sc, name) = read(LightChoice::SelfCalibrated);
+        let sc = sc.unwrap_or_else(|| panic!("{}: no light found", c.name));
+        assert!(name.contains("light self-calibrated"), "{}: {name}", c.name);
+        assert!(
+            (found - gt).abs() <= 5.0,
+            "{}: PSA {found:.2} against {gt:.2} (μ {:.2})",
+            c.name,
+            sc.spot_mu
+        );
+        let truth = c.perturbation.spot_mu;
+        if truth != sc.declared_spot_mu {
+            assert!(
+                (sc.spot_mu - truth).abs() < 0.3,
+                "{}: μ {:.2} against {truth:.2}",
+                c.name,
+                sc.spot_mu
+            );
+            assert!(
+                (found - gt).abs() < 0.5 * (declared - gt).abs(),
+                "{}: {found:.2}, declared {declared:.2}, truth {gt:.2}",
+                c.name
+            );
+        }
+    }
+}
+
+/// The named cases of the suite, rendered once into the fixture cache.
+fn built_only(seeds: SeedSet, names: &[&str]) -> Vec<(SuiteCase, PathBuf)> {
+    built_where(seeds, |c| names.contains(&c.name.as_str()))
 }

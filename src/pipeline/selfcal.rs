@@ -46,6 +46,9 @@ use super::frame::RgbFrame;
 use super::label::Run;
 use super::light::{LightParams, LightRange};
 
+/// Frames wider than twice this are sampled on a grid this many pixels across.
+const SAMPLE_WIDTH: usize = 320;
+
 /// The ring fit's constants (the geometry's, not fitted to any suite).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RingParams {
@@ -182,31 +185,36 @@ pub fn rings(
                 && fov.contains(x, y + e)
         }
     };
-    for y in 0..h {
-        for x in fov.xs(y) {
+    // A frame at least twice the working width is read on every s-th pixel
+    // of every s-th row: the rings' medians need hundreds of pixels, not all.
+    let stride = (w / SAMPLE_WIDTH).max(1);
+    let (cos0, cos1) = (psi0.cos(), psi1.cos());
+    for y in (0..h).step_by(stride) {
+        for x in fov.xs(y).filter(|x| x % stride == 0) {
             let i = y * w + x;
             let Some(ray) = rays[i] else { continue };
-            if is_dark[i] || !inside(x, y) {
+            let cos_psi = dot(ray, axis);
+            if cos_psi >= cos0 || cos_psi <= cos1 || is_dark[i] || !inside(x, y) {
                 continue;
             }
             let [r, g, b] = frame.get(x, y).unwrap_or([0, 0, 0]);
             let gray = super::segment::gray_pixel(r, g, b);
-            if !(13..235).contains(&gray) {
-                continue;
-            }
             let diff = linear[r as usize] - linear[g as usize];
-            let cos_psi = dot(ray, axis).clamp(-1.0, 1.0);
-            let psi = cos_psi.acos();
-            if diff <= 1e-4 || psi <= psi0 || psi >= psi1 {
+            if !(13..235).contains(&gray) || diff <= 1e-4 {
                 continue;
             }
+            let psi = cos_psi.acos();
             let ring = ((psi - psi0) / step) as usize;
             let phi = dot(ray, e2).atan2(dot(ray, e1));
             let sector = (((phi + std::f64::consts::PI) / std::f64::consts::TAU * p.sectors as f64)
                 as usize)
                 % p.sectors;
-            let value =
-                diff.ln() - 3.0 * psi.sin().ln() - light.vignetting_k * ray[2].max(1e-6).ln();
+            // ln(diff / sin³ψ), less the declared vignetting k ln cos α.
+            let sin3 = (1.0 - cos_psi * cos_psi).max(1e-12).powf(1.5);
+            let mut value = (diff / sin3).ln();
+            if light.vignetting_k != 0.0 {
+                value -= light.vignetting_k * ray[2].max(1e-6).ln();
+            }
             if let Some(c) = cells.get_mut(ring * p.sectors + sector) {
                 c.push((1.0 - ray[2], value));
             }

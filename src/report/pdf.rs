@@ -241,8 +241,14 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
             ry += 14.0;
         }
     }
-    text(&mut s, MARGIN, ry, 9.5, ink, &format!("Keyframe: {kf}    Depth: {}", c.depth_model));
+    // The depth model, and on a line of its own how its light was found.
+    let (model, light) = c.depth_model.split_once("; ").unwrap_or((&c.depth_model, ""));
+    text(&mut s, MARGIN, ry, 9.5, ink, &format!("Keyframe: {kf}    Depth: {model}"));
     ry += 14.0;
+    if !light.is_empty() {
+        text(&mut s, MARGIN, ry, 9.5, ink, &format!("Light: {light}"));
+        ry += 14.0;
+    }
     text(&mut s, MARGIN, ry, 9.5, ink, &format!("Field of view: {}", c.fov));
     ry += 14.0;
     text(

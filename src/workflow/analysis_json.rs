@@ -69,6 +69,9 @@ struct Timings {
     /// The keyframe's own stages within it.
     #[serde(skip_serializing_if = "Option::is_none")]
     step2_stages: Option<MeasureTimings>,
+    /// The light's self-calibration (before step 2's pass).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    light_calibration: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -169,8 +172,12 @@ fn incomplete_rule(mp: &MeasureParams) -> String {
 
 fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<'a> {
     let t = &a.timings;
-    let timings_ms =
-        Timings { step1: t.keyframe, step2: t.measure.and(t.pass), step2_stages: t.measure };
+    let timings_ms = Timings {
+        step1: t.keyframe,
+        step2: t.measure.and(t.pass),
+        step2_stages: t.measure,
+        light_calibration: t.light,
+    };
     let source = m.keyframe.map_or(KeyframeSource::Auto, |k| k.1);
     let (measurable, reason, result) = match a.measurement() {
         Ok(r) => {

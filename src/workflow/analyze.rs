@@ -311,6 +311,8 @@ pub struct Timings {
     pub measure: Option<MeasureTimings>,
     /// The pass that measures the keyframe with its band and light readings.
     pub pass: Option<f64>,
+    /// The light's self-calibration over the frames up to the keyframe.
+    pub light: Option<f64>,
 }
 
 /// The measurement at the keyframe, and what it was measured with.
@@ -540,12 +542,14 @@ pub fn analyze_with(
         // The light, found from the frames up to the keyframe where asked.
         let mut light = cal.light;
         if req.light == LightChoice::SelfCalibrated && req.depth == DepthChoice::Photometric {
+            let t1 = Instant::now();
             let found = self_calibrate(
                 frames.as_mut(),
                 &Calibrated { camera: &camera, fov: &out.fov, segment: &req.params.segment, cal },
                 out.tracking_start.min(k)..=k,
                 cancel,
             )?;
+            timings.light = Some(ms(t1));
             if let Some(sc) = found {
                 light = sc.light(cal.light);
                 *depth = Box::new(Photometric::for_camera(light, &camera));

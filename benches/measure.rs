@@ -7,7 +7,8 @@
 //! directory), what `analyze` runs after step 1, decoding from the file: the
 //! keyframe alone, the keyframe with its repeatability band of ± 10 frames in
 //! one pass (the band's cost is the difference), and the keyframe → PSA with
-//! its interval (the keyframe with its band, and the light readings).
+//! its interval (the keyframe with its band, and the light readings), and the
+//! light's self-calibration over the frames up to the keyframe before it.
 
 use std::sync::atomic::AtomicBool;
 
@@ -23,7 +24,7 @@ use stenoscope::pipeline::segment::{self, SegmentParams};
 use stenoscope::pipeline::stenosis::{self, DarkRegion, MeasureParams};
 use stenoscope::synth::{Phantom, SynthParams, render};
 use stenoscope::workflow::measure::{self, FrameAnalysis, MeasureContext, MeasureTimings};
-use stenoscope::workflow::uncertainty;
+use stenoscope::workflow::{analyze, uncertainty};
 
 fn bench(c: &mut Criterion) {
     let params = SynthParams { width: 640, height: 512, frames: 120, ..SynthParams::default() };
@@ -114,6 +115,12 @@ fn band_and_interval(c: &mut Criterion) {
     });
     g.bench_function(BenchmarkId::new("keyframe_and_band_pm10", "640x512"), |b| {
         b.iter(|| around(src.as_mut(), &mut est, 10, false))
+    });
+    // The light's self-calibration that `analyze` runs before its pass: the
+    // frames from the tracking start (0) to the keyframe, decoded again.
+    g.bench_function(BenchmarkId::new("light_self_calibration", "640x512"), |b| {
+        let seen = analyze::Seen { camera: &cal.camera, fov: &fov, segment: &seg };
+        b.iter(|| analyze::self_calibrate(src.as_mut(), &seen, &cal, 0..=k, &no))
     });
     g.bench_function(BenchmarkId::new("keyframe_to_psa_with_interval", "640x512"), |b| {
         b.iter(|| {

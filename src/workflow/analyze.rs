@@ -543,12 +543,9 @@ pub fn analyze_with(
         let mut light = cal.light;
         if req.light == LightChoice::SelfCalibrated && req.depth == DepthChoice::Photometric {
             let t1 = Instant::now();
-            let found = self_calibrate(
-                frames.as_mut(),
-                &Calibrated { camera: &camera, fov: &out.fov, segment: &req.params.segment, cal },
-                out.tracking_start.min(k)..=k,
-                cancel,
-            )?;
+            let seen = Seen { camera: &camera, fov: &out.fov, segment: &req.params.segment };
+            let found =
+                self_calibrate(frames.as_mut(), &seen, cal, out.tracking_start.min(k)..=k, cancel)?;
             timings.light = Some(ms(t1));
             if let Some(sc) = found {
                 light = sc.light(cal.light);
@@ -609,12 +606,12 @@ pub fn analyze_with(
     Ok(out)
 }
 
-/// What the self-calibration reads the frames with.
-struct Calibrated<'a> {
-    camera: &'a Camera,
-    fov: &'a FovMask,
-    segment: &'a SegmentParams,
-    cal: &'a Calibration,
+/// How the frames are seen: the camera at the video's size, the field of
+/// view and step 1's segmentation (for the dark region).
+pub struct Seen<'a> {
+    pub camera: &'a Camera,
+    pub fov: &'a FovMask,
+    pub segment: &'a SegmentParams,
 }
 
 /// The spot's μ from the rings of `frames` ([`selfcal`]); `None` when no
@@ -623,9 +620,10 @@ struct Calibrated<'a> {
 ///
 /// # Errors
 /// [`AnalysisError::Cancelled`] only.
-fn self_calibrate(
+pub fn self_calibrate(
     source: &mut dyn FrameSource,
-    c: &Calibrated<'_>,
+    c: &Seen<'_>,
+    cal: &Calibration,
     frames: std::ops::RangeInclusive<usize>,
     cancel: &AtomicBool,
 ) -> Result<Option<SelfCalibration>, AnalysisError> {
@@ -640,11 +638,11 @@ fn self_calibrate(
         let found = source.frame_into(i, &mut buf).ok().map(|()| {
             let dark =
                 segment::lumen(&buf, c.fov, c.segment).map(|s| s.darkest_runs).unwrap_or_default();
-            selfcal::rings(&buf, c.camera, c.fov, &dark, &c.cal.light, &p)
+            selfcal::rings(&buf, c.camera, c.fov, &dark, &cal.light, &p)
         });
         rings.push(found.unwrap_or_default());
     }
-    let range = c.cal.light_range.unwrap_or(LightRange::UNCALIBRATED);
+    let range = cal.light_range.unwrap_or(LightRange::UNCALIBRATED);
     let edge = uncertainty::edge_half_angle(c.camera, c.fov);
-    Ok(selfcal::calibrate(&rings, first, &c.cal.light, &range, edge, &p))
+    Ok(selfcal::calibrate(&rings, first, &cal.light, &range, edge, &p))
 }

@@ -124,8 +124,17 @@ fn settings_reach_the_analysis() {
         ),
         ..JobOptions::default()
     };
-    let a = jobs::analyse(video, Default::default(), onnx).wait().unwrap().analysis;
+    let a = jobs::analyse(video.clone(), Default::default(), onnx).wait().unwrap().analysis;
     assert!(a.measured.as_ref().unwrap().depth_model.contains("shorthand_depth.onnx"));
+    // The light: found from the procedure by default, as calibrated when asked.
+    assert!(default.measured.as_ref().unwrap().light.is_some());
+    let declared = JobOptions {
+        light: stenoscope::workflow::analyze::LightChoice::Declared,
+        ..JobOptions::default()
+    };
+    let a = jobs::analyse(video, Default::default(), declared).wait().unwrap().analysis;
+    let m = a.measured.as_ref().unwrap();
+    assert!(m.light.is_none() && !m.depth_model.contains("self-calibrated"), "{}", m.depth_model);
 }
 
 #[test]
@@ -136,6 +145,7 @@ fn settings_round_trip_through_storage_format() {
     s.params.track.max_lost = 12;
     s.overlay.lumen = false;
     s.depth_model = Some(PathBuf::from("/models/depth.onnx"));
+    s.light = stenoscope::workflow::analyze::LightChoice::Declared;
     s.calibrations.insert(PathBuf::from("/v/a.mp4"), PathBuf::from("/v/scope3.json"));
     // eframe storage keeps values as RON; JSON exercises the same serde derive.
     let text = serde_json::to_string(&s).unwrap();
@@ -144,6 +154,7 @@ fn settings_round_trip_through_storage_format() {
     assert_eq!(back.params.track.max_lost, 12);
     assert!(!back.overlay.lumen);
     assert_eq!(back.depth_model, s.depth_model);
+    assert_eq!(back.light, s.light);
     assert_eq!(
         back.calibrations.get(&PathBuf::from("/v/a.mp4")),
         Some(&PathBuf::from("/v/scope3.json"))
@@ -151,6 +162,7 @@ fn settings_round_trip_through_storage_format() {
     // Older or partial settings still load, with defaults.
     let partial: Settings = serde_json::from_str(r#"{"color_by_depth": true}"#).unwrap();
     assert!(partial.color_by_depth && partial.params.segment.threshold == 50);
+    assert_eq!(partial.light, stenoscope::workflow::analyze::LightChoice::SelfCalibrated);
 }
 
 #[test]

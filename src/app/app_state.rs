@@ -16,7 +16,7 @@ use super::state::{Analysed, OverlayToggles, Review};
 use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::View;
 use crate::workflow::TrackingStart;
-use crate::workflow::analyze::DEFAULT_START;
+use crate::workflow::analyze::{DEFAULT_START, LightChoice};
 use crate::workflow::keyframe::KeyframeParams;
 
 /// The patient header over the frame, for a DICOM study.
@@ -51,6 +51,9 @@ pub struct AppState {
     pub overlay: OverlayToggles,
     pub recent: Vec<PathBuf>,
     pub depth_model: Option<PathBuf>,
+    /// The light the photometric depth inverts: found from the procedure (the
+    /// default) or the calibration's as declared.
+    pub light: LightChoice,
     pub color_by_depth: bool,
     pub params: KeyframeParams,
     /// Where tracking starts when the video's sidecar sets no start (the
@@ -92,6 +95,7 @@ impl Default for AppState {
             overlay: OverlayToggles::default(),
             recent: Vec::new(),
             depth_model: None,
+            light: LightChoice::default(),
             color_by_depth: false,
             params: KeyframeParams::default(),
             start: TrackingStart::Default,
@@ -113,7 +117,12 @@ impl Default for AppState {
 
 impl AppState {
     pub fn job_options(&self) -> JobOptions {
-        JobOptions { params: self.params, depth_model: self.depth_model.clone(), start: self.start }
+        JobOptions {
+            params: self.params,
+            depth_model: self.depth_model.clone(),
+            light: self.light,
+            start: self.start,
+        }
     }
 
     /// The tracking-start setting's choices for the settings panel: (label, chosen).

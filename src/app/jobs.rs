@@ -14,7 +14,7 @@ use crate::io::{FrameSource, SourceError};
 use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::Scene;
 use crate::report::{self, ReportError, ReportMeta, scene};
-use crate::workflow::analyze::{AnalysisError, DepthChoice, Stage};
+use crate::workflow::analyze::{AnalysisError, DepthChoice, LightChoice, Stage};
 use crate::workflow::keyframe::KeyframeParams;
 use crate::workflow::{ProcedureAnalysis, Request, TrackingStart};
 
@@ -64,6 +64,7 @@ pub enum JobError {
 pub struct JobOptions {
     pub params: KeyframeParams,
     pub depth_model: Option<PathBuf>,
+    pub light: LightChoice,
     /// The tracking start when the annotations set none.
     pub start: TrackingStart,
 }
@@ -154,6 +155,7 @@ pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
         to_end: true,
         params: o.params,
         depth: o.depth_model.clone().map_or(DepthChoice::Photometric, DepthChoice::Onnx),
+        light: o.light,
         sections: a.section_override,
         band: BAND_HALF,
         // The sidecar's spec was checked when it was loaded or set.

@@ -145,7 +145,8 @@ fn settings_round_trip_through_storage_format() {
     s.params.track.max_lost = 12;
     s.overlay.lumen = false;
     s.depth_model = Some(PathBuf::from("/models/depth.onnx"));
-    s.light = stenoscope::workflow::analyze::LightChoice::Declared;
+    assert!(s.finds_light());
+    s.find_light(false);
     s.calibrations.insert(PathBuf::from("/v/a.mp4"), PathBuf::from("/v/scope3.json"));
     // eframe storage keeps values as RON; JSON exercises the same serde derive.
     let text = serde_json::to_string(&s).unwrap();
@@ -154,7 +155,7 @@ fn settings_round_trip_through_storage_format() {
     assert_eq!(back.params.track.max_lost, 12);
     assert!(!back.overlay.lumen);
     assert_eq!(back.depth_model, s.depth_model);
-    assert_eq!(back.light, s.light);
+    assert!(!back.finds_light());
     assert_eq!(
         back.calibrations.get(&PathBuf::from("/v/a.mp4")),
         Some(&PathBuf::from("/v/scope3.json"))

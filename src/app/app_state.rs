@@ -125,6 +125,16 @@ impl AppState {
         }
     }
 
+    /// Whether the light is found from the procedure (the settings' switch).
+    pub fn finds_light(&self) -> bool {
+        self.light == LightChoice::SelfCalibrated
+    }
+
+    /// Finds the light from the procedure, or takes the calibration's as declared.
+    pub fn find_light(&mut self, on: bool) {
+        self.light = if on { LightChoice::SelfCalibrated } else { LightChoice::Declared };
+    }
+
     /// The tracking-start setting's choices for the settings panel: (label, chosen).
     pub fn start_choices(&self) -> Vec<(String, bool)> {
         let default = match DEFAULT_START {

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use eframe::egui;
 
 use super::super::app_state::AppState;
-use crate::workflow::analyze::LightChoice;
 
 pub fn report_ui(ui: &mut egui::Ui, state: &mut AppState) {
     ui.heading("Report");
@@ -68,12 +67,12 @@ pub fn settings_ui(ui: &mut egui::Ui, state: &mut AppState) {
                 state.depth_model = (!model.trim().is_empty()).then(|| PathBuf::from(model.trim()));
             }
         });
-        let mut own = state.light == LightChoice::SelfCalibrated;
+        let mut own = state.finds_light();
         if ui
             .checkbox(&mut own, "Find the light's spot μ from the procedure (else as calibrated)")
             .changed()
         {
-            state.light = if own { LightChoice::SelfCalibrated } else { LightChoice::Declared };
+            state.find_light(own);
         }
         if let Some(o) = state.open.as_ref() {
             let current = o

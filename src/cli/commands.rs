@@ -73,7 +73,8 @@ pub(crate) fn calibrate_light(args: &CalibrateLightArgs) -> anyhow::Result<()> {
     }
     let Some(found) = measured.light else {
         anyhow::bail!(
-            "{}: no light found: no window of {} frames up to the keyframe shows enough of the wall              (rings of 35-60 degrees around the lumen); {} is unchanged",
+            "{}: no light found: no window of {} frames up to the keyframe shows enough of the wall \
+             (rings of 35-60 degrees around the lumen); {} is unchanged",
             args.input.display(),
             stenoscope::pipeline::selfcal::RingParams::default().window,
             path.display()

@@ -152,7 +152,7 @@ pub fn rings(
     let mut is_dark = vec![false; w * h];
     let mut axis = [0.0; 3];
     for r in dark {
-        for x in r.x0..=r.x1 {
+        for x in r.x0..r.x1 {
             let i = r.y as usize * w + x as usize;
             if i >= w * h {
                 continue;
@@ -397,7 +397,8 @@ mod tests {
                 let Some(r) = rays[y * cam.width + x] else { continue };
                 let psi = r[2].acos();
                 if psi < 12f64.to_radians() {
-                    run = Some(run.map_or((x as u32, x as u32), |(a, _)| (a, x as u32)));
+                    // A run is [x0, x1).
+                    run = Some(run.map_or((x as u32, x as u32 + 1), |(a, _)| (a, x as u32 + 1)));
                     continue;
                 }
                 let (s, cos_t) = (psi.sin(), psi.sin());

@@ -274,11 +274,7 @@ pub(crate) fn batch(args: &BatchArgs) -> anyhow::Result<()> {
     };
     // The light is part of the key: a procedure measured under another light
     // (before self-calibration was the default) is measured again.
-    let light = match base.light {
-        stenoscope::workflow::analyze::LightChoice::SelfCalibrated => "self",
-        stenoscope::workflow::analyze::LightChoice::Declared => "declared",
-    };
-    let options = format!("depth={}|band={}|light={light}", args.depth, args.band);
+    let options = format!("depth={}|band={}|light={}", args.depth, args.band, base.light.name());
     let bar = progress_bar(mine.len() as u64, &format!("batch {}/{}", shard.index, shard.count));
     let summary =
         batch::run(&mine, &base, &options, &args.out, args.jobs, args.retry_failed, &|d, t| {

@@ -83,6 +83,13 @@ impl LightRange {
     pub const UNCALIBRATED: Self =
         Self { gamma: [1.8, 2.6], spot_mu_factors: [0.6, 1.4], edge_falloff: 0.35 };
 
+    /// The extra vignetting exponent k with cos(α_edge)^k = 1 − `edge_falloff`,
+    /// at the view's edge half-angle `edge_half_angle` (radians).
+    pub fn edge_vignetting_k(&self, edge_half_angle: f64) -> f64 {
+        let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
+        (1.0 - self.edge_falloff).ln() / cos_edge.ln()
+    }
+
     /// Why the range cannot be used with `declared`, if it cannot: the ends of
     /// each parameter must be finite and in order, the declared γ and μ (factor
     /// 1) inside them, and the fall-off in [0, 1).

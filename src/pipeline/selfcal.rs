@@ -45,6 +45,7 @@ use super::fov::FovMask;
 use super::frame::RgbFrame;
 use super::label::Run;
 use super::light::{LightParams, LightRange};
+use super::section::{cross, dot, normalize};
 
 /// Frames wider than twice this are sampled on a grid this many pixels across.
 const SAMPLE_WIDTH: usize = 320;
@@ -169,7 +170,7 @@ pub fn rings(
     }
     let axis = axis.map(|a| a / n);
     // Two directions across the axis, for the azimuth.
-    let e1 = normalised(cross(axis, [0.0, 1.0, 0.0]));
+    let e1 = normalize(cross(axis, [0.0, 1.0, 0.0]));
     let e2 = cross(axis, e1);
     let linear: Vec<f64> = (0..256).map(|v| light.inverse_response(v as f64 / 255.0)).collect();
     let (psi0, psi1, step) =
@@ -248,7 +249,7 @@ pub fn frame_slope(rings: &[Ring], p: &RingParams) -> Option<f64> {
     if rings.len() < p.min_rings {
         return None;
     }
-    slope(&[rings.to_vec()]).map(|s| -s)
+    slope(&[rings]).map(|s| -s)
 }
 
 /// The window of `p.window` consecutive frames (indices into `slopes`) whose
@@ -274,9 +275,10 @@ pub fn steadiest_window(slopes: &[Option<f64>], p: &RingParams) -> Option<(usize
 }
 
 /// The least-squares slope of value on u with one intercept per frame.
-fn slope(frames: &[Vec<Ring>]) -> Option<f64> {
+fn slope<R: AsRef<[Ring]>>(frames: &[R]) -> Option<f64> {
     let (mut sxy, mut sxx) = (0.0, 0.0);
     for rings in frames {
+        let rings = rings.as_ref();
         if rings.len() < 2 {
             continue;
         }
@@ -301,8 +303,7 @@ pub fn bounds(
     edge_half_angle: f64,
     [u0, u1]: [f64; 2],
 ) -> [f64; 2] {
-    let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
-    let k = ((1.0 - range.edge_falloff).ln() / cos_edge.ln()).max(0.0);
+    let k = range.edge_vignetting_k(edge_half_angle).max(0.0);
     // −k ln(1 − u) against u over [u0, u1], sampled evenly.
     let samples: Vec<Ring> = (0..=32)
         .map(|i| {
@@ -348,19 +349,6 @@ fn median(v: &mut [f64]) -> f64 {
     v.sort_unstable_by(f64::total_cmp);
     let n = v.len();
     if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-fn normalised(a: [f64; 3]) -> [f64; 3] {
-    let n = dot(a, a).sqrt();
-    if n == 0.0 { [1.0, 0.0, 0.0] } else { a.map(|v| v / n) }
 }
 
 #[cfg(test)]

@@ -26,7 +26,6 @@ use crate::pipeline::camera::CameraError;
 use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::{FovMask, FovSpec};
 use crate::pipeline::frame::RgbFrame;
-use crate::pipeline::light::LightRange;
 use crate::pipeline::segment::{self, SegmentParams};
 use crate::pipeline::selfcal::{self, RingParams, SelfCalibration};
 use crate::pipeline::start::{StartParams, StartReason};
@@ -72,6 +71,16 @@ pub enum LightChoice {
     /// ([`crate::pipeline::selfcal`]); the declared light where it finds none.
     #[default]
     SelfCalibrated,
+}
+
+impl LightChoice {
+    /// `self` or `declared`, as `--light` spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Declared => "declared",
+            Self::SelfCalibrated => "self",
+        }
+    }
 }
 
 /// Builds the depth estimator for `choice` with the calibration's light model.
@@ -642,7 +651,7 @@ pub fn self_calibrate(
         });
         rings.push(found.unwrap_or_default());
     }
-    let range = cal.light_range.unwrap_or(LightRange::UNCALIBRATED);
+    let range = SpannedRange::of(cal.light_range).range;
     let edge = uncertainty::edge_half_angle(c.camera, c.fov);
     Ok(selfcal::calibrate(&rings, first, &cal.light, &range, edge, &p))
 }

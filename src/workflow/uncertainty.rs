@@ -108,9 +108,7 @@ pub fn perturbations(
     range: &LightRange,
     edge_half_angle: f64,
 ) -> Vec<Perturbation> {
-    // cos(α_edge)^k_extra = 1 − edge_falloff.
-    let cos_edge = edge_half_angle.cos().clamp(1e-3, 1.0 - 1e-9);
-    let k_extra = (1.0 - range.edge_falloff).ln() / cos_edge.ln();
+    let k_extra = range.edge_vignetting_k(edge_half_angle);
     // The lens as declared and, where the edge gives one, with the fall-off added.
     let mut lenses = vec![(declared.vignetting_k, "no extra lens fall-off".to_string())];
     if k_extra.is_finite() && k_extra > 0.0 {

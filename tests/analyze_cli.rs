@@ -96,10 +96,17 @@ fn demo_analysis_reports_every_field() {
         readings.iter().any(|r| (f(&r["psa"]) - psa).abs() > 0.1),
         "the light must matter: {readings:?}"
     );
-    // The demo's calibration states no range: the uncalibrated one is spanned.
+    // The demo's calibration states no range: the light is self-calibrated
+    // within the uncalibrated one, and the interval spans what the fit
+    // leaves unknown (γ's range, μ as its parts give it).
     let ranges = &j["uncertainty"]["ranges"];
-    assert_eq!(ranges["source"], "uncalibrated", "{ranges}");
+    assert_eq!(ranges["source"], "self", "{ranges}");
     assert_eq!(ranges["gamma"], serde_json::json!([1.8, 2.6]), "{ranges}");
+    let (f0, f1) = (f(&ranges["spot_mu_factors"][0]), f(&ranges["spot_mu_factors"][1]));
+    assert!(0.6 < f0 && f0 <= 1.0 && 1.0 <= f1 && f1 < 1.4, "{ranges}");
+    assert_eq!(j["light_calibration"]["at_gamma"].as_array().map(Vec::len), Some(2), "{j}");
+    let gt_psa = gt["psa"].as_f64().unwrap();
+    assert!(ilo <= gt_psa && gt_psa <= ihi, "the truth {gt_psa} outside [{ilo}, {ihi}]");
     let (g0, g1) = (j["grade_range"][0].as_u64().unwrap(), j["grade_range"][1].as_u64().unwrap());
     assert!((1..=4).contains(&g0) && g0 <= g1 && g1 <= 4, "{j}");
     assert_eq!(j["uncertainty"]["spans_grade_boundary"], g0 != g1);
@@ -123,7 +130,8 @@ fn analyze_with_range(dir: &Path, range: serde_json::Value) -> (bool, serde_json
     cal["light"]["range"] = range;
     let path = dir.join("calib.json");
     std::fs::write(&path, cal.to_string()).unwrap();
-    analyze(&[demo().to_str().unwrap(), "--band", "0", "--calib", path.to_str().unwrap()])
+    let (demo, calib) = (demo(), path.to_str().unwrap().to_string());
+    analyze(&[demo.to_str().unwrap(), "--band", "0", "--light", "declared", "--calib", &calib])
 }
 
 #[test]
@@ -132,8 +140,14 @@ fn a_calibrations_light_range_is_the_one_spanned() {
     let width = |j: &serde_json::Value| {
         j["psa_interval"][1].as_f64().unwrap() - j["psa_interval"][0].as_f64().unwrap()
     };
-    let (ok, wide, err) = analyze(&[demo().to_str().unwrap(), "--band", "0"]);
+    let (ok, wide, err) =
+        analyze(&[demo().to_str().unwrap(), "--band", "0", "--light", "declared"]);
     assert!(ok, "{err}");
+    assert_eq!(wide["uncertainty"]["ranges"]["source"], "uncalibrated");
+    // Self-calibrated, μ is known from the frames: the interval is narrower.
+    let (ok, own, err) = analyze(&[demo().to_str().unwrap(), "--band", "0"]);
+    assert!(ok, "{err}");
+    assert!(width(&own) < width(&wide), "{} against {}", width(&own), width(&wide));
     // A measured light, stated as known to ±0.1 in γ, ±10 % in μ and 5 % at the edge.
     let (ok, j, err) = analyze_with_range(
         dir.path(),

@@ -71,7 +71,7 @@ fn report_renders_with_the_numbers_and_without_the_file_name() {
     assert_eq!(col("psa"), format!("{psa:.4}"));
     assert_eq!(col("psd"), format!("{psd:.4}"));
     assert_eq!(col("label"), "Bay 3 review");
-    assert_eq!(col("light_range"), "uncalibrated", "the demo's calibration states no light range");
+    assert_eq!(col("light_range"), "self", "the demo's light is self-calibrated, no range stated");
     // The page rasterises, and is not blank.
     let prefix = dir.path().join("page");
     let ok = Command::new("pdftoppm")

@@ -71,7 +71,7 @@ pub(crate) fn calibrate_light(args: &CalibrateLightArgs) -> anyhow::Result<()> {
             args.input.display()
         );
     }
-    let Some(found) = measured.light else {
+    let Some(found) = &measured.light else {
         anyhow::bail!(
             "{}: no light found: no window of {} frames up to the keyframe shows enough of the wall \
              (rings of 35-60 degrees around the lumen); {} is unchanged",

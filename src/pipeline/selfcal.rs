@@ -95,7 +95,7 @@ pub struct Ring {
 }
 
 /// What the self-calibration found.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SelfCalibration {
     /// The spot's μ used: the fit, clamped to `bounds`.
     pub spot_mu: f64,
@@ -109,12 +109,43 @@ pub struct SelfCalibration {
     pub frames: [usize; 2],
     /// The standard deviation of the frames' own slopes in that window.
     pub spread: f64,
+    /// The lowest and highest μ that a part of the window gives alone: any
+    /// one of its frames, or the inner or the outer half of its rings (in
+    /// 1 − cos α). The fit assumes one μ over all of them; where they
+    /// disagree, the light is known no better than their spread.
+    pub mu_range: [f64; 2],
+    /// The μ fitted on the same window with the response's γ taken as each
+    /// of the others asked for (the range's ends), each clamped to `bounds`
+    /// scaled by that γ over the declared one.
+    pub at_gamma: Vec<GammaFit>,
+    /// What the range's lens fall-off would add to μ over the rays fitted
+    /// ([`lens_slope`]): the share of μ a lens could account for instead.
+    pub lens_mu: f64,
+}
+
+/// The spot's μ fitted with the response's γ taken as `gamma`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct GammaFit {
+    pub gamma: f64,
+    pub spot_mu: f64,
 }
 
 impl SelfCalibration {
     /// `declared` with the spot's μ found.
     pub fn light(&self, declared: LightParams) -> LightParams {
         LightParams { spot_mu: self.spot_mu, ..declared }
+    }
+
+    /// `mu_range` as factors of the fit (the low one ≤ 1 ≤ the high one);
+    /// `None` when the fit was held to its bounds, and so told nothing the
+    /// bounds did not.
+    pub fn mu_factors(&self) -> Option<[f64; 2]> {
+        let fit = self.fitted_spot_mu;
+        if self.spot_mu != fit || fit <= 0.0 {
+            return None;
+        }
+        let [lo, hi] = self.mu_range.map(|m| m / fit);
+        Some([lo.min(1.0), hi.max(1.0)])
     }
 
     /// One line for the depth model's name and the report.
@@ -134,21 +165,25 @@ impl SelfCalibration {
     }
 }
 
-/// The rings of one frame (see the module doc); `dark` is the dark region
-/// (step 1's component of the darkest pixel), whose mean ray is the lumen's
-/// axis. Empty when the frame has no dark region or no ring qualifies.
+/// The rings of one frame (see the module doc), read with the light's γ
+/// replaced by each of `gammas` in turn: one set of rings per γ, over the same
+/// pixels (those the light's own γ admits). `dark` is the dark region (step
+/// 1's component of the darkest pixel), whose mean ray is the lumen's axis.
+/// A set is empty when the frame has no dark region or no ring qualifies.
 pub fn rings(
     frame: &RgbFrame,
     camera: &Camera,
     fov: &FovMask,
     dark: &[Run],
     light: &LightParams,
+    gammas: &[f64],
     p: &RingParams,
-) -> Vec<Ring> {
+) -> Vec<Vec<Ring>> {
     let (w, h) = (frame.width, frame.height);
     let rays = camera.rays();
+    let none = || vec![Vec::new(); gammas.len()];
     if rays.len() != w * h || fov.check_size(w, h).is_err() {
-        return Vec::new();
+        return none();
     }
     let mut is_dark = vec![false; w * h];
     let mut axis = [0.0; 3];
@@ -166,17 +201,27 @@ pub fn rings(
     }
     let n = (axis[0] * axis[0] + axis[1] * axis[1] + axis[2] * axis[2]).sqrt();
     if n == 0.0 {
-        return Vec::new();
+        return none();
     }
     let axis = axis.map(|a| a / n);
     // Two directions across the axis, for the azimuth.
     let e1 = normalize(cross(axis, [0.0, 1.0, 0.0]));
     let e2 = cross(axis, e1);
     let linear: Vec<f64> = (0..256).map(|v| light.inverse_response(v as f64 / 255.0)).collect();
+    // Each code value's linear radiance under each γ.
+    let linear_at: Vec<Vec<f64>> = gammas
+        .iter()
+        .map(|&gamma| {
+            let l = LightParams { gamma, ..*light };
+            (0..256).map(|v| l.inverse_response(v as f64 / 255.0)).collect()
+        })
+        .collect();
+    let ng = gammas.len();
     let (psi0, psi1, step) =
         (p.psi_min_deg.to_radians(), p.psi_max_deg.to_radians(), p.ring_deg.to_radians());
     let n_rings = ((psi1 - psi0) / step).ceil() as usize;
-    let mut cells: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n_rings * p.sectors];
+    // Each cell holds, per pixel, 1 − cos α and then its value under each γ.
+    let mut cells: Vec<Vec<f64>> = vec![Vec::new(); n_rings * p.sectors];
     let e = p.edge_px;
     let inside = |x: usize, y: usize| {
         x >= e && y >= e && x + e < w && y + e < h && {
@@ -211,37 +256,45 @@ pub fn rings(
                 as usize)
                 % p.sectors;
             // ln(diff / sin³ψ), less the declared vignetting k ln cos α.
-            let sin3 = (1.0 - cos_psi * cos_psi).max(1e-12).powf(1.5);
-            let mut value = (diff / sin3).ln();
+            let mut less = 1.5 * (1.0 - cos_psi * cos_psi).max(1e-12).ln();
             if light.vignetting_k != 0.0 {
-                value -= light.vignetting_k * ray[2].max(1e-6).ln();
+                less += light.vignetting_k * ray[2].max(1e-6).ln();
             }
             if let Some(c) = cells.get_mut(ring * p.sectors + sector) {
-                c.push((1.0 - ray[2], value));
+                c.push(1.0 - ray[2]);
+                c.extend(
+                    linear_at.iter().map(|l| {
+                        (l[r as usize] - l[g as usize]).max(f64::MIN_POSITIVE).ln() - less
+                    }),
+                );
             }
         }
     }
-    cells
-        .chunks_mut(p.sectors)
-        .filter_map(|sectors| {
-            let meds: Vec<(f64, f64)> = sectors
-                .iter_mut()
-                .filter(|c| c.len() >= p.min_pixels)
+    // Per ring, per column (u, then each γ's value): the mean over the
+    // sectors seen of each sector's median.
+    let mut out = none();
+    for sectors in cells.chunks_mut(p.sectors) {
+        let seen: Vec<&Vec<f64>> =
+            sectors.iter().filter(|c| c.len() / (ng + 1) >= p.min_pixels).collect();
+        if seen.len() < p.min_sectors {
+            continue;
+        }
+        let k = seen.len() as f64;
+        let mean_of = |col: usize| {
+            seen.iter()
                 .map(|c| {
-                    let mut us: Vec<f64> = c.iter().map(|v| v.0).collect();
-                    let mut vs: Vec<f64> = c.iter().map(|v| v.1).collect();
-                    (median(&mut us), median(&mut vs))
+                    let mut v: Vec<f64> = c.iter().skip(col).step_by(ng + 1).copied().collect();
+                    median(&mut v)
                 })
-                .collect();
-            (meds.len() >= p.min_sectors).then(|| {
-                let k = meds.len() as f64;
-                Ring {
-                    u: meds.iter().map(|m| m.0).sum::<f64>() / k,
-                    value: meds.iter().map(|m| m.1).sum::<f64>() / k,
-                }
-            })
-        })
-        .collect()
+                .sum::<f64>()
+                / k
+        };
+        let u = mean_of(0);
+        for (j, set) in out.iter_mut().enumerate() {
+            set.push(Ring { u, value: mean_of(j + 1) });
+        }
+    }
+    out
 }
 
 /// A frame's own μ: minus the least-squares slope of its rings' values on u.
@@ -293,16 +346,11 @@ fn slope<R: AsRef<[Ring]>>(frames: &[R]) -> Option<f64> {
     (sxx > 0.0).then_some(sxy / sxx)
 }
 
-/// The range of μ that `range` allows around `declared`, over rays with
-/// 1 − cos α in `[u0, u1]`: its μ factors, the upper end raised by what the
-/// range's lens fall-off (cos(α)^k dimming the view's edge, at half-angle
-/// `edge_half_angle`, by `range.edge_falloff`) adds to the slope there.
-pub fn bounds(
-    declared: &LightParams,
-    range: &LightRange,
-    edge_half_angle: f64,
-    [u0, u1]: [f64; 2],
-) -> [f64; 2] {
+/// The slope on u = 1 − cos α that the lens fall-off of `range` (cos(α)^k
+/// dimming the view's edge, at half-angle `edge_half_angle`, by
+/// `range.edge_falloff`) gives over rays with u in `[u0, u1]`: what a fit of
+/// the spot's μ there takes up of such a lens.
+pub fn lens_slope(range: &LightRange, edge_half_angle: f64, [u0, u1]: [f64; 2]) -> f64 {
     let k = range.edge_vignetting_k(edge_half_angle).max(0.0);
     // −k ln(1 − u) against u over [u0, u1], sampled evenly.
     let samples: Vec<Ring> = (0..=32)
@@ -311,30 +359,80 @@ pub fn bounds(
             Ring { u, value: k * (1.0 - u).max(1e-6).ln() }
         })
         .collect();
-    let lens = slope(&[samples]).map_or(0.0, |s| -s).max(0.0);
+    slope(&[samples]).map_or(0.0, |s| -s).max(0.0)
+}
+
+/// The range of μ that `range` allows around `declared`, over rays with
+/// 1 − cos α in `[u0, u1]`: its μ factors, the upper end raised by what the
+/// range's lens fall-off adds to the slope there ([`lens_slope`]).
+pub fn bounds(
+    declared: &LightParams,
+    range: &LightRange,
+    edge_half_angle: f64,
+    u: [f64; 2],
+) -> [f64; 2] {
+    let lens = lens_slope(range, edge_half_angle, u);
     let [f0, f1] = range.spot_mu_factors;
     [declared.spot_mu * f0, declared.spot_mu * f1 + lens]
 }
 
 /// The self-calibration from the rings of consecutive frames `first..`
-/// (`frames[i]` is frame `first + i`): the steadiest window, one μ fitted
-/// there, clamped to `bounds`. `None` when no window has enough rings.
+/// (`frames[i]` is frame `first + i`; `frames[i][j]` its rings read with γ =
+/// `gammas[j]`, the first of which is the declared γ): the steadiest window
+/// of the declared γ's rings, one μ fitted there, clamped to `bounds`, and
+/// the μ each other γ gives on that window. `None` when no window has
+/// enough rings.
 pub fn calibrate(
-    frames: &[Vec<Ring>],
+    frames: &[Vec<Vec<Ring>>],
+    gammas: &[f64],
     first: usize,
     declared: &LightParams,
     range: &LightRange,
     edge_half_angle: f64,
     p: &RingParams,
 ) -> Option<SelfCalibration> {
-    let slopes: Vec<Option<f64>> = frames.iter().map(|r| frame_slope(r, p)).collect();
+    let at = |j: usize| frames.iter().map(move |f| f.get(j).map_or(&[][..], Vec::as_slice));
+    let slopes: Vec<Option<f64>> = at(0).map(|r| frame_slope(r, p)).collect();
     let (a, spread) = steadiest_window(&slopes, p)?;
+    let fit = |j: usize| slope(&at(j).skip(a).take(p.window).collect::<Vec<_>>()).map(|s| -s);
+    let fitted = fit(0)?;
     let window = &frames[a..a + p.window];
-    let fitted = -slope(window)?;
-    let us = window.iter().flatten().map(|r| r.u);
+    let us = window.iter().filter_map(|f| f.first()).flatten().map(|r| r.u);
     let u0 = us.clone().fold(f64::INFINITY, f64::min);
     let u1 = us.fold(f64::NEG_INFINITY, f64::max);
     let b = bounds(declared, range, edge_half_angle, [u0, u1]);
+    let lens_mu = lens_slope(range, edge_half_angle, [u0, u1]);
+    // What the window tells less than all of it: each frame's own slope, and
+    // the fit on either half of the rings (split at the middle of u).
+    let mid = (u0 + u1) / 2.0;
+    let half = |keep: &dyn Fn(f64) -> bool| {
+        let rings: Vec<Vec<Ring>> = at(0)
+            .skip(a)
+            .take(p.window)
+            .map(|r| r.iter().filter(|x| keep(x.u)).copied().collect())
+            .collect();
+        slope(&rings).map(|s| -s)
+    };
+    let parts: Vec<f64> = slopes[a..a + p.window]
+        .iter()
+        .flatten()
+        .copied()
+        .chain(half(&|u| u < mid))
+        .chain(half(&|u| u >= mid))
+        .collect();
+    let mu_range = [
+        parts.iter().copied().fold(fitted, f64::min),
+        parts.iter().copied().fold(fitted, f64::max),
+    ];
+    let at_gamma = (1..gammas.len())
+        .filter_map(|j| {
+            let scale = gammas[j] / declared.gamma;
+            fit(j).map(|mu| GammaFit {
+                gamma: gammas[j],
+                spot_mu: mu.clamp(b[0] * scale, b[1] * scale),
+            })
+        })
+        .collect();
     Some(SelfCalibration {
         spot_mu: fitted.clamp(b[0], b[1]),
         fitted_spot_mu: fitted,
@@ -342,6 +440,9 @@ pub fn calibrate(
         bounds: b,
         frames: [first + a, first + a + p.window - 1],
         spread,
+        mu_range,
+        at_gamma,
+        lens_mu,
     })
 }
 
@@ -411,7 +512,7 @@ mod tests {
         let fov = FovMask::full(cam.width, cam.height);
         let light = LightParams { gamma, ..LightParams::default() };
         let p = RingParams::default();
-        let rings = rings(&frame, &cam, &fov, &dark, &light, &p);
+        let rings = rings(&frame, &cam, &fov, &dark, &light, &[gamma], &p).remove(0);
         assert!(rings.len() >= 8, "{} rings", rings.len());
         frame_slope(&rings, &p).expect("a slope")
     }
@@ -422,6 +523,30 @@ mod tests {
             let got = slope_of(mu, 2.2, 0.0);
             assert!((got - mu).abs() < 0.15, "mu {mu}: fitted {got:.3}");
         }
+    }
+
+    #[test]
+    fn the_rings_read_with_the_true_gamma_give_the_true_spot() {
+        // A scope encoding with γ 1.8 and a calibration declaring 2.2: the
+        // rings read with 1.8, over the pixels the declared γ admits, give
+        // the spot; with the declared γ they do not.
+        let (mu, gamma) = (2.77, 1.8);
+        let (frame, dark) = tube(mu, gamma, 0.0);
+        let cam = camera();
+        let fov = FovMask::full(cam.width, cam.height);
+        let declared = LightParams::default();
+        let p = RingParams::default();
+        let sets = rings(&frame, &cam, &fov, &dark, &declared, &[declared.gamma, gamma, 2.6], &p);
+        let [at_declared, at_true, at_high] =
+            [0, 1, 2].map(|j| frame_slope(&sets[j], &p).expect("a slope"));
+        assert!((at_true - mu).abs() < 0.15, "read with γ {gamma}: {at_true:.3}");
+        // The further the γ read with from the truth's, the further the μ.
+        let off = |m: f64| (m - mu).abs();
+        assert!(off(at_declared) > 0.15, "read with γ 2.2: {at_declared:.3}");
+        assert!(off(at_high) > off(at_declared) + 0.1, "read with γ 2.6: {at_high:.3}");
+        // Every set has the same rings at the same angles.
+        assert!(sets.iter().all(|s| s.len() == sets[0].len()));
+        assert!(sets[1].iter().zip(&sets[0]).all(|(a, b)| a.u == b.u));
     }
 
     #[test]
@@ -452,6 +577,7 @@ mod tests {
     #[test]
     fn the_fit_is_held_to_the_calibrations_range() {
         let declared = LightParams::default();
+        let p = RingParams::default();
         let range = LightRange::UNCALIBRATED;
         let [lo, hi] = bounds(&declared, &range, 60f64.to_radians(), [0.18, 0.5]);
         assert!((lo - 0.6 * declared.spot_mu).abs() < 1e-12);
@@ -461,18 +587,17 @@ mod tests {
         let [_, hi0] = bounds(&declared, &none, 60f64.to_radians(), [0.18, 0.5]);
         assert!((hi0 - 1.4 * declared.spot_mu).abs() < 1e-9);
         // Frames of a very dim edge: the fit is clamped, and says so.
-        let rings: Vec<Vec<Ring>> = (0..15)
+        let rings: Vec<Vec<Vec<Ring>>> = (0..15)
             .map(|t| {
-                (0..8)
-                    .map(|i| {
-                        let u = 0.2 + 0.04 * i as f64;
-                        Ring { u, value: t as f64 * 0.01 - 20.0 * u }
-                    })
-                    .collect()
+                let frame = (0..8).map(|i| {
+                    let u = 0.2 + 0.04 * i as f64;
+                    Ring { u, value: t as f64 * 0.01 - 20.0 * u }
+                });
+                vec![frame.collect()]
             })
             .collect();
         let sc =
-            calibrate(&rings, 30, &declared, &none, 1.0, &RingParams::default()).expect("a fit");
+            calibrate(&rings, &[declared.gamma], 30, &declared, &none, 1.0, &p).expect("a fit");
         assert!((sc.fitted_spot_mu - 20.0).abs() < 1e-9);
         assert!((sc.spot_mu - hi0).abs() < 1e-9);
         assert_eq!(sc.frames, [30, 44]);

@@ -81,7 +81,7 @@ struct MeasuredWire<'a> {
     depth_model: &'a str,
     /// Where the light came from: "self" (found from the procedure, with what
     /// was found) or "declared" (the calibration's).
-    light_calibration: LightCalibrationWire,
+    light_calibration: LightCalibrationWire<'a>,
     units: &'static str,
     reading: Reading,
     timings_ms: Timings,
@@ -93,10 +93,10 @@ struct MeasuredWire<'a> {
 }
 
 #[derive(Serialize)]
-struct LightCalibrationWire {
+struct LightCalibrationWire<'a> {
     source: &'static str,
     #[serde(flatten)]
-    calibration: Option<SelfCalibration>,
+    calibration: Option<&'a SelfCalibration>,
 }
 
 #[derive(Serialize)]
@@ -218,7 +218,7 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
         depth_model: &m.depth_model,
         light_calibration: LightCalibrationWire {
             source: if m.light.is_some() { "self" } else { "declared" },
-            calibration: m.light,
+            calibration: m.light.as_ref(),
         },
         units: "relative",
         reading: m.params.reading,

@@ -569,13 +569,15 @@ pub fn analyze_with(
             (DepthChoice::Photometric, true) => Some(SpannedRange::of(cal.light_range)),
             _ => None,
         };
-        let perturbed = range.map_or_else(Vec::new, |r| {
-            uncertainty::perturbations(
-                light,
-                &r.range,
-                uncertainty::edge_half_angle(&camera, &out.fov),
-            )
-        });
+        let edge = uncertainty::edge_half_angle(&camera, &out.fov);
+        let (range, perturbed) = match (range, &measured.light) {
+            (None, _) => (None, Vec::new()),
+            (Some(r), None) => (Some(r), uncertainty::perturbations(light, &r.range, edge)),
+            (Some(r), Some(sc)) => (
+                Some(r.self_calibrated(sc)),
+                uncertainty::self_calibrated_perturbations(light, sc, &r.range, edge),
+            ),
+        };
         // The keyframe, its band and its light readings, in one pass.
         progress(Stage::Measure, 0, 1);
         let t2 = Instant::now();
@@ -638,6 +640,10 @@ pub fn self_calibrate(
 ) -> Result<Option<SelfCalibration>, AnalysisError> {
     let p = RingParams::default();
     let first = *frames.start();
+    let range = SpannedRange::of(cal.light_range).range;
+    // The declared γ, then the range's ends: the interval's corners refit μ at each.
+    let mut gammas = vec![cal.light.gamma];
+    gammas.extend(range.gamma.iter().filter(|&&g| g != cal.light.gamma));
     let mut buf = RgbFrame::filled(1, 1, [0; 3]);
     let mut rings = Vec::new();
     for i in frames {
@@ -647,11 +653,10 @@ pub fn self_calibrate(
         let found = source.frame_into(i, &mut buf).ok().map(|()| {
             let dark =
                 segment::lumen(&buf, c.fov, c.segment).map(|s| s.darkest_runs).unwrap_or_default();
-            selfcal::rings(&buf, c.camera, c.fov, &dark, &cal.light, &p)
+            selfcal::rings(&buf, c.camera, c.fov, &dark, &cal.light, &gammas, &p)
         });
         rings.push(found.unwrap_or_default());
     }
-    let range = SpannedRange::of(cal.light_range).range;
     let edge = uncertainty::edge_half_angle(c.camera, c.fov);
-    Ok(selfcal::calibrate(&rings, first, &cal.light, &range, edge, &p))
+    Ok(selfcal::calibrate(&rings, &gammas, first, &cal.light, &range, edge, &p))
 }

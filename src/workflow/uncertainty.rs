@@ -53,6 +53,7 @@ use crate::pipeline::depth::{DepthEstimator, Photometric};
 use crate::pipeline::fov::FovMask;
 use crate::pipeline::grade::MyerCotton;
 use crate::pipeline::light::{LightParams, LightRange};
+use crate::pipeline::selfcal::SelfCalibration;
 use crate::pipeline::stenosis::{MeasureError, MeasureParams, Measurement, SectionOverride};
 
 /// One light model to re-measure with.
@@ -83,6 +84,10 @@ pub enum RangeSource {
     Uncalibrated,
     /// The calibration's own `light.range`.
     Calibration,
+    /// What the self-calibration left unknown within the calibration's range
+    /// (or the uncalibrated one): its γ, the spread of the frames' own μ, its lens.
+    #[serde(rename = "self")]
+    SelfCalibration,
 }
 
 impl SpannedRange {
@@ -91,6 +96,19 @@ impl SpannedRange {
         match stated {
             Some(range) => Self { range, source: RangeSource::Calibration },
             None => Self { range: LightRange::UNCALIBRATED, source: RangeSource::Uncalibrated },
+        }
+    }
+
+    /// The range [`self_calibrated_perturbations`] spans within this one
+    /// after `found`: μ's factors are the frames' own (unless the fit was
+    /// held to the bounds, when this range stays as it is).
+    pub fn self_calibrated(self, found: &SelfCalibration) -> Self {
+        match found.mu_factors() {
+            Some(spot_mu_factors) => Self {
+                range: LightRange { spot_mu_factors, ..self.range },
+                source: RangeSource::SelfCalibration,
+            },
+            None => self,
         }
     }
 }
@@ -108,29 +126,99 @@ pub fn perturbations(
     range: &LightRange,
     edge_half_angle: f64,
 ) -> Vec<Perturbation> {
-    let k_extra = range.edge_vignetting_k(edge_half_angle);
-    // The lens as declared and, where the edge gives one, with the fall-off added.
-    let mut lenses = vec![(declared.vignetting_k, "no extra lens fall-off".to_string())];
-    if k_extra.is_finite() && k_extra > 0.0 {
-        lenses.push((
-            declared.vignetting_k + k_extra,
-            format!("lens fall-off {:.0} % at the view's edge", range.edge_falloff * 100.0),
-        ));
+    let at: Vec<(f64, f64)> =
+        ends(range.gamma).into_iter().map(|g| (g, declared.spot_mu)).collect();
+    corners(declared, &at, range.spot_mu_factors, &lenses(declared, range, edge_half_angle, 0.0))
+}
+
+/// The light models at the corners of what a self-calibration leaves
+/// unknown (see the module doc, "A self-calibrated light"): γ at each end of
+/// `range` with μ refitted at that γ, μ at the lowest and the highest of the
+/// window's own frame slopes (as factors of the fit), and the lens as
+/// declared or with `range`'s extra fall-off in place of the share of μ it
+/// accounts for over the rays fitted. A fit that was held to the range's
+/// bounds told nothing the range did not: its corners are the whole range's
+/// around `light`.
+pub fn self_calibrated_perturbations(
+    light: LightParams,
+    found: &SelfCalibration,
+    range: &LightRange,
+    edge_half_angle: f64,
+) -> Vec<Perturbation> {
+    let Some(factors) = found.mu_factors() else {
+        return perturbations(light, range, edge_half_angle);
+    };
+    let mut at: Vec<(f64, f64)> = found.at_gamma.iter().map(|f| (f.gamma, f.spot_mu)).collect();
+    if at.is_empty() {
+        at.push((light.gamma, light.spot_mu));
     }
-    let ends = |[lo, hi]: [f64; 2]| if lo == hi { vec![lo] } else { vec![lo, hi] };
+    corners(light, &at, factors, &lenses(light, range, edge_half_angle, found.lens_mu))
+}
+
+/// The two ends of a range, once when they are equal.
+fn ends([lo, hi]: [f64; 2]) -> Vec<f64> {
+    if lo == hi { vec![lo] } else { vec![lo, hi] }
+}
+
+/// A lens to re-measure with: its vignetting exponent, what it takes off
+/// μ, and its words.
+struct Lens {
+    k: f64,
+    mu_less: f64,
+    what: String,
+}
+
+/// The lens as declared and, where the edge gives one, with `range`'s extra
+/// fall-off added, taking `mu_less` off μ.
+fn lenses(
+    declared: LightParams,
+    range: &LightRange,
+    edge_half_angle: f64,
+    mu_less: f64,
+) -> Vec<Lens> {
+    let k_extra = range.edge_vignetting_k(edge_half_angle);
+    let mut out = vec![Lens {
+        k: declared.vignetting_k,
+        mu_less: 0.0,
+        what: "no extra lens fall-off".into(),
+    }];
+    if k_extra.is_finite() && k_extra > 0.0 {
+        let instead =
+            if mu_less > 0.0 { format!(" in place of {mu_less:.2} of μ") } else { String::new() };
+        out.push(Lens {
+            k: declared.vignetting_k + k_extra,
+            mu_less,
+            what: format!(
+                "lens fall-off {:.0} % at the view's edge{instead}",
+                range.edge_falloff * 100.0
+            ),
+        });
+    }
+    out
+}
+
+/// Every (γ, μ) of `at` with μ at each end of `factors` and each lens; a
+/// corner that is `declared` itself is left out.
+fn corners(
+    declared: LightParams,
+    at: &[(f64, f64)],
+    factors: [f64; 2],
+    lenses: &[Lens],
+) -> Vec<Perturbation> {
     let mut out = Vec::new();
-    for g in ends(range.gamma) {
-        for f in ends(range.spot_mu_factors) {
-            let mu = declared.spot_mu * f;
-            for (k, lens) in &lenses {
-                let light = LightParams { gamma: g, spot_mu: mu, vignetting_k: *k };
+    for &(g, mu_g) in at {
+        for f in ends(factors) {
+            for lens in lenses {
+                let mu = (mu_g * f - lens.mu_less).max(0.0);
+                let light = LightParams { gamma: g, spot_mu: mu, vignetting_k: lens.k };
                 if light == declared {
                     continue;
                 }
                 out.push(Perturbation {
                     what: format!(
-                        "gamma {g}, spot mu {mu:.3} ({:+.0} %), {lens}",
-                        (f - 1.0) * 100.0
+                        "gamma {g}, spot mu {mu:.3} ({:+.0} %), {}",
+                        (f - 1.0) * 100.0,
+                        lens.what
                     ),
                     light,
                 });
@@ -205,6 +293,7 @@ impl Interval {
     pub fn covers(&self) -> String {
         let light = match self.light_range.map(|r| r.source) {
             Some(RangeSource::Calibration) => "light-model sensitivity (calibrated range)",
+            Some(RangeSource::SelfCalibration) => "light-model sensitivity (self-calibrated)",
             _ => "light-model sensitivity",
         };
         match (self.covers_band, self.photometric.is_empty()) {
@@ -329,6 +418,60 @@ mod tests {
         assert_eq!(whats, ["gamma 2, spot mu 2.767 (+0 %), no extra lens fall-off"]);
         let none = LightRange { gamma: [2.2, 2.2], spot_mu_factors: [1.0, 1.0], edge_falloff: 0.0 };
         assert!(perturbations(declared, &none, edge).is_empty());
+    }
+
+    /// A fit of μ 3.0 whose frames and ring halves gave 2.7–3.3, refitted
+    /// as 2.6 at γ 1.8 and 3.5 at γ 2.6; a lens could take 0.5 of it.
+    fn found(fitted: f64, held: f64) -> SelfCalibration {
+        use crate::pipeline::selfcal::GammaFit;
+        SelfCalibration {
+            spot_mu: held,
+            fitted_spot_mu: fitted,
+            declared_spot_mu: 2.767,
+            bounds: [1.66, 5.0],
+            frames: [20, 34],
+            spread: 0.1,
+            mu_range: [2.7, 3.3],
+            at_gamma: vec![
+                GammaFit { gamma: 1.8, spot_mu: 2.6 },
+                GammaFit { gamma: 2.6, spot_mu: 3.5 },
+            ],
+            lens_mu: 0.5,
+        }
+    }
+
+    #[test]
+    fn a_self_calibrated_light_spans_what_its_fit_leaves_unknown() {
+        let sc = found(3.0, 3.0);
+        let light = sc.light(LightParams::default());
+        let edge = 55f64.to_radians();
+        let p = self_calibrated_perturbations(light, &sc, &LightRange::UNCALIBRATED, edge);
+        let whats: Vec<&str> = p.iter().map(|p| p.what.as_str()).collect();
+        assert_eq!(p.len(), 8, "{whats:?}");
+        for p in &p {
+            // μ refitted at each γ end, at the window's factors 0.9 and 1.1,
+            // less the lens's share where the lens takes the fall-off.
+            let mu_g = if p.light.gamma == 1.8 { 2.6 } else { 3.5 };
+            assert!(p.light.gamma == 1.8 || p.light.gamma == 2.6, "{}", p.what);
+            let lens = p.light.vignetting_k > 0.0;
+            let f = (p.light.spot_mu + if lens { 0.5 } else { 0.0 }) / mu_g;
+            assert!((f - 0.9).abs() < 1e-9 || (f - 1.1).abs() < 1e-9, "{}: ×{f}", p.what);
+            let gain = p.light.vignetting(edge.cos());
+            assert!((gain - if lens { 0.65 } else { 1.0 }).abs() < 1e-9, "{}", p.what);
+        }
+        let spanned = SpannedRange::of(None).self_calibrated(&sc);
+        assert_eq!(spanned.source, RangeSource::SelfCalibration);
+        let [lo, hi] = spanned.range.spot_mu_factors;
+        assert!((lo - 0.9).abs() < 1e-12 && (hi - 1.1).abs() < 1e-12, "{lo} {hi}");
+        // A fit held to the range's bounds knows no more than the range.
+        let held = found(9.0, 5.0);
+        let light = held.light(LightParams::default());
+        let range = LightRange::UNCALIBRATED;
+        assert_eq!(
+            self_calibrated_perturbations(light, &held, &range, edge),
+            perturbations(light, &range, edge)
+        );
+        assert_eq!(SpannedRange::of(None).self_calibrated(&held), SpannedRange::of(None));
     }
 
     #[test]

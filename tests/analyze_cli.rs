@@ -103,7 +103,7 @@ fn demo_analysis_reports_every_field() {
     assert_eq!(ranges["source"], "self", "{ranges}");
     assert_eq!(ranges["gamma"], serde_json::json!([1.8, 2.6]), "{ranges}");
     let (f0, f1) = (f(&ranges["spot_mu_factors"][0]), f(&ranges["spot_mu_factors"][1]));
-    assert!(0.6 < f0 && f0 <= 1.0 && 1.0 <= f1 && f1 < 1.4, "{ranges}");
+    assert!(0.6 < f0 && f0 <= 1.0 && (1.0..1.4).contains(&f1), "{ranges}");
     assert_eq!(j["light_calibration"]["at_gamma"].as_array().map(Vec::len), Some(2), "{j}");
     let gt_psa = gt["psa"].as_f64().unwrap();
     assert!(ilo <= gt_psa && gt_psa <= ihi, "the truth {gt_psa} outside [{ilo}, {ihi}]");

@@ -145,7 +145,7 @@ fn the_light_found_from_the_procedure_corrects_a_wrong_spot() {
             let a = stenoscope::workflow::analyze(&req, &|_, _, _| {}, &AtomicBool::new(false))
                 .unwrap_or_else(|e| panic!("{}: {e}", c.name));
             let m = a.measured.as_ref().unwrap();
-            (a.measurement().unwrap().psa, m.light, m.depth_model.clone())
+            (a.measurement().unwrap().psa, m.light.clone(), m.depth_model.clone())
         };
         let (declared, none, _) = read(LightChoice::Declared);
         assert!(none.is_none(), "{}: the declared light was self-calibrated", c.name);

@@ -40,6 +40,27 @@
 //! ([`super::measure::measure_around`]) with [`estimators`] and read by
 //! [`readings`].
 //!
+//! # A self-calibrated light
+//!
+//! Where μ was fitted on the procedure ([`crate::pipeline::selfcal`]), the
+//! range of μ is what the fit leaves unknown, not the prior's ±40 % again,
+//! and the corners are ([`self_calibrated_perturbations`]):
+//!
+//! * γ at each end of the range, each with the μ refitted on the same
+//!   window with that γ: a scope encoding with another γ shows the same
+//!   rings as a different μ;
+//! * μ at the lowest and highest that a part of the window gives alone (one
+//!   frame, or the inner or the outer half of the rings), as factors of the
+//!   fit: the fit assumes one μ for all of them;
+//! * the lens as declared, or with the extra fall-off taking over the share
+//!   of μ it accounts for over the rays fitted: within the rings the two are
+//!   one radial profile, and outside them they differ.
+//!
+//! A fit held to the range's bounds told nothing the range did not and keeps
+//! the whole range. This interval covers the light only: on the mismatch
+//! suite (README) it misses cases whose PSA reads low for reasons outside
+//! the light model (sub-surface blur, texture, inter-reflection, H.264).
+//!
 //! That range ([`LightRange::UNCALIBRATED`]) is for a scope whose light was
 //! never measured. A photometric calibration knows its light better and can
 //! say by how much (`calib.json`, `light.range`); the corners are then that

@@ -141,16 +141,21 @@ impl SelfCalibration {
     /// bounds did not.
     pub fn mu_factors(&self) -> Option<[f64; 2]> {
         let fit = self.fitted_spot_mu;
-        if self.spot_mu != fit || fit <= 0.0 {
+        if self.held_to_bounds() || fit <= 0.0 {
             return None;
         }
         let [lo, hi] = self.mu_range.map(|m| m / fit);
         Some([lo.min(1.0), hi.max(1.0)])
     }
 
+    /// Whether the fit lay outside `bounds` and μ was held to them.
+    pub fn held_to_bounds(&self) -> bool {
+        self.spot_mu != self.fitted_spot_mu
+    }
+
     /// One line for the depth model's name and the report.
     pub fn describe(&self) -> String {
-        let clamp = if self.spot_mu == self.fitted_spot_mu {
+        let clamp = if !self.held_to_bounds() {
             String::new()
         } else {
             format!(
@@ -207,15 +212,13 @@ pub fn rings(
     // Two directions across the axis, for the azimuth.
     let e1 = normalize(cross(axis, [0.0, 1.0, 0.0]));
     let e2 = cross(axis, e1);
-    let linear: Vec<f64> = (0..256).map(|v| light.inverse_response(v as f64 / 255.0)).collect();
-    // Each code value's linear radiance under each γ.
-    let linear_at: Vec<Vec<f64>> = gammas
-        .iter()
-        .map(|&gamma| {
-            let l = LightParams { gamma, ..*light };
-            (0..256).map(|v| l.inverse_response(v as f64 / 255.0)).collect()
-        })
-        .collect();
+    // Each code value's linear radiance under the light's γ, and under each of `gammas`.
+    let table = |gamma: f64| -> Vec<f64> {
+        let l = LightParams { gamma, ..*light };
+        (0..256).map(|v| l.inverse_response(v as f64 / 255.0)).collect()
+    };
+    let linear = table(light.gamma);
+    let linear_at: Vec<Vec<f64>> = gammas.iter().map(|&g| table(g)).collect();
     let ng = gammas.len();
     let (psi0, psi1, step) =
         (p.psi_min_deg.to_radians(), p.psi_max_deg.to_radians(), p.ring_deg.to_radians());
@@ -371,7 +374,11 @@ pub fn bounds(
     edge_half_angle: f64,
     u: [f64; 2],
 ) -> [f64; 2] {
-    let lens = lens_slope(range, edge_half_angle, u);
+    bounds_with_lens(declared, range, lens_slope(range, edge_half_angle, u))
+}
+
+/// [`bounds`], given the lens's slope over the rays.
+fn bounds_with_lens(declared: &LightParams, range: &LightRange, lens: f64) -> [f64; 2] {
     let [f0, f1] = range.spot_mu_factors;
     [declared.spot_mu * f0, declared.spot_mu * f1 + lens]
 }
@@ -394,23 +401,21 @@ pub fn calibrate(
     let at = |j: usize| frames.iter().map(move |f| f.get(j).map_or(&[][..], Vec::as_slice));
     let slopes: Vec<Option<f64>> = at(0).map(|r| frame_slope(r, p)).collect();
     let (a, spread) = steadiest_window(&slopes, p)?;
-    let fit = |j: usize| slope(&at(j).skip(a).take(p.window).collect::<Vec<_>>()).map(|s| -s);
+    // The window's rings read with γ = gammas[j].
+    let window = |j: usize| at(j).skip(a).take(p.window);
+    let fit = |j: usize| slope(&window(j).collect::<Vec<_>>()).map(|s| -s);
     let fitted = fit(0)?;
-    let window = &frames[a..a + p.window];
-    let us = window.iter().filter_map(|f| f.first()).flatten().map(|r| r.u);
+    let us = window(0).flatten().map(|r| r.u);
     let u0 = us.clone().fold(f64::INFINITY, f64::min);
     let u1 = us.fold(f64::NEG_INFINITY, f64::max);
-    let b = bounds(declared, range, edge_half_angle, [u0, u1]);
     let lens_mu = lens_slope(range, edge_half_angle, [u0, u1]);
+    let b = bounds_with_lens(declared, range, lens_mu);
     // What the window tells less than all of it: each frame's own slope, and
     // the fit on either half of the rings (split at the middle of u).
     let mid = (u0 + u1) / 2.0;
     let half = |keep: &dyn Fn(f64) -> bool| {
-        let rings: Vec<Vec<Ring>> = at(0)
-            .skip(a)
-            .take(p.window)
-            .map(|r| r.iter().filter(|x| keep(x.u)).copied().collect())
-            .collect();
+        let rings: Vec<Vec<Ring>> =
+            window(0).map(|r| r.iter().filter(|x| keep(x.u)).copied().collect()).collect();
         slope(&rings).map(|s| -s)
     };
     let parts: Vec<f64> = slopes[a..a + p.window]

@@ -573,10 +573,10 @@ pub fn analyze_with(
         let (range, perturbed) = match (range, &measured.light) {
             (None, _) => (None, Vec::new()),
             (Some(r), None) => (Some(r), uncertainty::perturbations(light, &r.range, edge)),
-            (Some(r), Some(sc)) => (
-                Some(r.self_calibrated(sc)),
-                uncertainty::self_calibrated_perturbations(light, sc, &r.range, edge),
-            ),
+            (Some(r), Some(sc)) => {
+                let r = r.self_calibrated(sc);
+                (Some(r), uncertainty::self_calibrated_perturbations(light, sc, &r, edge))
+            }
         };
         // The keyframe, its band and its light readings, in one pass.
         progress(Stage::Measure, 0, 1);

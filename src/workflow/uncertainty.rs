@@ -152,28 +152,30 @@ pub fn perturbations(
     corners(declared, &at, range.spot_mu_factors, &lenses(declared, range, edge_half_angle, 0.0))
 }
 
-/// The light models at the corners of what a self-calibration leaves
-/// unknown (see the module doc, "A self-calibrated light"): γ at each end of
-/// `range` with μ refitted at that γ, μ at the lowest and the highest of the
-/// window's own frame slopes (as factors of the fit), and the lens as
-/// declared or with `range`'s extra fall-off in place of the share of μ it
-/// accounts for over the rays fitted. A fit that was held to the range's
-/// bounds told nothing the range did not: its corners are the whole range's
-/// around `light`.
+/// The light models at the corners of `spanned`, the range
+/// [`SpannedRange::self_calibrated`] gave after `found` (see the module doc,
+/// "A self-calibrated light"): γ at each end of the range with μ refitted at
+/// that γ, μ at the range's factors of the fit, and the lens as declared or
+/// with the range's extra fall-off in place of the share of μ it accounts
+/// for over the rays fitted. A range that is not the self-calibration's (the
+/// fit was held to the bounds and told nothing the range did not) has its
+/// own corners around `light`, as [`perturbations`].
 pub fn self_calibrated_perturbations(
     light: LightParams,
     found: &SelfCalibration,
-    range: &LightRange,
+    spanned: &SpannedRange,
     edge_half_angle: f64,
 ) -> Vec<Perturbation> {
-    let Some(factors) = found.mu_factors() else {
+    let range = &spanned.range;
+    if spanned.source != RangeSource::SelfCalibration {
         return perturbations(light, range, edge_half_angle);
-    };
+    }
     let mut at: Vec<(f64, f64)> = found.at_gamma.iter().map(|f| (f.gamma, f.spot_mu)).collect();
     if at.is_empty() {
         at.push((light.gamma, light.spot_mu));
     }
-    corners(light, &at, factors, &lenses(light, range, edge_half_angle, found.lens_mu))
+    let lenses = lenses(light, range, edge_half_angle, found.lens_mu);
+    corners(light, &at, range.spot_mu_factors, &lenses)
 }
 
 /// The two ends of a range, once when they are equal.
@@ -466,7 +468,8 @@ mod tests {
         let sc = found(3.0, 3.0);
         let light = sc.light(LightParams::default());
         let edge = 55f64.to_radians();
-        let p = self_calibrated_perturbations(light, &sc, &LightRange::UNCALIBRATED, edge);
+        let spanned = SpannedRange::of(None).self_calibrated(&sc);
+        let p = self_calibrated_perturbations(light, &sc, &spanned, edge);
         let whats: Vec<&str> = p.iter().map(|p| p.what.as_str()).collect();
         assert_eq!(p.len(), 8, "{whats:?}");
         for p in &p {
@@ -480,7 +483,6 @@ mod tests {
             let gain = p.light.vignetting(edge.cos());
             assert!((gain - if lens { 0.65 } else { 1.0 }).abs() < 1e-9, "{}", p.what);
         }
-        let spanned = SpannedRange::of(None).self_calibrated(&sc);
         assert_eq!(spanned.source, RangeSource::SelfCalibration);
         let [lo, hi] = spanned.range.spot_mu_factors;
         assert!((lo - 0.9).abs() < 1e-12 && (hi - 1.1).abs() < 1e-12, "{lo} {hi}");
@@ -488,11 +490,12 @@ mod tests {
         let held = found(9.0, 5.0);
         let light = held.light(LightParams::default());
         let range = LightRange::UNCALIBRATED;
+        let spanned = SpannedRange::of(None).self_calibrated(&held);
+        assert_eq!(spanned, SpannedRange::of(None));
         assert_eq!(
-            self_calibrated_perturbations(light, &held, &range, edge),
+            self_calibrated_perturbations(light, &held, &spanned, edge),
             perturbations(light, &range, edge)
         );
-        assert_eq!(SpannedRange::of(None).self_calibrated(&held), SpannedRange::of(None));
     }
 
     #[test]

@@ -170,10 +170,17 @@ pub fn self_calibrated_perturbations(
     if spanned.source != RangeSource::SelfCalibration {
         return perturbations(light, range, edge_half_angle);
     }
-    let mut at: Vec<(f64, f64)> = found.at_gamma.iter().map(|f| (f.gamma, f.spot_mu)).collect();
-    if at.is_empty() {
-        at.push((light.gamma, light.spot_mu));
-    }
+    // Each end of γ's range with its μ: the fit itself at the declared γ, the
+    // refit at another (an end whose refit failed has no corner).
+    let at: Vec<(f64, f64)> = ends(range.gamma)
+        .into_iter()
+        .filter_map(|g| {
+            if g == light.gamma {
+                return Some((g, light.spot_mu));
+            }
+            found.at_gamma.iter().find(|f| f.gamma == g).map(|f| (g, f.spot_mu))
+        })
+        .collect();
     let lenses = lenses(light, range, edge_half_angle, found.lens_mu);
     corners(light, &at, range.spot_mu_factors, &lenses)
 }
@@ -496,6 +503,27 @@ mod tests {
             self_calibrated_perturbations(light, &held, &spanned, edge),
             perturbations(light, &range, edge)
         );
+    }
+
+    #[test]
+    fn a_declared_gamma_at_an_end_of_the_range_keeps_its_corners() {
+        // A calibration stating γ 2.0–2.2 with 2.2 declared: the fit is
+        // refitted only at 2.0, and the 2.2 end re-measures the fit itself.
+        let mut sc = found(3.0, 3.0);
+        sc.at_gamma.retain(|f| f.gamma == 1.8);
+        sc.at_gamma[0].gamma = 2.0;
+        let light = sc.light(LightParams::default());
+        let stated =
+            LightRange { gamma: [2.0, 2.2], spot_mu_factors: [0.9, 1.1], edge_falloff: 0.0 };
+        let spanned = SpannedRange::of(Some(stated)).self_calibrated(&sc);
+        let p = self_calibrated_perturbations(light, &sc, &spanned, 55f64.to_radians());
+        let mut at: Vec<(f64, f64)> = p.iter().map(|p| (p.light.gamma, p.light.spot_mu)).collect();
+        at.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
+        let want = [(2.0, 2.6 * 0.9), (2.0, 2.6 * 1.1), (2.2, 3.0 * 0.9), (2.2, 3.0 * 1.1)];
+        assert_eq!(at.len(), want.len(), "{at:?}");
+        for ((g, mu), (wg, wmu)) in at.iter().zip(want) {
+            assert!(*g == wg && (mu - wmu).abs() < 1e-9, "{at:?}");
+        }
     }
 
     #[test]

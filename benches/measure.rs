@@ -5,10 +5,11 @@
 //!
 //! Then, on a 120-frame 640×512 phantom video (rendered once under the target
 //! directory), what `analyze` runs after step 1, decoding from the file: the
-//! keyframe alone, the keyframe with its repeatability band of ± 10 frames in
-//! one pass (the band's cost is the difference), and the keyframe → PSA with
-//! its interval (the keyframe with its band, and the light readings), and the
-//! light's self-calibration over the frames up to the keyframe before it.
+//! keyframe alone, the keyframe with its repeatability band of the 20 frames
+//! before it in one pass (the band's cost is the difference), and the keyframe
+//! → PSA with its interval (the band, then its median frame with the light
+//! readings, as `analyze` measures an automatic keyframe), and the light's
+//! self-calibration over the frames up to the keyframe before it.
 
 use std::sync::atomic::AtomicBool;
 
@@ -103,18 +104,18 @@ fn band_and_interval(c: &mut Criterion) {
     );
     let mut g = c.benchmark_group("measure_band");
     g.sample_size(10);
-    let around = |src: &mut dyn FrameSource, est: &mut Photometric, half, readings: bool| {
+    let around = |src: &mut dyn FrameSource, est: &mut Photometric, before, readings: bool| {
         let again =
             if readings { uncertainty::estimators(&perturbed, &cal.camera) } else { Vec::new() };
-        let what = measure::Around { keyframe: k, half, again };
-        measure::measure_around(src, what, &ctx, est, &|_, _| {}, &no)
-            .unwrap_or_else(|e| panic!("{e}"))
+        let what = measure::Around { keyframe: k, before, again };
+        let measure = if readings { measure::measure_at_median } else { measure::measure_around };
+        measure(src, what, &ctx, est, &|_, _| {}, &no).unwrap_or_else(|e| panic!("{e}"))
     };
     g.bench_function(BenchmarkId::new("keyframe_alone", "640x512"), |b| {
         b.iter(|| around(src.as_mut(), &mut est, 0, false))
     });
-    g.bench_function(BenchmarkId::new("keyframe_and_band_pm10", "640x512"), |b| {
-        b.iter(|| around(src.as_mut(), &mut est, 10, false))
+    g.bench_function(BenchmarkId::new("keyframe_and_band_20_before", "640x512"), |b| {
+        b.iter(|| around(src.as_mut(), &mut est, analyze::BAND_FRAMES, false))
     });
     // The light's self-calibration that `analyze` runs before its pass: the
     // frames from the tracking start (0) to the keyframe, decoded again.
@@ -124,7 +125,7 @@ fn band_and_interval(c: &mut Criterion) {
     });
     g.bench_function(BenchmarkId::new("keyframe_to_psa_with_interval", "640x512"), |b| {
         b.iter(|| {
-            let measured = around(src.as_mut(), &mut est, 10, true);
+            let measured = around(src.as_mut(), &mut est, analyze::BAND_FRAMES, true);
             let readings =
                 uncertainty::readings(&perturbed, measured.again, &Default::default(), &mp);
             let m = measured.keyframe.measurement.as_ref().ok()?;

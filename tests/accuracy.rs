@@ -235,7 +235,8 @@ fn photometric_depth_relative_error_between_5_and_40_mm() {
 /// The keyframe and its band in one pass, spread over threads (an estimator
 /// each), give exactly what one thread gives and what measuring each frame on
 /// its own gives, and report progress up to the number of frames; so do the
-/// keyframe's readings with other estimators.
+/// keyframe's readings with other estimators, and the band's median frame
+/// measured in full after the band.
 #[test]
 fn band_over_threads_matches_one_thread() {
     let (name, params) = common::cases().remove(0);
@@ -248,38 +249,40 @@ fn band_over_threads_matches_one_thread() {
     let progress = |d: usize, _: usize| last.store(d, std::sync::atomic::Ordering::Relaxed);
     let ctx = MeasureContext { camera: &cal.camera, fov: &fov, segment: &seg, measure: &mp };
     let no = AtomicBool::new(false);
-    // Frame 50 is not a sync sample, so the pass decodes from the sync sample
+    // Frame 38 is not a sync sample, so the pass decodes from the sync sample
     // inside the band first.
     let starts = src.chunk_starts();
-    assert!(!starts.contains(&44) && starts.iter().any(|s| (45..=56).contains(s)), "{starts:?}");
+    assert!(!starts.contains(&38) && starts.iter().any(|s| (39..=50).contains(s)), "{starts:?}");
     let mut photo = Photometric::new(cal.light);
-    let around = |half| measure::Around { keyframe: 50, half, again: Vec::new() };
+    let around = |before| measure::Around { keyframe: 50, before, again: Vec::new() };
     let threaded =
-        measure::measure_around(src.as_mut(), around(6), &ctx, &mut photo, &progress, &no).unwrap();
+        measure::measure_around(src.as_mut(), around(12), &ctx, &mut photo, &progress, &no)
+            .unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13);
     let band = threaded.band.unwrap();
-    assert_eq!((band.frames, band.measured), ([44, 56], 13));
+    assert_eq!((band.frames, band.measured), ([38, 50], 13));
     let mut photo = Photometric::new(cal.light);
     let mut one_thread = Using(move |f: &Frame, c: &Cam, v: &FovMask| photo.estimate(f, c, v));
     let single =
-        measure::measure_around(src.as_mut(), around(6), &ctx, &mut one_thread, &|_, _| {}, &no)
+        measure::measure_around(src.as_mut(), around(12), &ctx, &mut one_thread, &|_, _| {}, &no)
             .unwrap();
     let single_band = single.band.unwrap();
     assert_eq!((band.psa, band.psd), (single_band.psa, single_band.psd));
     // Each frame measured on its own, the keyframe as `measure_frame` gives it.
     let mut photo = Photometric::new(cal.light);
-    let mut readings: Vec<(f64, f64)> = (44..=56)
+    let mut readings: Vec<(usize, f64, f64)> = (38..=50)
         .map(|f| {
             let m = measure::measure_frame(src.as_mut(), f, &ctx, &mut photo).unwrap();
-            m.measurement.map(|m| (m.psa, m.psd)).unwrap()
+            m.measurement.map(|m| (f, m.psa, m.psd)).unwrap()
         })
         .collect();
     let key = threaded.keyframe.measurement.unwrap();
-    assert_eq!((key.psa, key.psd), readings[6]);
-    readings.sort_by(|x, y| x.0.total_cmp(&y.0));
+    assert_eq!((50, key.psa, key.psd), readings[12]);
+    readings.sort_by(|x, y| x.1.total_cmp(&y.1));
+    assert!(readings.iter().all(|r| r.1 > 0.0), "a stenosis at every frame: {readings:?}");
     assert_eq!(
-        [band.psa[0], band.psa[1], band.psa[2]],
-        [readings[0].0, readings[6].0, readings[12].0]
+        ([band.psa[0], band.psa[1], band.psa[2]], band.median_frame),
+        ([readings[0].1, readings[6].1, readings[12].1], readings[6].0)
     );
     // Without a band, the keyframe alone; measured again with other
     // estimators, what each gives on its own.
@@ -287,7 +290,7 @@ fn band_over_threads_matches_one_thread() {
         Box::new(Photometric::new(cal.light)) as Box<dyn DepthEstimator>,
         Box::new(Photometric::closed_form(cal.light)),
     ];
-    let alone = measure::Around { keyframe: 50, half: 0, again };
+    let alone = measure::Around { keyframe: 50, before: 0, again };
     let alone =
         measure::measure_around(src.as_mut(), alone, &ctx, &mut photo, &|_, _| {}, &no).unwrap();
     assert!(alone.band.is_none());
@@ -296,6 +299,19 @@ fn band_over_threads_matches_one_thread() {
     let closed = measure::measure_frame(src.as_mut(), 50, &ctx, &mut closed_form).unwrap();
     let again: Vec<f64> = alone.again.into_iter().map(|m| m.unwrap().psa).collect();
     assert_eq!(again, [key.psa, closed.measurement.unwrap().psa]);
+    // The band, then its median frame in full with the other estimators;
+    // progress counts both passes.
+    let again = vec![Box::new(Photometric::closed_form(cal.light)) as Box<dyn DepthEstimator>];
+    let what = measure::Around { keyframe: 50, before: 12, again };
+    let at =
+        measure::measure_at_median(src.as_mut(), what, &ctx, &mut photo, &progress, &no).unwrap();
+    assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13 + 1 + 1);
+    let m = band.median_frame;
+    assert_eq!(at.band.map(|b| (b.psa, b.median_frame)), Some((band.psa, m)));
+    assert_eq!(at.keyframe.measurement.map(|x| x.psa).ok(), Some(band.psa[1]));
+    let closed = measure::measure_frame(src.as_mut(), m, &ctx, &mut closed_form).unwrap();
+    let again: Vec<f64> = at.again.into_iter().map(|x| x.unwrap().psa).collect();
+    assert_eq!(again, [closed.measurement.unwrap().psa]);
 }
 
 /// A 640×512 frame's shape from shading runs on 2×2 blocks (the default

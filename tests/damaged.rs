@@ -84,8 +84,9 @@ fn seeking_past_the_damage_works_and_the_damage_is_a_clear_error() {
     // The band leaves the lost frames out; the keyframe itself must decode.
     let (ok, j, err) = run(&["analyze", "--keyframe", "80", "--band", "10"], &bad);
     assert!(ok, "{err}");
-    assert_eq!(j["band"]["frames"], serde_json::json!([70, 90]));
-    assert!(j["band"]["measured"].as_u64().unwrap() <= 16, "{}", j["band"]);
+    // The keyframe and the 10 frames before it, 70-74 lost.
+    assert_eq!(j["band"]["frames"], serde_json::json!([70, 80]));
+    assert!(j["band"]["measured"].as_u64().unwrap() <= 6, "{}", j["band"]);
     let (ok, _, err) = run(&["analyze", "--keyframe", "65", "--band", "0"], &bad);
     assert!(!ok && err.contains("damaged.mp4") && err.contains("frame 65"), "{err}");
 }

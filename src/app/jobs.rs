@@ -14,7 +14,7 @@ use crate::io::{FrameSource, SourceError};
 use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::Scene;
 use crate::report::{self, ReportError, ReportMeta, scene};
-use crate::workflow::analyze::{AnalysisError, DepthChoice, LightChoice, Stage};
+use crate::workflow::analyze::{AnalysisError, BAND_FRAMES, DepthChoice, LightChoice, Stage};
 use crate::workflow::keyframe::KeyframeParams;
 use crate::workflow::{ProcedureAnalysis, Request, TrackingStart};
 
@@ -26,9 +26,6 @@ impl From<AnalysisError> for JobError {
         }
     }
 }
-
-/// Half-width of the repeatability band, frames.
-pub const BAND_HALF: usize = 10;
 
 /// Why a job of the app failed; every message names the file at fault.
 #[derive(Debug, thiserror::Error)]
@@ -157,7 +154,7 @@ pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
         depth: o.depth_model.clone().map_or(DepthChoice::Photometric, DepthChoice::Onnx),
         light: o.light,
         sections: a.section_override,
-        band: BAND_HALF,
+        band: BAND_FRAMES,
         // The sidecar's spec was checked when it was loaded or set.
         fov: a.fov.as_deref().and_then(|s| s.parse().ok()).unwrap_or(FovSpec::Auto),
         known_fov: a.fov_detected.as_ref().and_then(|d| d.valid_for(video)),

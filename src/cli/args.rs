@@ -9,7 +9,7 @@ use stenoscope::pipeline::fov::FovSpec;
 use stenoscope::pipeline::segment::SegmentParams;
 use stenoscope::pipeline::stenosis::Reading;
 use stenoscope::pipeline::track::TrackParams;
-use stenoscope::workflow::analyze::{DepthChoice, LightChoice};
+use stenoscope::workflow::analyze::{BAND_FRAMES, DepthChoice, LightChoice};
 use stenoscope::workflow::keyframe::KeyframeParams;
 use stenoscope::workflow::{Request, TrackingStart};
 
@@ -47,8 +47,8 @@ pub(crate) struct BatchArgs {
     /// Depth: photometric or an ONNX model file.
     #[arg(long, default_value = "photometric")]
     pub(crate) depth: String,
-    /// Half-width of the repeatability band, frames (0: none).
-    #[arg(long, default_value_t = 10)]
+    /// Repeatability band: the keyframe and this many frames before it (0: none); an automatic keyframe is measured at the band's median frame.
+    #[arg(long, default_value_t = BAND_FRAMES)]
     pub(crate) band: usize,
     /// Put DICOM inputs' patient and study values in the lines (else only the UIDs).
     #[arg(long)]
@@ -134,8 +134,8 @@ pub(crate) struct AnalyzeArgs {
     /// profile (robust, default) or paper (plane through the dark region's contour).
     #[arg(long, value_enum, default_value = "profile")]
     pub(crate) reading: ReadingArg,
-    /// Half-width of the repeatability band around the keyframe, frames (0: none).
-    #[arg(long, default_value_t = 10)]
+    /// Repeatability band: the keyframe and this many frames before it (0: none); an automatic keyframe is measured at the band's median frame.
+    #[arg(long, default_value_t = BAND_FRAMES)]
     pub(crate) band: usize,
     /// Also write the JSON to this file.
     #[arg(long)]

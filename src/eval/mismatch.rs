@@ -149,10 +149,13 @@ pub fn score(
         .map_err(|source| MismatchError::Analysis { path: dir.to_path_buf(), source })?;
     let keyframe = a.keyframe();
     let m = a.measurement();
-    let depth_errors = match (keyframe, a.measured.as_ref().and_then(|m| m.frame.as_ref())) {
-        (Some(k), Some(f)) => true_depth(k).map(|t| depth_errors(&f.depth, &t)).unwrap_or_default(),
-        _ => Default::default(),
-    };
+    let depth_errors =
+        match (a.measured_frame(), a.measured.as_ref().and_then(|m| m.frame.as_ref())) {
+            (Some(k), Some(f)) => {
+                true_depth(k).map(|t| depth_errors(&f.depth, &t)).unwrap_or_default()
+            }
+            _ => Default::default(),
+        };
     Ok(CaseResult {
         name: name.to_string(),
         perturbed,

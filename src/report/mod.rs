@@ -128,7 +128,12 @@ pub fn build(
         version: env!("CARGO_PKG_VERSION").to_string(),
         calibration: calibration.map_or_else(|| "none".to_string(), calibration_summary),
         keyframe: Some(keyframe),
-        keyframe_source: source.name().to_string(),
+        keyframe_source: match measured.measured_frame {
+            Some(f) if f != keyframe => {
+                format!("{}; measured at {}", source.name(), measured.frame_rule())
+            }
+            _ => source.name().to_string(),
+        },
         depth_model: measured.depth_model.clone(),
         fov: format!(
             "{}{}",

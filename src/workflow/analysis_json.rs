@@ -78,6 +78,9 @@ struct Timings {
 struct MeasuredWire<'a> {
     auto_keyframe: Option<usize>,
     keyframe_source: &'static str,
+    /// The frame the measurement, its sections and 3D model are from, and why.
+    measured_frame: Option<usize>,
+    measured_frame_rule: String,
     depth_model: &'a str,
     /// Where the light came from: "self" (found from the procedure, with what
     /// was found) or "declared" (the calibration's).
@@ -114,6 +117,7 @@ struct BandWire {
     psd: [f64; 3],
     frames: [usize; 2],
     measured: usize,
+    median_frame: usize,
 }
 
 #[derive(Serialize)]
@@ -160,7 +164,13 @@ fn uncertainty_wire(i: &Interval) -> UncertaintyWire<'_> {
 }
 
 fn band_wire(b: &Band) -> BandWire {
-    BandWire { psa: b.psa, psd: b.psd, frames: b.frames, measured: b.measured }
+    BandWire {
+        psa: b.psa,
+        psd: b.psd,
+        frames: b.frames,
+        measured: b.measured,
+        median_frame: b.median_frame,
+    }
 }
 
 fn incomplete_rule(mp: &MeasureParams) -> String {
@@ -215,6 +225,8 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
     MeasuredWire {
         auto_keyframe: a.auto_keyframe,
         keyframe_source: source.name(),
+        measured_frame: m.measured_frame,
+        measured_frame_rule: m.frame_rule(),
         depth_model: &m.depth_model,
         light_calibration: LightCalibrationWire {
             source: if m.light.is_some() { "self" } else { "declared" },

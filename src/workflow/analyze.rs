@@ -107,6 +107,23 @@ pub enum KeyframeSource {
     Manual,
 }
 
+impl Measured {
+    /// Which frame was measured, in words: "the keyframe", or for a band's
+    /// median frame "frame m, the median PSA of frames a–b (the keyframe and
+    /// the n before it)".
+    pub fn frame_rule(&self) -> String {
+        match (&self.band, self.measured_frame, self.keyframe) {
+            (Some(b), Some(m), Some((_, KeyframeSource::Auto))) => format!(
+                "frame {m}, the median PSA of frames {}–{} (the keyframe and the {} before it)",
+                b.frames[0],
+                b.frames[1],
+                b.frames[1] - b.frames[0]
+            ),
+            _ => "the keyframe".into(),
+        }
+    }
+}
+
 impl KeyframeSource {
     pub fn name(&self) -> &'static str {
         match self {
@@ -220,7 +237,9 @@ pub struct Request {
     pub reading: Reading,
     /// The clinician's section choices.
     pub sections: SectionOverride,
-    /// Half-width of the repeatability band, frames (0: none).
+    /// The repeatability band: the keyframe and this many frames before it
+    /// (0: none). With an automatic keyframe the band's median frame is the
+    /// one measured ([`Measured::measured_frame`]).
     pub band: usize,
     /// Measure the keyframe again with the light model perturbed (photometric
     /// depth) for the interval; the band is always part of it.
@@ -252,7 +271,7 @@ impl Request {
             light: LightChoice::default(),
             reading: Reading::Profile,
             sections: SectionOverride::default(),
-            band: 10,
+            band: BAND_FRAMES,
             uncertainty: true,
             include_patient: false,
             known_fov: None,
@@ -324,18 +343,34 @@ pub struct Timings {
     pub light: Option<f64>,
 }
 
+/// The frames before the keyframe in the default repeatability band
+/// ([`Request::band`]).
+pub const BAND_FRAMES: usize = 20;
+
 /// The measurement at the keyframe, and what it was measured with.
 #[derive(Clone, Debug)]
 pub struct Measured {
-    /// The measured frame and where it came from; `None` when the track never ended.
+    /// The keyframe and where it came from; `None` when the track never ended.
     pub keyframe: Option<(usize, KeyframeSource)>,
+    /// The frame measured in full ([`Measured::frame`]): the keyframe, or for
+    /// an automatic keyframe with a band, the band's median frame.
+    ///
+    /// Why not the keyframe itself: the paper's keyframe comes a fixed 26
+    /// frames after the stenosis' lumen first stands alone, and where that is
+    /// late (a blurred or low-contrast lumen qualifies late) the camera is
+    /// already near the stenosis. From there the healthy airway above it
+    /// leaves the view and the near-field light departs most from the model:
+    /// PSA falls frame by frame as the camera advances (METHOD, "Pitfalls").
+    /// The median over the keyframe and the frames before it is one frame's
+    /// reading, so its sections and 3D model are shown as measured.
+    pub measured_frame: Option<usize>,
     pub depth_model: String,
     /// The light found from the procedure, when it was self-calibrated.
     pub light: Option<SelfCalibration>,
     pub params: MeasureParams,
     /// The frame, its segmentation, depth, 3D model and measurement.
     pub frame: Option<FrameAnalysis>,
-    /// PSA and PSD over keyframe ± the band's half-width.
+    /// PSA and PSD over the keyframe and the band's frames before it.
     pub band: Option<Band>,
     /// The interval over the band and the photometric readings, when measurable.
     pub interval: Option<Interval>,
@@ -376,6 +411,11 @@ impl ProcedureAnalysis {
             Some(m) => m.keyframe.map(|k| k.0),
             None => self.auto_keyframe,
         }
+    }
+
+    /// The frame the measurement is from ([`Measured::measured_frame`]).
+    pub fn measured_frame(&self) -> Option<usize> {
+        self.measured.as_ref().and_then(|m| m.measured_frame)
     }
 
     /// The measurement, or why there is none.
@@ -537,6 +577,7 @@ pub fn analyze_with(
         depth_model: depth.name(),
         light: None,
         params,
+        measured_frame: None,
         frame: None,
         band: None,
         interval: None,
@@ -578,22 +619,29 @@ pub fn analyze_with(
                 (Some(r), uncertainty::self_calibrated_perturbations(light, sc, &r, edge))
             }
         };
-        // The keyframe, its band and its light readings, in one pass.
+        // The keyframe, its band and its light readings; an automatic
+        // keyframe at the band's median frame.
         progress(Stage::Measure, 0, 1);
         let t2 = Instant::now();
         let report = |d, t| progress(Stage::Measure, d, t);
         let what = measure::Around {
             keyframe: k,
-            half: req.band,
+            before: req.band,
             again: uncertainty::estimators(&perturbed, &camera),
         };
-        let around =
-            measure::measure_around(frames.as_mut(), what, &ctx, depth.as_mut(), &report, cancel)
-                .map_err(|e| match e {
+        let at_median = matches!(keyframe, Some((_, KeyframeSource::Auto)));
+        let measure = match at_median {
+            true => measure::measure_at_median,
+            false => measure::measure_around,
+        };
+        let around = measure(frames.as_mut(), what, &ctx, depth.as_mut(), &report, cancel)
+            .map_err(|e| match e {
                 FrameError::Cancelled => AnalysisError::Cancelled,
                 e => e.into(),
             })?;
         timings.pass = Some(ms(t2));
+        measured.measured_frame =
+            Some(around.band.as_ref().filter(|_| at_median).map_or(k, |b| b.median_frame));
         measured.band = around.band;
         let mut fa = around.keyframe;
         // The band took the keyframe's reading as measured automatically.

@@ -174,7 +174,8 @@ pub fn measure_segmented(
     Ok((d, cloud, measurement))
 }
 
-/// PSA and PSD over the frames around the keyframe: [min, median, max].
+/// PSA and PSD over the keyframe and the frames before it: [min, the median
+/// frame's, max].
 #[derive(Clone, Debug, Serialize)]
 pub struct Band {
     pub psa: [f64; 3],
@@ -182,21 +183,50 @@ pub struct Band {
     pub frames: [usize; 2],
     /// Frames of the band that were measurable.
     pub measured: usize,
+    /// The frame whose PSA is the median of the readings that agree with the
+    /// keyframe's on whether the airway narrows (PSA > 0), the upper one of
+    /// the middle two when their count is even, the one nearest the keyframe
+    /// among equal readings. A frame that finds no narrowing where the
+    /// keyframe finds one has not resolved it (too far, for a mild stenosis);
+    /// it is not a reading of that stenosis.
+    pub median_frame: usize,
 }
 
-fn min_med_max(v: &mut [f64]) -> [f64; 3] {
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    let med = if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) };
-    [v[0], med, v[n - 1]]
+impl Band {
+    /// The band of `readings` (frame, PSA, PSD) over frames `[a, b]`, the
+    /// keyframe's among them; `None` when the keyframe's is not.
+    fn of(readings: &[(usize, f64, f64)], frames: [usize; 2], keyframe: usize) -> Option<Self> {
+        let narrows = readings.iter().find(|r| r.0 == keyframe)?.1 > 0.0;
+        let mut agree: Vec<_> = readings.iter().filter(|r| (r.1 > 0.0) == narrows).collect();
+        agree.sort_by(|x, y| x.1.total_cmp(&y.1));
+        let median = agree[agree.len() / 2].1;
+        let median_frame = agree.iter().filter(|r| r.1 == median).map(|r| r.0).max()?;
+        let range = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            (v[0], v[v.len() - 1])
+        };
+        let (psa, psd): (Vec<f64>, Vec<f64>) = readings.iter().map(|r| (r.1, r.2)).unzip();
+        let ((psa_lo, psa_hi), (psd_lo, psd_hi)) = (range(&mut { psa }), range(&mut { psd }));
+        let (_, psa_med, psd_med) = readings.iter().find(|r| r.0 == median_frame)?;
+        Some(Self {
+            psa: [psa_lo, *psa_med, psa_hi],
+            psd: [psd_lo, *psd_med, psd_hi],
+            frames,
+            measured: readings.len(),
+            median_frame,
+        })
+    }
 }
 
 /// What [`measure_around`] measures: the keyframe, its band, and the
 /// keyframe again with other estimators.
 pub struct Around {
     pub keyframe: usize,
-    /// The band's half-width: keyframe ± half, clipped to the video (0: no band).
-    pub half: usize,
+    /// The band: the keyframe and this many frames before it, clipped to the
+    /// video (0: no band). Before, not around: the camera advances, and the
+    /// frames after the keyframe come nearer the stenosis, where the healthy
+    /// airway above it leaves the view.
+    pub before: usize,
     /// Estimators to measure the keyframe with too, on its segmentation (the
     /// light models of the interval).
     pub again: Vec<Box<dyn DepthEstimator>>,
@@ -208,8 +238,9 @@ pub struct Around {
 pub struct AroundKeyframe {
     /// Everything measured at the keyframe.
     pub keyframe: FrameAnalysis,
-    /// PSA and PSD over keyframe ± half, the keyframe's own reading among
-    /// them; `None` with half 0, or when the keyframe is not measurable.
+    /// PSA and PSD over the keyframe and the `before` frames before it, the
+    /// keyframe's own reading among them; `None` with `before` 0, or when the
+    /// keyframe is not measurable.
     pub band: Option<Band>,
     /// The keyframe's measurement with each of [`Around::again`], in order.
     pub again: Vec<Result<Measurement, MeasureError>>,
@@ -232,8 +263,8 @@ enum Job {
 enum Done {
     /// The keyframe's depth, 3D model and measurement, and its timings.
     Keyframe(Box<Result<(Measured, MeasureTimings), FrameError>>),
-    /// A band frame's (PSA, PSD), `None` when it is not measurable.
-    Reading(Result<Option<(f64, f64)>, FrameError>),
+    /// A band frame's (frame, PSA, PSD), `None` when it is not measurable.
+    Reading(Result<Option<(usize, f64, f64)>, FrameError>),
     /// The `.0`th other reading of the keyframe.
     Again(usize, Result<Result<Measurement, MeasureError>, FrameError>),
 }
@@ -262,7 +293,7 @@ fn decoding_order(a: usize, b: usize, starts: &[usize]) -> Vec<usize> {
     }
 }
 
-/// Measures the keyframe, its band (with `half` > 0) and the keyframe again
+/// Measures the keyframe, its band (with `before` > 0) and the keyframe again
 /// with each of the `again` estimators, in one pass. Every frame, the keyframe
 /// among them, is decoded once, on the calling thread, in `decoding_order`;
 /// the keyframe is segmented there too, so that its other readings start as
@@ -289,11 +320,10 @@ pub fn measure_around(
     progress: &dyn Fn(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<AroundKeyframe, FrameError> {
-    let Around { keyframe, half, mut again } = what;
+    let Around { keyframe, before, mut again } = what;
     source.check_index(keyframe)?;
     let path = source.info().path.clone();
-    let (a, b) = (keyframe.saturating_sub(half), keyframe.saturating_add(half));
-    let b = b.min(source.info().frames - 1);
+    let (a, b) = (keyframe.saturating_sub(before), keyframe);
     let others = again.len();
     let total = b + 1 - a + others;
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total);
@@ -316,7 +346,7 @@ pub fn measure_around(
         let result = match job {
             Job::Frame(f, frame, decode_ms) => Done::Reading(
                 measure_decoded(frame, decode_ms, f, &path, ctx, est)
-                    .map(|r| r.measurement.ok().map(|m| (m.psa, m.psd))),
+                    .map(|r| r.measurement.ok().map(|m| (f, m.psa, m.psd))),
             ),
             Job::Key(key, mut t) => Done::Keyframe(Box::new(
                 measure_segmented(&key.0, &key.1, keyframe, &path, ctx, est, &mut t)
@@ -336,7 +366,7 @@ pub fn measure_around(
             return;
         }
     };
-    let mut pairs: Vec<(f64, f64)> = Vec::new();
+    let mut readings: Vec<(usize, f64, f64)> = Vec::new();
     let mut measured_key: Option<(Measured, MeasureTimings)> = None;
     let mut other_readings: Vec<Option<Result<Measurement, MeasureError>>> =
         (0..others).map(|_| None).collect();
@@ -347,7 +377,7 @@ pub fn measure_around(
         progress(done, total);
         let reading = match d {
             Done::Keyframe(m) => (*m).map(|m| {
-                let reading = m.0.2.as_ref().ok().map(|m| (m.psa, m.psd));
+                let reading = m.0.2.as_ref().ok().map(|m| (keyframe, m.psa, m.psd));
                 measured_key = Some(m);
                 reading
             }),
@@ -358,7 +388,7 @@ pub fn measure_around(
             }),
         };
         match reading {
-            Ok(p) => pairs.extend(p),
+            Ok(p) => readings.extend(p),
             Err(e) => {
                 if outcome.is_ok() {
                     *outcome = Err(e);
@@ -448,23 +478,82 @@ pub fn measure_around(
     let (frame, segmentation) = Arc::try_unwrap(key).unwrap_or_else(|shared| (*shared).clone());
     let keyframe = FrameAnalysis { frame, segmentation, depth: d, cloud, measurement, timings };
     progress(total, total);
-    if half == 0 || keyframe.measurement.is_err() || pairs.is_empty() {
-        return Ok(AroundKeyframe { keyframe, band: None, again });
-    }
-    let (mut psa, mut psd): (Vec<f64>, Vec<f64>) = pairs.into_iter().unzip();
-    let measured = psa.len();
-    let band = Some(Band {
-        psa: min_med_max(&mut psa),
-        psd: min_med_max(&mut psd),
-        frames: [a, b],
-        measured,
-    });
+    let band = match before == 0 || keyframe.measurement.is_err() {
+        true => None,
+        false => Band::of(&readings, [a, b], b),
+    };
     Ok(AroundKeyframe { keyframe, band, again })
+}
+
+/// Measures the band of `what` first (the keyframe and the frames before
+/// it), then the band's median frame ([`Band::median_frame`]) in full with the
+/// `again` estimators: what `analyze` reports for an automatic keyframe
+/// ([`crate::workflow::analyze::Measured::measured_frame`]). Without a band
+/// (`before` 0, or a keyframe that does not measure), as [`measure_around`].
+/// Progress counts both passes.
+///
+/// # Errors
+/// As [`measure_around`].
+pub fn measure_at_median(
+    source: &mut dyn FrameSource,
+    what: Around,
+    ctx: &MeasureContext<'_>,
+    depth: &mut dyn DepthEstimator,
+    progress: &dyn Fn(usize, usize),
+    cancel: &AtomicBool,
+) -> Result<AroundKeyframe, FrameError> {
+    let Around { keyframe, before, again } = what;
+    if before == 0 {
+        return measure_around(
+            source,
+            Around { keyframe, before, again },
+            ctx,
+            depth,
+            progress,
+            cancel,
+        );
+    }
+    let band_jobs = keyframe - keyframe.saturating_sub(before) + 1;
+    let total = band_jobs + 1 + again.len();
+    let first = Around { keyframe, before, again: Vec::new() };
+    let report = |d, _| progress(d, total);
+    let first = measure_around(source, first, ctx, depth, &report, cancel)?;
+    let Some(band) = first.band else { return Ok(first) };
+    let median = Around { keyframe: band.median_frame, before: 0, again };
+    let report = |d, _| progress(band_jobs + d, total);
+    let at = measure_around(source, median, ctx, depth, &report, cancel)?;
+    Ok(AroundKeyframe { band: Some(band), ..at })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The band's median frame is the median reading among the frames that
+    /// agree with the keyframe on whether the airway narrows; its range is
+    /// every frame's.
+    #[test]
+    fn the_median_frame_is_read_among_the_frames_that_agree_with_the_keyframe() {
+        // Frames 10-14 too far to resolve a mild stenosis (PSA 0), 15-20 find it;
+        // the keyframe is 20.
+        let mut r: Vec<(usize, f64, f64)> = (10..15).map(|f| (f, 0.0, 0.0)).collect();
+        r.extend([(15, 41.0, 23.0), (16, 40.0, 22.5), (17, 39.0, 22.0)]);
+        r.extend([(18, 38.0, 21.0), (19, 37.0, 20.5), (20, 36.0, 20.0)]);
+        let b = Band::of(&r, [10, 20], 20).unwrap();
+        // Six readings find it: the upper of the middle two, 39 (frame 17).
+        assert_eq!((b.median_frame, b.psa, b.psd), (17, [0.0, 39.0, 41.0], [0.0, 22.0, 23.0]));
+        assert_eq!((b.frames, b.measured), ([10, 20], 11));
+        // A keyframe that finds no narrowing: the frames that find none, the
+        // one nearest the keyframe among equal readings.
+        r.push((21, 0.0, 0.0));
+        let b = Band::of(&r, [10, 21], 21).unwrap();
+        assert_eq!((b.median_frame, b.psa[1]), (21, 0.0));
+        // Equal readings: the one nearest the keyframe.
+        let same = [(5, 50.0, 30.0), (6, 50.0, 30.0), (7, 50.0, 30.0), (8, 60.0, 35.0)];
+        assert_eq!(Band::of(&same, [5, 8], 8).unwrap().median_frame, 7);
+        // Without the keyframe's own reading there is no band.
+        assert!(Band::of(&same, [5, 9], 9).is_none());
+    }
 
     /// Every frame of the band once; from a sync sample inside the band first
     /// when the band's first frame is not one.

@@ -533,6 +533,7 @@ mod tests {
             psd: [37.0, 42.0, 44.0],
             frames: [10, 30],
             measured: 21,
+            median_frame: 22,
         };
         let readings = vec![
             LightReading { what: "gamma 1.8".into(), psa: Some(73.5), psd: Some(48.0) },

@@ -75,6 +75,9 @@ fn results_ui(ui: &mut egui::Ui, state: &AppState) {
                         b.frames[0], b.frames[1], b.psa[0], b.psa[2], b.psa[1]
                     ));
                 }
+                if let Some(m) = measured.filter(|m| m.measured_frame != a.keyframe()) {
+                    ui.label(format!("Measured at {}", m.frame_rule()));
+                }
             }
             Err(e) => {
                 ui.colored_label(RED, format!("Not measurable: {e}"));

@@ -10,7 +10,7 @@
 //! ├ HAS OBS CONTEXT  UIDREF Device Observer UID, TEXT name, manufacturer, model
 //! ├ HAS CONCEPT MOD  CODE Procedure reported = (18744-3, LN, "Bronchoscopy study")
 //! ├ CONTAINS CONTAINER Image Library (source DICOM only)          TID 1600
-//! │  └ CONTAINER Image Library Group └ IMAGE the source, frame = keyframe + 1
+//! │  └ CONTAINER Image Library Group └ IMAGE the source, frame = measured frame + 1
 //! └ CONTAINS CONTAINER Imaging Measurements (126010, DCM)
 //!    └ CONTAINER Measurement Group (125007, DCM)                  TID 1501
 //!       ├ HAS OBS CONTEXT TEXT Tracking Identifier, UIDREF Tracking Unique Identifier
@@ -97,7 +97,7 @@ impl Findings {
     pub fn of(a: &ProcedureAnalysis, path: &Path) -> Result<Self, DicomError> {
         let refuse = |reason: String| DicomError::NotMeasured { path: path.to_path_buf(), reason };
         let m = a.measurement().map_err(refuse)?;
-        let (Some(measured), Some(keyframe)) = (a.measured.as_ref(), a.keyframe()) else {
+        let (Some(measured), Some(keyframe)) = (a.measured.as_ref(), a.measured_frame()) else {
             return Err(refuse("no keyframe was measured".into()));
         };
         if !(m.psa.is_finite() && m.psd.is_finite()) {

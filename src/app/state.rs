@@ -12,6 +12,7 @@ use super::sidecar::{self, Annotations, DetectedFov, SidecarError};
 use crate::pipeline::fov::FovSpec;
 use crate::render::offscreen::Scene;
 use crate::workflow::ProcedureAnalysis;
+use crate::workflow::analyze::AutoKeyframeRule;
 pub use crate::workflow::analyze::KeyframeSource;
 
 /// Which overlay layers are drawn on the frame.
@@ -112,6 +113,13 @@ impl Review {
 
     pub fn seek(&mut self, frame: usize) {
         self.current = frame.min(self.frames.saturating_sub(1));
+    }
+
+    /// How the automatic keyframe was found, in words, when not by the
+    /// paper's rule.
+    pub fn auto_keyframe_note(&self) -> Option<&'static str> {
+        let rule = self.analysis.as_ref()?.auto_keyframe_rule;
+        (rule != AutoKeyframeRule::Paper).then(|| rule.describe())
     }
 
     /// The keyframe that is measured: the override, else the automatic one.

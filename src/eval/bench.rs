@@ -123,6 +123,8 @@ pub fn run_one(
             None
         },
         depth: depth.clone(),
+        // The paper's keyframes only.
+        unseen_keyframe: false,
         band: 0,
         // Tables 2 and 3 score the point estimate.
         uncertainty: false,

@@ -3,7 +3,7 @@
 //! and the Markdown tables of PSA/PSD error per perturbation and of the depth
 //! error binned by true depth (issue 12).
 //!
-//! Depth error, at the measured keyframe: with z the estimate and z* the exact
+//! Depth error, at the frame measured: with z the estimate and z* the exact
 //! depth on the frame's valid pixels (both finite and positive), the scale is
 //! s = median(z*/z) and each pixel's relative error |s z − z*| / z*. Pixels
 //! whose wall point lies beyond the stenosis's narrowest section form their
@@ -48,6 +48,8 @@ pub struct CaseResult {
     /// The reported PSA interval, [low, high].
     pub psa_interval: Option<[f64; 2]>,
     pub keyframe: Option<usize>,
+    /// The frame measured (the band's median frame), where it is not the keyframe.
+    pub measured_frame: Option<usize>,
     /// Whether the keyframe lies in the ground-truth interval.
     pub keyframe_correct: bool,
     /// Why the case was not measured, if it was not.
@@ -166,6 +168,7 @@ pub fn score(
         psd: m.as_ref().ok().map(|m| m.psd),
         psa_interval: a.measured.as_ref().and_then(|m| m.interval.as_ref()).map(|i| i.psa),
         keyframe,
+        measured_frame: a.measured_frame().filter(|&f| Some(f) != keyframe),
         keyframe_correct: match (keyframe, gt.keyframe_interval) {
             (Some(k), Some((lo, hi))) => (lo..=hi).contains(&k),
             _ => false,
@@ -230,7 +233,7 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
         md += &row(k, &with);
     }
     md += &row("**all**", &cases.iter().collect::<Vec<_>>());
-    md += "\n| case | perturbed | keyframe | PSA GT | PSA | interval | PSD GT | PSD | depth error by bin (%) | note |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    md += "\n| case | perturbed | keyframe → frame measured | PSA GT | PSA | interval | PSD GT | PSD | depth error by bin (%) | note |\n|---|---|---|---|---|---|---|---|---|---|\n";
     for c in cases {
         let depth: Vec<String> = c
             .depth_errors
@@ -238,11 +241,12 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
             .map(|e| median(&mut e.clone()).map_or("—".into(), |m| format!("{:.1}", 100.0 * m)))
             .collect();
         md += &format!(
-            "| {} | {} | {}{} | {:.2} | {} | {} | {:.2} | {} | {} | {} |\n",
+            "| {} | {} | {}{}{} | {:.2} | {} | {} | {:.2} | {} | {} | {} |\n",
             c.name,
             if c.perturbed.is_empty() { "—".into() } else { c.perturbed.join(", ") },
             c.keyframe.map_or("—".into(), |k| k.to_string()),
             if c.keyframe_correct { "" } else { " (outside)" },
+            c.measured_frame.map_or(String::new(), |f| format!(" → {f}")),
             c.psa_gt,
             num(c.psa),
             c.psa_interval.map_or("—".into(), |[lo, hi]| format!("{lo:.1}–{hi:.1}")),
@@ -347,6 +351,7 @@ mod tests {
             psd: Some(0.5),
             psa_interval: Some([0.0, 6.0]),
             keyframe: Some(40),
+            measured_frame: Some(31),
             keyframe_correct: true,
             note: None,
             depth_errors: [vec![0.01, 0.03, 0.02], vec![0.05], vec![0.2, 0.1, 0.125], Vec::new()],
@@ -354,5 +359,6 @@ mod tests {
         let md = markdown("t", std::slice::from_ref(&case), &["falloff"]);
         let row = md.lines().find(|l| l.starts_with("| healthy_x |"));
         assert!(row.is_some_and(|r| r.contains("| 2.0 / 5.0 / 12.5 / — |")), "{md}");
+        assert!(row.is_some_and(|r| r.contains("| 40 → 31 |")), "{md}");
     }
 }

@@ -107,6 +107,11 @@ pub struct KeyframeSelector {
     last_detections: Vec<BoxXywh>,
     ever_tracked: bool,
     keyframe: Option<usize>,
+    /// Frames since a live track last matched a detection of the frame's own
+    /// (not one repeated from an earlier frame).
+    unseen: u32,
+    /// See [`KeyframeSelector::unseen_keyframe`].
+    unseen_keyframe: Option<usize>,
 }
 
 /// One frame's record from [`KeyframeSelector::push`].
@@ -126,6 +131,8 @@ impl KeyframeSelector {
             last_detections: Vec::new(),
             ever_tracked: false,
             keyframe: None,
+            unseen: 0,
+            unseen_keyframe: None,
         }
     }
 
@@ -144,12 +151,35 @@ impl KeyframeSelector {
         if is_keyframe {
             self.keyframe = Some(index);
         }
+        let seen = !reused_previous && outcome.track.is_some_and(|t| t.lost == 0);
+        if self.unseen > self.tracker.params.max_lost {
+            // Unseen for long enough: the next frame with a lumen of its own.
+            if !detections.is_empty() && self.unseen_keyframe.is_none() {
+                self.unseen_keyframe = Some(index);
+            }
+        } else if self.tracker.tracks().is_empty() || seen {
+            self.unseen = 0;
+        } else {
+            self.unseen += 1;
+        }
         FrameStep { outcome, reused_previous, is_keyframe }
     }
 
     /// The keyframe, once found.
     pub fn keyframe(&self) -> Option<usize> {
         self.keyframe
+    }
+
+    /// Once a live track has gone `max_lost` + 1 frames without matching a
+    /// detection of the frame's own, the first frame from there with a
+    /// qualifying component of its own. Without the paper's repetition of
+    /// the previous detections (which keeps a track alive for as long as
+    /// nothing qualifies) the tracker would have deleted the track there,
+    /// and a keyframe needs a lumen to measure. A fallback for a procedure
+    /// whose keyframe never comes because its lumen stops qualifying after
+    /// the cords and qualifies again only late.
+    pub fn unseen_keyframe(&self) -> Option<usize> {
+        self.unseen_keyframe
     }
 }
 
@@ -274,6 +304,48 @@ mod tests {
         }
         assert_eq!(kf, Some(35), "26 frames after the last match at frame 9");
         assert_eq!(k.keyframe(), Some(35));
+    }
+
+    /// A track kept alive only by repeated detections: no keyframe by the
+    /// paper's rule, and the frame 26 frames after its last own match as the
+    /// fallback; a track that keeps matching its own detections has none.
+    #[test]
+    fn a_track_living_on_repeated_detections_gives_the_unseen_keyframe() {
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        for i in 0..10 {
+            k.push(i, &[shifted(i as i64)]);
+        }
+        // Nothing qualifies from frame 10 to 79: frame 9's box is repeated.
+        for i in 10..80 {
+            assert!(k.push(i, &[]).reused_previous);
+        }
+        assert_eq!((k.keyframe(), k.unseen_keyframe()), (None, None), "no lumen to measure");
+        // A lumen of its own again at 80, elsewhere: the paper's track lives on.
+        k.push(80, &[BoxXywh::new(0, 0, 20, 20)]);
+        assert_eq!((k.keyframe(), k.unseen_keyframe()), (None, Some(80)));
+        // A miss of its own resets nothing, a match of its own does.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        k.push(0, &[A]);
+        for i in 1..20 {
+            k.push(i, &[]);
+        }
+        k.push(20, &[A]);
+        for i in 21..46 {
+            k.push(i, &[]);
+        }
+        k.push(46, &[A]);
+        assert_eq!(k.unseen_keyframe(), None, "matched 26 frames after the match at 20");
+        for i in 47..73 {
+            k.push(i, &[]);
+        }
+        k.push(73, &[A]);
+        assert_eq!(k.unseen_keyframe(), Some(73));
+        // Tracked to the end: neither.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        for i in 0..100 {
+            k.push(i, &[A]);
+        }
+        assert_eq!((k.keyframe(), k.unseen_keyframe()), (None, None));
     }
 
     #[test]

@@ -14,6 +14,7 @@ pub mod scene;
 use crate::io::calib::Calibration;
 use crate::pipeline::camera::LensModel;
 use crate::workflow::ProcedureAnalysis;
+use crate::workflow::analyze::{AutoKeyframeRule, KeyframeSource};
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
@@ -128,12 +129,16 @@ pub fn build(
         version: env!("CARGO_PKG_VERSION").to_string(),
         calibration: calibration.map_or_else(|| "none".to_string(), calibration_summary),
         keyframe: Some(keyframe),
-        keyframe_source: match measured.measured_frame {
-            Some(f) if f != keyframe => {
-                format!("{}; measured at {}", source.name(), measured.frame_rule())
+        keyframe_source: match (source, a.auto_keyframe_rule) {
+            (KeyframeSource::Auto, AutoKeyframeRule::Unseen) => {
+                "auto; the track never ended".into()
             }
             _ => source.name().to_string(),
         },
+        measured_at: measured
+            .measured_frame
+            .filter(|&f| f != keyframe)
+            .map(|f| (f, measured.frame_rule())),
         depth_model: measured.depth_model.clone(),
         fov: format!(
             "{}{}",

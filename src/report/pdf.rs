@@ -31,6 +31,9 @@ pub struct ReportContent {
     pub calibration: String,
     pub keyframe: Option<usize>,
     pub keyframe_source: String,
+    /// The frame measured and why, when it is not the keyframe (an automatic
+    /// keyframe is measured at its band's median frame).
+    pub measured_at: Option<(usize, String)>,
     pub depth_model: String,
     /// The field of view: its shape and confidence, and a warning when it is uncertain.
     pub fov: String,
@@ -179,15 +182,18 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     let cap_y = img_top + h1.max(h2) + 12.0;
     let kf =
         c.keyframe.map_or("none".to_string(), |k| format!("frame {k} ({})", c.keyframe_source));
-    text(
-        &mut s,
-        MARGIN,
-        cap_y,
-        7.5,
-        grey,
-        &format!("Keyframe, {kf}: lumen (cyan), detection (yellow),"),
-    );
-    text(&mut s, MARGIN, cap_y + 9.0, 7.5, grey, "darkest pixel (red), field of view (white)");
+    let (first, second) = match (&c.measured_at, c.keyframe) {
+        (Some((m, _)), Some(k)) => (
+            format!("Frame {m} (measured; keyframe {k}, {}): lumen (cyan),", c.keyframe_source),
+            "detection (yellow), darkest pixel (red), field of view (white)",
+        ),
+        _ => (
+            format!("Keyframe, {kf}: lumen (cyan), detection (yellow),"),
+            "darkest pixel (red), field of view (white)",
+        ),
+    };
+    text(&mut s, MARGIN, cap_y, 7.5, grey, &first);
+    text(&mut s, MARGIN, cap_y + 9.0, 7.5, grey, second);
     text(&mut s, MARGIN + box_w + 15.0, cap_y, 7.5, grey, "3D model: stenosis section (green),");
     text(
         &mut s,
@@ -228,6 +234,9 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
                 notes.push(format!(
                     "Repeatability: PSA median {med:.1} % (range {lo:.1}–{hi:.1} %) over frames {a}–{b}"
                 ));
+            }
+            if let Some((_, rule)) = &c.measured_at {
+                notes.push(format!("Measured at {rule}"));
             }
             for note in notes {
                 text(&mut s, MARGIN, ry, 9.5, ink, &note);

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde::{Serialize, Serializer};
 
-use super::analyze::{KeyframeSource, Measured, ProcedureAnalysis};
+use super::analyze::{AutoKeyframeRule, KeyframeSource, Measured, ProcedureAnalysis};
 use super::measure::{Band, MeasureTimings};
 use super::uncertainty::{Interval, LightReading, SpannedRange};
 use crate::pipeline::fov::FovReport;
@@ -45,6 +45,8 @@ struct Wire<'a> {
     tracking_start_source: String,
     fov: FovReport,
     keyframe: Option<usize>,
+    /// "paper", or "unseen" where the paper's keyframe never came.
+    auto_keyframe_rule: AutoKeyframeRule,
     #[serde(flatten)]
     measured: Option<MeasuredWire<'a>>,
 }
@@ -276,6 +278,7 @@ impl Serialize for ProcedureAnalysis {
             tracking_start_source: self.tracking_start_source.describe(),
             fov: self.fov.report(),
             keyframe: self.keyframe(),
+            auto_keyframe_rule: self.auto_keyframe_rule,
             measured: self.measured.as_ref().map(|m| measured_wire(self, m)),
         }
         .serialize(s)

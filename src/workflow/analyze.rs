@@ -4,8 +4,9 @@
 //! everything they draw, print or score. No consumer runs a stage itself.
 //!
 //! The order is the paper's: the keyframe pass over the procedure (step 1,
-//! §3.2), then the measurement at the keyframe (step 2, §3.3) and the
-//! repeatability band around it.
+//! §3.2), then the measurement at the keyframe (step 2, §3.3) with the
+//! repeatability band before it; an automatic keyframe is measured at the
+//! band's median frame ([`Measured::measured_frame`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -97,6 +98,32 @@ pub fn depth_estimator(
         DepthChoice::Photometric => Box::new(Photometric::for_camera(cal.light, &cal.camera)),
         DepthChoice::Onnx(path) => Box::new(OnnxDepth::load(path)?),
     })
+}
+
+/// How step 1 found the automatic keyframe.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoKeyframeRule {
+    /// The first frame at which no track remains (paper §3.2).
+    #[default]
+    Paper,
+    /// The track never ended: after the cords nothing qualified for longer
+    /// than `max_lost` frames, and the paper's repeated detections kept it
+    /// alive. The keyframe is the first frame after that with a lumen of its
+    /// own ([`crate::pipeline::track::KeyframeSelector::unseen_keyframe`]).
+    Unseen,
+}
+
+impl AutoKeyframeRule {
+    /// In words, for the app and the report.
+    pub fn describe(&self) -> &'static str {
+        match self {
+            Self::Paper => "the first frame with no track (paper)",
+            Self::Unseen => {
+                "the track never ended: no lumen qualified for over max_lost frames, and the keyframe is the first frame after with one"
+            }
+        }
+    }
 }
 
 /// Where the measured keyframe came from.
@@ -224,6 +251,9 @@ pub struct Request {
     pub start: TrackingStart,
     /// Measure this frame instead of the automatic keyframe.
     pub keyframe: Option<usize>,
+    /// Where the paper's keyframe never comes, take the frame its track went
+    /// unseen ([`AutoKeyframeRule::Unseen`]); off for the paper's tables.
+    pub unseen_keyframe: bool,
     /// Run the pass to the end of the video (per-frame records for every frame)
     /// instead of stopping at the keyframe.
     pub to_end: bool,
@@ -263,6 +293,7 @@ impl Request {
             fov: FovSpec::Auto,
             start: TrackingStart::Default,
             keyframe: None,
+            unseen_keyframe: true,
             to_end: false,
             threads: 0,
             params: KeyframeParams::default(),
@@ -393,8 +424,9 @@ pub struct ProcedureAnalysis {
     /// The first frame the field of view was detected from, when it was
     /// detected (see [`keyframe::KeyframeResult::fov_detected_from`]).
     pub fov_detected_from: Option<usize>,
-    /// The keyframe of the intensity pass (step 1).
+    /// The keyframe of the intensity pass (step 1), and by which rule.
     pub auto_keyframe: Option<usize>,
+    pub auto_keyframe_rule: AutoKeyframeRule,
     /// Frames from the tracking start to the keyframe (or the end).
     pub per_frame: Vec<FrameRecord>,
     /// `None` when only the keyframe pass was asked for.
@@ -549,7 +581,13 @@ pub fn analyze_with(
         },
         fov: pass.fov,
         fov_detected_from: pass.fov_detected_from,
-        auto_keyframe: pass.keyframe,
+        auto_keyframe: pass.keyframe.or(pass.unseen_keyframe.filter(|_| req.unseen_keyframe)),
+        auto_keyframe_rule: match pass.keyframe {
+            None if req.unseen_keyframe && pass.unseen_keyframe.is_some() => {
+                AutoKeyframeRule::Unseen
+            }
+            _ => AutoKeyframeRule::Paper,
+        },
         per_frame: pass.per_frame,
         measured: None,
         timings,

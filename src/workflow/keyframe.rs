@@ -157,6 +157,11 @@ pub struct KeyframeResult {
     /// Why, when the start was found automatically.
     pub start_reason: Option<StartReason>,
     pub keyframe: Option<usize>,
+    /// Where the paper's keyframe never came: once its track had gone
+    /// `max_lost` + 1 frames without a detection of its own (living on the
+    /// repeated ones), the next frame with a lumen of its own
+    /// ([`KeyframeSelector::unseen_keyframe`]).
+    pub unseen_keyframe: Option<usize>,
     /// Frames from the tracking start up to the keyframe (or the end).
     pub per_frame: Vec<FrameRecord>,
 }
@@ -367,7 +372,16 @@ pub fn run(
             (selector.keyframe(), found.start, Some(found.reason))
         }
     };
-    Ok(KeyframeResult { fov, fov_detected_from, start, start_reason, keyframe, per_frame })
+    let unseen_keyframe = selector.unseen_keyframe().filter(|_| keyframe.is_none());
+    Ok(KeyframeResult {
+        fov,
+        fov_detected_from,
+        start,
+        start_reason,
+        keyframe,
+        unseen_keyframe,
+        per_frame,
+    })
 }
 
 /// One frame and its step-1 segmentation with the given FOV and thresholds

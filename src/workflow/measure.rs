@@ -232,7 +232,7 @@ pub struct Around {
     pub again: Vec<Box<dyn DepthEstimator>>,
 }
 
-/// The keyframe, the frames around it and the keyframe's other readings,
+/// The keyframe, the frames before it and the keyframe's other readings,
 /// measured in one pass.
 #[derive(Debug)]
 pub struct AroundKeyframe {

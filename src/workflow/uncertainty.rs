@@ -1,5 +1,5 @@
 //! The uncertainty of a measurement: an interval for PSA and PSD that covers
-//! the repeatability band (the frames around the keyframe) and the sensitivity
+//! the repeatability band (the keyframe and the frames before it) and the sensitivity
 //! to the photometric calibration, and the range of Myer-Cotton grades it spans.
 //!
 //! # The photometric range

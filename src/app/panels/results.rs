@@ -90,7 +90,10 @@ fn results_ui(ui: &mut egui::Ui, state: &AppState) {
         ui.label("Areas are in relative units (depth up to scale).");
     }
     match o.review.keyframe() {
-        Some((k, KeyframeSource::Auto)) => ui.label(format!("Keyframe {k} (auto)")),
+        Some((k, KeyframeSource::Auto)) => match o.review.auto_keyframe_note() {
+            Some(note) => ui.label(format!("Keyframe {k} (auto; {note})")),
+            None => ui.label(format!("Keyframe {k} (auto)")),
+        },
         Some((k, KeyframeSource::Manual)) => ui.label(format!("Keyframe {k} (manual)")),
         None => ui.label("No keyframe yet"),
     };

@@ -5,8 +5,8 @@
 //!
 //! Then, on a 120-frame 640×512 phantom video (rendered once under the target
 //! directory), what `analyze` runs after step 1, decoding from the file: the
-//! keyframe alone, the keyframe with its repeatability band of the 20 frames
-//! before it in one pass (the band's cost is the difference), and the keyframe
+//! keyframe alone, the keyframe with its repeatability band (every second of
+//! the 20 frames before it) in one pass (the band's cost is the difference), and the keyframe
 //! → PSA with its interval (the band, then its median frame with the light
 //! readings, as `analyze` measures an automatic keyframe), and the light's
 //! self-calibration over the frames up to the keyframe before it.
@@ -107,7 +107,7 @@ fn band_and_interval(c: &mut Criterion) {
     let around = |src: &mut dyn FrameSource, est: &mut Photometric, before, readings: bool| {
         let again =
             if readings { uncertainty::estimators(&perturbed, &cal.camera) } else { Vec::new() };
-        let what = measure::Around { keyframe: k, before, again };
+        let what = measure::Around { keyframe: k, before, step: analyze::BAND_STEP, again };
         let measure = if readings { measure::measure_at_median } else { measure::measure_around };
         measure(src, what, &ctx, est, &|_, _| {}, &no).unwrap_or_else(|e| panic!("{e}"))
     };

@@ -254,7 +254,7 @@ fn band_over_threads_matches_one_thread() {
     let starts = src.chunk_starts();
     assert!(!starts.contains(&38) && starts.iter().any(|s| (39..=50).contains(s)), "{starts:?}");
     let mut photo = Photometric::new(cal.light);
-    let around = |before| measure::Around { keyframe: 50, before, again: Vec::new() };
+    let around = |before| measure::Around { keyframe: 50, before, step: 1, again: Vec::new() };
     let threaded =
         measure::measure_around(src.as_mut(), around(12), &ctx, &mut photo, &progress, &no)
             .unwrap();
@@ -278,6 +278,16 @@ fn band_over_threads_matches_one_thread() {
         .collect();
     let key = threaded.keyframe.measurement.unwrap();
     assert_eq!((50, key.psa, key.psd), readings[12]);
+    // Every second frame, counted back from the keyframe: 50, 48, …, 38.
+    let what = measure::Around { keyframe: 50, before: 12, step: 2, again: Vec::new() };
+    let strided = measure::measure_around(src.as_mut(), what, &ctx, &mut photo, &progress, &no)
+        .unwrap()
+        .band
+        .unwrap();
+    let mut even: Vec<f64> = readings.iter().filter(|r| r.0 % 2 == 0).map(|r| r.1).collect();
+    even.sort_by(f64::total_cmp);
+    assert_eq!((strided.measured, strided.frames), (7, [38, 50]));
+    assert_eq!(strided.psa, [even[0], even[3], even[6]]);
     readings.sort_by(|x, y| x.1.total_cmp(&y.1));
     assert!(readings.iter().all(|r| r.1 > 0.0), "a stenosis at every frame: {readings:?}");
     assert_eq!(
@@ -290,7 +300,7 @@ fn band_over_threads_matches_one_thread() {
         Box::new(Photometric::new(cal.light)) as Box<dyn DepthEstimator>,
         Box::new(Photometric::closed_form(cal.light)),
     ];
-    let alone = measure::Around { keyframe: 50, before: 0, again };
+    let alone = measure::Around { keyframe: 50, before: 0, step: 1, again };
     let alone =
         measure::measure_around(src.as_mut(), alone, &ctx, &mut photo, &|_, _| {}, &no).unwrap();
     assert!(alone.band.is_none());
@@ -302,7 +312,7 @@ fn band_over_threads_matches_one_thread() {
     // The band, then its median frame in full with the other estimators;
     // progress counts both passes.
     let again = vec![Box::new(Photometric::closed_form(cal.light)) as Box<dyn DepthEstimator>];
-    let what = measure::Around { keyframe: 50, before: 12, again };
+    let what = measure::Around { keyframe: 50, before: 12, step: 1, again };
     let at =
         measure::measure_at_median(src.as_mut(), what, &ctx, &mut photo, &progress, &no).unwrap();
     assert_eq!(last.load(std::sync::atomic::Ordering::Relaxed), 13 + 1 + 1);

@@ -47,7 +47,7 @@ pub(crate) struct BatchArgs {
     /// Depth: photometric or an ONNX model file.
     #[arg(long, default_value = "photometric")]
     pub(crate) depth: String,
-    /// Repeatability band: the keyframe and this many frames before it (0: none); an automatic keyframe is measured at the band's median frame.
+    /// Repeatability band: the keyframe and this many frames before it, every second one measured (0: none); an automatic keyframe is measured at the band's median frame.
     #[arg(long, default_value_t = BAND_FRAMES)]
     pub(crate) band: usize,
     /// Put DICOM inputs' patient and study values in the lines (else only the UIDs).
@@ -134,7 +134,7 @@ pub(crate) struct AnalyzeArgs {
     /// profile (robust, default) or paper (plane through the dark region's contour).
     #[arg(long, value_enum, default_value = "profile")]
     pub(crate) reading: ReadingArg,
-    /// Repeatability band: the keyframe and this many frames before it (0: none); an automatic keyframe is measured at the band's median frame.
+    /// Repeatability band: the keyframe and this many frames before it, every second one measured (0: none); an automatic keyframe is measured at the band's median frame.
     #[arg(long, default_value_t = BAND_FRAMES)]
     pub(crate) band: usize,
     /// Also write the JSON to this file.

@@ -136,12 +136,12 @@ pub enum KeyframeSource {
 
 impl Measured {
     /// Which frame was measured, in words: "the keyframe", or for a band's
-    /// median frame "frame m, the median PSA of frames a–b (the keyframe and
-    /// the n before it)".
+    /// median frame "frame m, the median PSA over frames a–b (the keyframe
+    /// and every second frame of the n before it)".
     pub fn frame_rule(&self) -> String {
         match (&self.band, self.measured_frame, self.keyframe) {
             (Some(b), Some(m), Some((_, KeyframeSource::Auto))) => format!(
-                "frame {m}, the median PSA of frames {}–{} (the keyframe and the {} before it)",
+                "frame {m}, the median PSA over frames {}–{} (the keyframe and every second frame of the {} before it)",
                 b.frames[0],
                 b.frames[1],
                 b.frames[1] - b.frames[0]
@@ -268,8 +268,8 @@ pub struct Request {
     /// The clinician's section choices.
     pub sections: SectionOverride,
     /// The repeatability band: the keyframe and this many frames before it
-    /// (0: none). With an automatic keyframe the band's median frame is the
-    /// one measured ([`Measured::measured_frame`]).
+    /// (0: none), every [`BAND_STEP`]th measured. With an automatic keyframe
+    /// the band's median frame is the one measured ([`Measured::measured_frame`]).
     pub band: usize,
     /// Measure the keyframe again with the light model perturbed (photometric
     /// depth) for the interval; the band is always part of it.
@@ -377,6 +377,13 @@ pub struct Timings {
 /// The frames before the keyframe in the default repeatability band
 /// ([`Request::band`]).
 pub const BAND_FRAMES: usize = 20;
+
+/// Every second frame of the band is measured: neighbouring frames differ by
+/// the scope's small advance, and half the frames keep the point estimate,
+/// which needs the band, within 0.5 s at 640×512 on 2 cores (README,
+/// "Benchmarks"). On the working mismatch seeds every frame and every second
+/// one give the same MAE (2.57) and coverage (21 of 25).
+pub const BAND_STEP: usize = 2;
 
 /// The measurement at the keyframe, and what it was measured with.
 #[derive(Clone, Debug)]
@@ -665,6 +672,7 @@ pub fn analyze_with(
         let what = measure::Around {
             keyframe: k,
             before: req.band,
+            step: BAND_STEP,
             again: uncertainty::estimators(&perturbed, &camera),
         };
         let at_median = matches!(keyframe, Some((_, KeyframeSource::Auto)));

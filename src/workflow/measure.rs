@@ -227,6 +227,9 @@ pub struct Around {
     /// frames after the keyframe come nearer the stenosis, where the healthy
     /// airway above it leaves the view.
     pub before: usize,
+    /// Every `step`th frame of the band is measured, counted back from the
+    /// keyframe (1: every frame; 0 counts as 1).
+    pub step: usize,
     /// Estimators to measure the keyframe with too, on its segmentation (the
     /// light models of the interval).
     pub again: Vec<Box<dyn DepthEstimator>>,
@@ -320,12 +323,13 @@ pub fn measure_around(
     progress: &dyn Fn(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<AroundKeyframe, FrameError> {
-    let Around { keyframe, before, mut again } = what;
+    let Around { keyframe, before, step, mut again } = what;
     source.check_index(keyframe)?;
     let path = source.info().path.clone();
     let (a, b) = (keyframe.saturating_sub(before), keyframe);
+    let step = step.max(1);
     let others = again.len();
-    let total = b + 1 - a + others;
+    let total = (b - a) / step + 1 + others;
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total);
     let mut forks: Vec<Box<dyn DepthEstimator>> =
         (1..threads).map_while(|_| depth.fork()).collect();
@@ -406,7 +410,8 @@ pub fn measure_around(
         }
         drop(done_tx);
         drop(jobs_rx);
-        for f in decoding_order(a, b, &source.chunk_starts()) {
+        let order = decoding_order(a, b, &source.chunk_starts());
+        for f in order.into_iter().filter(|f| (b - f) % step == 0) {
             // A cancel becomes the outcome below, once the workers are done.
             if cancel.load(Ordering::Relaxed) || stop.load(Ordering::Relaxed) {
                 break;
@@ -502,24 +507,24 @@ pub fn measure_at_median(
     progress: &dyn Fn(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<AroundKeyframe, FrameError> {
-    let Around { keyframe, before, again } = what;
+    let Around { keyframe, before, step, again } = what;
     if before == 0 {
         return measure_around(
             source,
-            Around { keyframe, before, again },
+            Around { keyframe, before, step, again },
             ctx,
             depth,
             progress,
             cancel,
         );
     }
-    let band_jobs = keyframe - keyframe.saturating_sub(before) + 1;
+    let band_jobs = before.min(keyframe) / step.max(1) + 1;
     let total = band_jobs + 1 + again.len();
-    let first = Around { keyframe, before, again: Vec::new() };
+    let first = Around { keyframe, before, step, again: Vec::new() };
     let report = |d, _| progress(d, total);
     let first = measure_around(source, first, ctx, depth, &report, cancel)?;
     let Some(band) = first.band else { return Ok(first) };
-    let median = Around { keyframe: band.median_frame, before: 0, again };
+    let median = Around { keyframe: band.median_frame, before: 0, step, again };
     let report = |d, _| progress(band_jobs + d, total);
     let at = measure_around(source, median, ctx, depth, &report, cancel)?;
     Ok(AroundKeyframe { band: Some(band), ..at })

@@ -94,6 +94,12 @@ fn keyframe_override_through_the_widgets_changes_the_results() {
     settle(&mut h);
     let before = h.state().review().unwrap().analysis.as_ref().unwrap().measurement().unwrap().psa;
     let auto = h.state().review().unwrap().keyframe().unwrap().0;
+    // The automatic keyframe is measured at its band's median frame; a button goes there.
+    let measured = h.state().review().unwrap().analysis.as_ref().unwrap().measured_frame().unwrap();
+    assert!(measured < auto && measured + 20 >= auto, "{measured} for keyframe {auto}");
+    h.get_by_label(&format!("Jump to the frame measured ({measured})")).click();
+    h.run_steps(2);
+    assert_eq!(h.state().review().unwrap().current, measured);
     h.state_mut().review_mut().unwrap().seek(auto - 12);
     h.run_steps(2);
     h.get_by_label("Set keyframe here").click();

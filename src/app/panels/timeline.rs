@@ -57,6 +57,9 @@ pub fn timeline_ui(ui: &mut egui::Ui, state: &mut AppState) {
     if let Some(k) = ann.keyframe_override {
         marks.push((k as f64, egui::Color32::from_rgb(255, 90, 200), "manual keyframe"));
     }
+    if let Some(m) = a.measured_frame().filter(|&m| Some(m) != r.keyframe().map(|k| k.0)) {
+        marks.push((m as f64, egui::Color32::from_rgb(120, 180, 255), "measured"));
+    }
     if let Some([x, y]) = ann.optimal_interval {
         marks.push((x as f64, egui::Color32::from_rgb(80, 220, 120), "interval start"));
         marks.push((y as f64, egui::Color32::from_rgb(80, 220, 120), "interval end"));

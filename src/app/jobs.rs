@@ -162,7 +162,7 @@ pub fn request(video: &Path, a: &Annotations, o: &JobOptions) -> Request {
     }
 }
 
-/// The 3D scenes of an analysis' keyframe, coloured by the image and by depth.
+/// The 3D scenes of an analysis' frame measured, coloured by the image and by depth.
 fn scenes(a: &ProcedureAnalysis) -> Option<[Arc<Scene>; 2]> {
     let fa = a.measured.as_ref()?.frame.as_ref()?;
     let m = fa.measurement.as_ref().ok();
@@ -178,7 +178,7 @@ pub fn analyse(video: PathBuf, annotations: Annotations, options: JobOptions) ->
         let progress = |stage: Stage, done, total| {
             let what = match stage {
                 Stage::Keyframe => "tracking",
-                Stage::Measure => "measuring keyframe, band and light readings",
+                Stage::Measure => "measuring the band, its median frame and light readings",
             };
             report(what, done, total);
         };

@@ -31,8 +31,8 @@ impl Default for OverlayToggles {
     }
 }
 
-/// What the analysis job hands back: the analysis, and the 3D scenes of its
-/// keyframe (coloured by the image and by depth), built off the UI thread.
+/// What the analysis job hands back: the analysis, and the 3D scenes of the
+/// frame it measured (coloured by the image and by depth), built off the UI thread.
 #[derive(Clone, Debug)]
 pub struct Analysed {
     pub analysis: Arc<ProcedureAnalysis>,
@@ -49,7 +49,7 @@ pub struct Review {
     pub overlay: OverlayToggles,
     pub annotations: Annotations,
     undo: Vec<Annotations>,
-    /// The latest analysis of the procedure, and the 3D scenes of its keyframe.
+    /// The latest analysis of the procedure, and the 3D scenes of the frame it measured.
     pub analysis: Option<Arc<ProcedureAnalysis>>,
     pub scenes: Option<[Arc<Scene>; 2]>,
     /// Counts analyses: what was drawn from an older one is redrawn.

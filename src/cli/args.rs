@@ -140,7 +140,7 @@ pub(crate) struct AnalyzeArgs {
     /// Also write the JSON to this file.
     #[arg(long)]
     pub(crate) json: Option<PathBuf>,
-    /// Write the keyframe's 3D model as a PLY mesh coloured by the image.
+    /// Write the 3D model of the frame measured as a PLY mesh coloured by the image.
     #[arg(long)]
     pub(crate) mesh: Option<PathBuf>,
 }

@@ -147,6 +147,7 @@ pub(crate) fn report(args: &ReportArgs) -> anyhow::Result<()> {
             "input",
             "keyframe",
             "keyframe_source",
+            "measured_frame",
             "psa",
             "psd",
             "psa_band_min",
@@ -170,6 +171,7 @@ pub(crate) fn report(args: &ReportArgs) -> anyhow::Result<()> {
             args.analysis.input.display().to_string(),
             json["keyframe"].as_u64().map_or(String::new(), |k| k.to_string()),
             json["keyframe_source"].as_str().unwrap_or_default().to_string(),
+            json["measured_frame"].as_u64().map_or(String::new(), |k| k.to_string()),
             num("psa"),
             num("psd"),
             band("psa", 0),
@@ -272,9 +274,17 @@ pub(crate) fn batch(args: &BatchArgs) -> anyhow::Result<()> {
         include_patient: args.include_patient,
         ..Request::new(Path::new(""))
     };
-    // The light is part of the key: a procedure measured under another light
-    // (before self-calibration was the default) is measured again.
-    let options = format!("depth={}|band={}|light={}", args.depth, args.band, base.light.name());
+    // The light and the frame measured are part of the key: a procedure
+    // measured under another light (before self-calibration was the default)
+    // or at the keyframe with a band around it (before the band's median
+    // frame) is measured again.
+    let options = format!(
+        "depth={}|band={} before, every {}|light={}|frame=band median|unseen keyframe",
+        args.depth,
+        args.band,
+        stenoscope::workflow::analyze::BAND_STEP,
+        base.light.name()
+    );
     let bar = progress_bar(mine.len() as u64, &format!("batch {}/{}", shard.index, shard.count));
     let summary =
         batch::run(&mine, &base, &options, &args.out, args.jobs, args.retry_failed, &|d, t| {

@@ -47,7 +47,7 @@ pub struct ReportContent {
     pub profile: Vec<ProfileEntry>,
     pub stenosis_depth: Option<f64>,
     pub reference_depth: Option<f64>,
-    /// PNG of the keyframe with the overlay.
+    /// PNG of the frame measured with the overlay.
     pub keyframe_png: Vec<u8>,
     /// PNG of the 3D model, or why it could not be rendered.
     pub model_png: Result<Vec<u8>, String>,
@@ -244,7 +244,7 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
             }
         }
         Err(why) => {
-            text(&mut s, MARGIN, ry, 13.0, (180, 20, 20), "Not measurable at this keyframe");
+            text(&mut s, MARGIN, ry, 13.0, (180, 20, 20), "Not measurable at this frame");
             ry += 16.0;
             text(&mut s, MARGIN, ry, 9.5, ink, why);
             ry += 14.0;

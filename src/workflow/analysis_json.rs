@@ -65,10 +65,10 @@ struct PatientWire<'a> {
 #[derive(Serialize)]
 struct Timings {
     step1: f64,
-    /// The pass measuring the keyframe, its band and its light readings.
+    /// The passes measuring the band, the frame measured and its light readings.
     #[serde(skip_serializing_if = "Option::is_none")]
     step2: Option<f64>,
-    /// The keyframe's own stages within it.
+    /// The measured frame's own stages within it.
     #[serde(skip_serializing_if = "Option::is_none")]
     step2_stages: Option<MeasureTimings>,
     /// The light's self-calibration (before step 2's pass).

@@ -139,14 +139,23 @@ impl Measured {
     /// median frame "frame m, the median PSA over frames a–b (the keyframe
     /// and every second frame of the n before it)".
     pub fn frame_rule(&self) -> String {
-        match (&self.band, self.measured_frame, self.keyframe) {
-            (Some(b), Some(m), Some((_, KeyframeSource::Auto))) => format!(
-                "frame {m}, the median PSA over frames {}–{} (the keyframe and every second frame of the {} before it)",
+        let every = match BAND_STEP {
+            1 => "every frame".to_string(),
+            2 => "every second frame".to_string(),
+            n => format!("every {n}th frame"),
+        };
+        match (self.measured_frame, self.keyframe, &self.band) {
+            (Some(m), Some((k, _)), _) if m == k => "the keyframe".into(),
+            (Some(m), _, Some(b)) => format!(
+                "frame {m}, the median PSA over frames {}–{} (the keyframe and {every} of the {} before it)",
                 b.frames[0],
                 b.frames[1],
                 b.frames[1] - b.frames[0]
             ),
-            _ => "the keyframe".into(),
+            (Some(m), _, None) => {
+                format!("frame {m}, the median PSA of the band before the keyframe")
+            }
+            (None, ..) => "the keyframe".into(),
         }
     }
 }
@@ -366,7 +375,7 @@ pub enum AnalysisError {
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Timings {
     pub keyframe: f64,
-    /// The keyframe's own measurement stages, when a frame was measured.
+    /// The measured frame's own stages, when a frame was measured.
     pub measure: Option<MeasureTimings>,
     /// The pass that measures the keyframe with its band and light readings.
     pub pass: Option<f64>,
@@ -385,10 +394,12 @@ pub const BAND_FRAMES: usize = 20;
 /// one give the same MAE (2.57) and coverage (21 of 25).
 pub const BAND_STEP: usize = 2;
 
-/// The measurement at the keyframe, and what it was measured with.
+/// The measurement at the keyframe (or its band's median frame), and what it
+/// was measured with.
 #[derive(Clone, Debug)]
 pub struct Measured {
-    /// The keyframe and where it came from; `None` when the track never ended.
+    /// The keyframe and where it came from; `None` when step 1 found none
+    /// and none was given.
     pub keyframe: Option<(usize, KeyframeSource)>,
     /// The frame measured in full ([`Measured::frame`]): the keyframe, or for
     /// an automatic keyframe with a band, the band's median frame.
@@ -576,6 +587,10 @@ pub fn analyze_with(
         e => e.into(),
     })?;
     let mut timings = Timings { keyframe: ms(t0), ..Timings::default() };
+    let (auto_keyframe, auto_keyframe_rule) = match (pass.keyframe, pass.unseen_keyframe) {
+        (None, Some(k)) if req.unseen_keyframe => (Some(k), AutoKeyframeRule::Unseen),
+        (k, _) => (k, AutoKeyframeRule::Paper),
+    };
     let mut out = ProcedureAnalysis {
         source: info,
         params: req.params,
@@ -588,13 +603,8 @@ pub fn analyze_with(
         },
         fov: pass.fov,
         fov_detected_from: pass.fov_detected_from,
-        auto_keyframe: pass.keyframe.or(pass.unseen_keyframe.filter(|_| req.unseen_keyframe)),
-        auto_keyframe_rule: match pass.keyframe {
-            None if req.unseen_keyframe && pass.unseen_keyframe.is_some() => {
-                AutoKeyframeRule::Unseen
-            }
-            _ => AutoKeyframeRule::Paper,
-        },
+        auto_keyframe,
+        auto_keyframe_rule,
         per_frame: pass.per_frame,
         measured: None,
         timings,
@@ -690,7 +700,7 @@ pub fn analyze_with(
             Some(around.band.as_ref().filter(|_| at_median).map_or(k, |b| b.median_frame));
         measured.band = around.band;
         let mut fa = around.keyframe;
-        // The band took the keyframe's reading as measured automatically.
+        // The band took the readings as measured automatically.
         fa.measurement = req.sections.apply(fa.measurement, &params);
         timings.measure = Some(fa.timings);
         match &fa.measurement {

@@ -188,7 +188,10 @@ pub struct Band {
     /// the middle two when their count is even, the one nearest the keyframe
     /// among equal readings. A frame that finds no narrowing where the
     /// keyframe finds one has not resolved it (too far, for a mild stenosis);
-    /// it is not a reading of that stenosis.
+    /// it is not a reading of that stenosis. The range (`psa[0]`, `psa[2]`)
+    /// still holds every frame's reading: it is the repeatability the
+    /// interval reports, and a frame that reads no narrowing is part of what
+    /// the method gives over the band.
     pub median_frame: usize,
 }
 
@@ -239,7 +242,8 @@ pub struct Around {
 /// measured in one pass.
 #[derive(Debug)]
 pub struct AroundKeyframe {
-    /// Everything measured at the keyframe.
+    /// Everything measured at the keyframe (from [`measure_at_median`], at
+    /// the band's median frame).
     pub keyframe: FrameAnalysis,
     /// PSA and PSD over the keyframe and the `before` frames before it, the
     /// keyframe's own reading among them; `None` with `before` 0, or when the
@@ -326,10 +330,9 @@ pub fn measure_around(
     let Around { keyframe, before, step, mut again } = what;
     source.check_index(keyframe)?;
     let path = source.info().path.clone();
-    let (a, b) = (keyframe.saturating_sub(before), keyframe);
-    let step = step.max(1);
+    let (a, b, step, band_jobs) = band_span(keyframe, before, step);
     let others = again.len();
-    let total = (b - a) / step + 1 + others;
+    let total = band_jobs + others;
     let threads = std::thread::available_parallelism().map_or(1, |t| t.get()).min(total);
     let mut forks: Vec<Box<dyn DepthEstimator>> =
         (1..threads).map_while(|_| depth.fork()).collect();
@@ -494,8 +497,8 @@ pub fn measure_around(
 /// it), then the band's median frame ([`Band::median_frame`]) in full with the
 /// `again` estimators: what `analyze` reports for an automatic keyframe
 /// ([`crate::workflow::analyze::Measured::measured_frame`]). Without a band
-/// (`before` 0, or a keyframe that does not measure), as [`measure_around`].
-/// Progress counts both passes.
+/// (`before` 0, or a keyframe that does not measure), the keyframe with the
+/// light readings, as [`measure_around`]. Progress counts both passes.
 ///
 /// # Errors
 /// As [`measure_around`].
@@ -518,16 +521,29 @@ pub fn measure_at_median(
             cancel,
         );
     }
-    let band_jobs = before.min(keyframe) / step.max(1) + 1;
+    let (_, _, _, band_jobs) = band_span(keyframe, before, step);
     let total = band_jobs + 1 + again.len();
     let first = Around { keyframe, before, step, again: Vec::new() };
     let report = |d, _| progress(d, total);
     let first = measure_around(source, first, ctx, depth, &report, cancel)?;
-    let Some(band) = first.band else { return Ok(first) };
-    let median = Around { keyframe: band.median_frame, before: 0, step, again };
+    // Without a band the keyframe stands, measured again with the light readings.
+    let (at, band) = match first.band {
+        Some(band) => (band.median_frame, Some(band)),
+        None => (keyframe, None),
+    };
     let report = |d, _| progress(band_jobs + d, total);
-    let at = measure_around(source, median, ctx, depth, &report, cancel)?;
-    Ok(AroundKeyframe { band: Some(band), ..at })
+    let at = Around { keyframe: at, before: 0, step, again };
+    let at = measure_around(source, at, ctx, depth, &report, cancel)?;
+    Ok(AroundKeyframe { band, ..at })
+}
+
+/// The band of the keyframe and the `before` frames before it, every `step`th
+/// (0 counts as 1) counted back from the keyframe: its first and last frames,
+/// both measured, the step, and the number of frames measured.
+fn band_span(keyframe: usize, before: usize, step: usize) -> (usize, usize, usize, usize) {
+    let step = step.max(1);
+    let n = before.min(keyframe) / step;
+    (keyframe - n * step, keyframe, step, n + 1)
 }
 
 #[cfg(test)]
@@ -558,6 +574,18 @@ mod tests {
         assert_eq!(Band::of(&same, [5, 8], 8).unwrap().median_frame, 7);
         // Without the keyframe's own reading there is no band.
         assert!(Band::of(&same, [5, 9], 9).is_none());
+    }
+
+    /// The band's first frame is one it measures: counted back from the
+    /// keyframe by the step, clipped at frame 0.
+    #[test]
+    fn the_band_starts_on_a_frame_it_measures() {
+        assert_eq!(band_span(50, 20, 2), (30, 50, 2, 11));
+        assert_eq!(band_span(50, 13, 2), (38, 50, 2, 7));
+        assert_eq!(band_span(5, 20, 2), (1, 5, 2, 3));
+        assert_eq!(band_span(0, 20, 2), (0, 0, 2, 1));
+        assert_eq!(band_span(50, 0, 2), (50, 50, 2, 1));
+        assert_eq!(band_span(50, 3, 0), (47, 50, 1, 4));
     }
 
     /// Every frame of the band once; from a sync sample inside the band first

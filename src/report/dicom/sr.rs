@@ -76,7 +76,7 @@ const SOURCE_OF_MEASUREMENT: Code = Code::new("121112", "DCM", "Source of Measur
 const PERCENT: Code = Code::new("%", "UCUM", "percent");
 const GRADE_UNITS: Code = Code::new("{grade}", "UCUM", "grade");
 
-/// What the report says: the numbers at the keyframe and how they were made.
+/// What the report says: the numbers at the frame measured and how they were made.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Findings {
     pub psa_pct: f64,
@@ -84,7 +84,7 @@ pub struct Findings {
     /// The Myer-Cotton grade, 1–4.
     pub grade: u8,
     /// The measured frame, 0-based.
-    pub keyframe: usize,
+    pub frame: usize,
     /// The method's settings, as text (depth model, reading).
     pub parameters: String,
 }
@@ -97,7 +97,7 @@ impl Findings {
     pub fn of(a: &ProcedureAnalysis, path: &Path) -> Result<Self, DicomError> {
         let refuse = |reason: String| DicomError::NotMeasured { path: path.to_path_buf(), reason };
         let m = a.measurement().map_err(refuse)?;
-        let (Some(measured), Some(keyframe)) = (a.measured.as_ref(), a.measured_frame()) else {
+        let (Some(measured), Some(frame)) = (a.measured.as_ref(), a.measured_frame()) else {
             return Err(refuse("no keyframe was measured".into()));
         };
         if !(m.psa.is_finite() && m.psd.is_finite()) {
@@ -111,7 +111,7 @@ impl Findings {
             psa_pct: m.psa,
             psd_pct: m.psd,
             grade: m.myer_cotton.number(),
-            keyframe,
+            frame,
             parameters: format!("depth={}; reading={reading}", measured.depth_model),
         })
     }
@@ -126,7 +126,7 @@ fn source_of(f: &Filing) -> Option<(&str, &str, &str)> {
 /// The content tree's items under the root container.
 fn content(f: &Filing, x: &Findings) -> Vec<InMemDicomObject> {
     let source = source_of(f);
-    let frame = x.keyframe + 1;
+    let frame = x.frame + 1;
     let mut items = vec![
         code_item(Rel::HasConceptMod, &LANGUAGE, &ENGLISH),
         code_item(Rel::HasObsContext, &OBSERVER_TYPE, &DEVICE),
@@ -234,11 +234,11 @@ mod tests {
     use crate::io::dicom::StudyInfo;
 
     fn findings() -> Findings {
-        Findings { psa_pct: 61.234, psd_pct: 38.5, grade: 2, keyframe: 41, parameters: "x".into() }
+        Findings { psa_pct: 61.234, psd_pct: 38.5, grade: 2, frame: 41, parameters: "x".into() }
     }
 
     #[test]
-    fn a_dicom_source_is_referenced_at_the_keyframe() {
+    fn a_dicom_source_is_referenced_at_the_frame_measured() {
         let src = StudyInfo {
             study_instance_uid: "1.2.3".into(),
             series_instance_uid: "1.2.3.4".into(),

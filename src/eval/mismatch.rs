@@ -168,7 +168,7 @@ pub fn score(
         psd: m.as_ref().ok().map(|m| m.psd),
         psa_interval: a.measured.as_ref().and_then(|m| m.interval.as_ref()).map(|i| i.psa),
         keyframe,
-        measured_frame: a.measured_frame().filter(|&f| Some(f) != keyframe),
+        measured_frame: a.frame_off_keyframe(),
         keyframe_correct: match (keyframe, gt.keyframe_interval) {
             (Some(k), Some((lo, hi))) => (lo..=hi).contains(&k),
             _ => false,

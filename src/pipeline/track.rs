@@ -307,8 +307,9 @@ mod tests {
     }
 
     /// A track kept alive only by repeated detections: no keyframe by the
-    /// paper's rule, and the frame 26 frames after its last own match as the
-    /// fallback; a track that keeps matching its own detections has none.
+    /// paper's rule, and as the fallback the first frame with a lumen of its
+    /// own once it has gone 26 frames without one; a track that keeps
+    /// matching its own detections has none.
     #[test]
     fn a_track_living_on_repeated_detections_gives_the_unseen_keyframe() {
         let mut k = KeyframeSelector::new(TrackParams::default());

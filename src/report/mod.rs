@@ -135,10 +135,7 @@ pub fn build(
             }
             _ => source.name().to_string(),
         },
-        measured_at: measured
-            .measured_frame
-            .filter(|&f| f != keyframe)
-            .map(|f| (f, measured.frame_rule())),
+        measured_at: measured.frame_off_keyframe().map(|f| (f, measured.frame_rule())),
         depth_model: measured.depth_model.clone(),
         fov: format!(
             "{}{}",

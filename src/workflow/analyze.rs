@@ -135,6 +135,12 @@ pub enum KeyframeSource {
 }
 
 impl Measured {
+    /// The frame measured where it is not the keyframe (an automatic
+    /// keyframe's band median frame); `None` where the keyframe was measured.
+    pub fn frame_off_keyframe(&self) -> Option<usize> {
+        self.measured_frame.filter(|&m| Some(m) != self.keyframe.map(|k| k.0))
+    }
+
     /// Which frame was measured, in words: "the keyframe", or for a band's
     /// median frame "frame m, the median PSA over frames a–b (the keyframe
     /// and every second frame of the n before it)".
@@ -144,18 +150,17 @@ impl Measured {
             2 => "every second frame".to_string(),
             n => format!("every {n}th frame"),
         };
-        match (self.measured_frame, self.keyframe, &self.band) {
-            (Some(m), Some((k, _)), _) if m == k => "the keyframe".into(),
-            (Some(m), _, Some(b)) => format!(
+        match (self.frame_off_keyframe(), &self.band) {
+            (Some(m), Some(b)) => format!(
                 "frame {m}, the median PSA over frames {}–{} (the keyframe and {every} of the {} before it)",
                 b.frames[0],
                 b.frames[1],
                 b.frames[1] - b.frames[0]
             ),
-            (Some(m), _, None) => {
+            (Some(m), None) => {
                 format!("frame {m}, the median PSA of the band before the keyframe")
             }
-            (None, ..) => "the keyframe".into(),
+            (None, _) => "the keyframe".into(),
         }
     }
 }
@@ -466,6 +471,11 @@ impl ProcedureAnalysis {
     /// The frame the measurement is from ([`Measured::measured_frame`]).
     pub fn measured_frame(&self) -> Option<usize> {
         self.measured.as_ref().and_then(|m| m.measured_frame)
+    }
+
+    /// The frame measured where it is not the keyframe ([`Measured::frame_off_keyframe`]).
+    pub fn frame_off_keyframe(&self) -> Option<usize> {
+        self.measured.as_ref().and_then(Measured::frame_off_keyframe)
     }
 
     /// The measurement, or why there is none.

@@ -204,13 +204,12 @@ impl Band {
         agree.sort_by(|x, y| x.1.total_cmp(&y.1));
         let median = agree[agree.len() / 2].1;
         let median_frame = agree.iter().filter(|r| r.1 == median).map(|r| r.0).max()?;
-        let range = |v: &mut Vec<f64>| {
-            v.sort_by(f64::total_cmp);
-            (v[0], v[v.len() - 1])
-        };
-        let (psa, psd): (Vec<f64>, Vec<f64>) = readings.iter().map(|r| (r.1, r.2)).unzip();
-        let ((psa_lo, psa_hi), (psd_lo, psd_hi)) = (range(&mut { psa }), range(&mut { psd }));
         let (_, psa_med, psd_med) = readings.iter().find(|r| r.0 == median_frame)?;
+        let span = |v: fn(&(usize, f64, f64)) -> f64| {
+            let lo = readings.iter().map(v).min_by(f64::total_cmp);
+            Some((lo?, readings.iter().map(v).max_by(f64::total_cmp)?))
+        };
+        let ((psa_lo, psa_hi), (psd_lo, psd_hi)) = (span(|r| r.1)?, span(|r| r.2)?);
         Some(Self {
             psa: [psa_lo, *psa_med, psa_hi],
             psd: [psd_lo, *psd_med, psd_hi],

@@ -14,8 +14,7 @@ pub fn keyframe_ui(ui: &mut egui::Ui, state: &mut AppState) {
         o.review.seek(auto);
     }
     // An automatic keyframe is measured at its band's median frame.
-    if let Some(a) = o.review.analysis.as_ref()
-        && let Some(m) = a.measured_frame().filter(|&m| Some(m) != a.keyframe())
+    if let Some(m) = o.review.analysis.as_ref().and_then(|a| a.frame_off_keyframe())
         && ui.button(format!("Jump to the frame measured ({m})")).clicked()
     {
         o.review.seek(m);

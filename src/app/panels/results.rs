@@ -75,7 +75,7 @@ fn results_ui(ui: &mut egui::Ui, state: &AppState) {
                         b.frames[0], b.frames[1], b.psa[0], b.psa[2], b.psa[1]
                     ));
                 }
-                if let Some(m) = measured.filter(|m| m.measured_frame != a.keyframe()) {
+                if let Some(m) = measured.filter(|m| m.frame_off_keyframe().is_some()) {
                     ui.label(format!("Measured at {}", m.frame_rule()));
                 }
             }

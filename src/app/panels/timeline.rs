@@ -57,7 +57,7 @@ pub fn timeline_ui(ui: &mut egui::Ui, state: &mut AppState) {
     if let Some(k) = ann.keyframe_override {
         marks.push((k as f64, egui::Color32::from_rgb(255, 90, 200), "manual keyframe"));
     }
-    if let Some(m) = a.measured_frame().filter(|&m| Some(m) != a.keyframe()) {
+    if let Some(m) = a.frame_off_keyframe() {
         marks.push((m as f64, egui::Color32::from_rgb(120, 180, 255), "measured"));
     }
     if let Some([x, y]) = ann.optimal_interval {

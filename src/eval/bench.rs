@@ -124,7 +124,7 @@ pub fn run_one(
         },
         depth: depth.clone(),
         // The paper's keyframes only.
-        unseen_keyframe: false,
+        keyframe_fallbacks: false,
         band: 0,
         // Tables 2 and 3 score the point estimate.
         uncertainty: false,

@@ -106,6 +106,14 @@ impl BoxXywh {
         self.x <= px && px <= self.x + self.w && self.y <= py && py <= self.y + self.h
     }
 
+    /// Whether `inner` lies wholly inside this box (edges may touch).
+    pub fn holds_box(&self, inner: &BoxXywh) -> bool {
+        self.x <= inner.x
+            && self.y <= inner.y
+            && inner.x + inner.w <= self.x + self.w
+            && inner.y + inner.h <= self.y + self.h
+    }
+
     /// Intersection over union of the boxes as (x0, y0, x0+w, y0+h) corners,
     /// 0 when they do not overlap (motrackers' convention, METHOD step 1.7).
     pub fn iou(&self, other: &BoxXywh) -> f64 {

@@ -46,11 +46,28 @@ pub struct IouTracker {
     params: TrackParams,
     tracks: Vec<Track>,
     next_id: u64,
+    /// See [`IouTracker::following_merges`].
+    follow_merges: bool,
 }
 
 impl IouTracker {
     pub fn new(params: TrackParams) -> Self {
-        Self { params, tracks: Vec::new(), next_id: 0 }
+        Self { params, tracks: Vec::new(), next_id: 0, follow_merges: false }
+    }
+
+    /// The same tracker, except that a track follows the largest detection
+    /// whose box holds the track's box whole, before any IoU match: the
+    /// tracked dark region has merged into a larger one, or an opening nearer
+    /// the scope has darkened around it. As the scope nears the cords, the
+    /// opening between them darkens around the lumen seen through them, as a
+    /// component of its own or merged with it at once (the box then grows by
+    /// more than IoU 0.5 allows in one frame). The paper's tracker stays on
+    /// the lumen, or keeps the stale small box that the lumen beyond takes
+    /// over once the cords are passed, and its track lives on. Not the
+    /// paper's rule: used only where the paper's keyframe never comes
+    /// ([`KeyframeSelector::merge_keyframe`]).
+    pub fn following_merges(params: TrackParams) -> Self {
+        Self { follow_merges: true, ..Self::new(params) }
     }
 
     pub fn tracks(&self) -> &[Track] {
@@ -78,12 +95,27 @@ impl IouTracker {
             );
             let iou = best.map_or(0.0, |b| b.1);
             first_iou.get_or_insert(iou);
-            match best {
-                Some((i, v)) if v > self.params.iou_threshold => {
+            let merged = || {
+                // The largest detection that holds the whole tracked box: the
+                // nearest opening, which holds the lumen seen through it.
+                remaining
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, d)| d.holds_box(&track.bbox))
+                    .max_by_key(|(_, d)| d.w * d.h)
+                    .map(|(i, _)| i)
+            };
+            let matched = match (self.follow_merges.then(merged).flatten(), best) {
+                (Some(i), _) => Some(i),
+                (None, Some((i, v))) if v > self.params.iou_threshold => Some(i),
+                _ => None,
+            };
+            match matched {
+                Some(i) => {
                     track.bbox = remaining.remove(i);
                     track.lost = 0;
                 }
-                _ => track.lost += 1,
+                None => track.lost += 1,
             }
         }
         self.tracks.retain(|t| t.lost <= max_lost);
@@ -112,6 +144,10 @@ pub struct KeyframeSelector {
     unseen: u32,
     /// See [`KeyframeSelector::unseen_keyframe`].
     unseen_keyframe: Option<usize>,
+    /// The tracker of [`KeyframeSelector::merge_keyframe`], fed the same detections.
+    merging: IouTracker,
+    merging_ever_tracked: bool,
+    merge_keyframe: Option<usize>,
 }
 
 /// One frame's record from [`KeyframeSelector::push`].
@@ -133,6 +169,9 @@ impl KeyframeSelector {
             keyframe: None,
             unseen: 0,
             unseen_keyframe: None,
+            merging: IouTracker::following_merges(params),
+            merging_ever_tracked: false,
+            merge_keyframe: None,
         }
     }
 
@@ -150,6 +189,14 @@ impl KeyframeSelector {
             self.keyframe.is_none() && self.ever_tracked && self.tracker.tracks().is_empty();
         if is_keyframe {
             self.keyframe = Some(index);
+        }
+        if self.merge_keyframe.is_none() {
+            self.merging.update(&self.last_detections);
+            let live = !self.merging.tracks().is_empty();
+            if self.merging_ever_tracked && !live {
+                self.merge_keyframe = Some(index);
+            }
+            self.merging_ever_tracked |= live;
         }
         let seen = !reused_previous && outcome.track.is_some_and(|t| t.lost == 0);
         if self.unseen > self.tracker.params.max_lost {
@@ -180,6 +227,14 @@ impl KeyframeSelector {
     /// the cords and qualifies again only late.
     pub fn unseen_keyframe(&self) -> Option<usize> {
         self.unseen_keyframe
+    }
+
+    /// The paper's rule over a tracker that follows merges
+    /// ([`IouTracker::following_merges`]): the first frame at which no such
+    /// track remains. A fallback for a procedure whose paper track is taken
+    /// over by the lumen beyond the cords and lives to the end.
+    pub fn merge_keyframe(&self) -> Option<usize> {
+        self.merge_keyframe
     }
 }
 
@@ -346,7 +401,39 @@ mod tests {
         for i in 0..100 {
             k.push(i, &[A]);
         }
+        assert_eq!((k.keyframe(), k.unseen_keyframe(), k.merge_keyframe()), (None, None, None));
+    }
+
+    /// The lumen beyond the cords is tracked from the start, the opening
+    /// between the cords darkens around it and is passed: the paper's track
+    /// follows the lumen to the end, the merge-following one moves to the
+    /// opening and is deleted on the 26th frame after the opening has gone.
+    #[test]
+    fn a_track_taken_over_by_the_lumen_beyond_gives_the_merge_keyframe() {
+        let opening = BoxXywh::new(80, 80, 100, 100); // holds A
+        assert!(opening.holds_box(&A) && !A.holds_box(&opening));
+        // The opening as a component of its own beside the lumen inside it.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        for i in 0..100 {
+            let dets = if (10..20).contains(&i) { vec![opening, A] } else { vec![A] };
+            k.push(i, &dets);
+        }
         assert_eq!((k.keyframe(), k.unseen_keyframe()), (None, None));
+        assert_eq!(k.merge_keyframe(), Some(45), "missed from 20, deleted on the 26th miss");
+        // The lumen merged into the opening (one component), then alone again
+        // within max_lost frames: the paper's stale box is taken over.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        for i in 0..100 {
+            k.push(i, &[if (3..22).contains(&i) { opening } else { A }]);
+        }
+        assert_eq!(k.keyframe(), None, "re-found at 22 after 19 misses");
+        assert_eq!(k.merge_keyframe(), Some(47));
+        // A lumen that grows steadily stays one track in both.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        for i in 0..60_i64 {
+            k.push(i as usize, &[BoxXywh::new(100 - i, 100 - i, 50 + 2 * i, 50 + 2 * i)]);
+        }
+        assert_eq!((k.keyframe(), k.merge_keyframe()), (None, None));
     }
 
     #[test]

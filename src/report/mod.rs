@@ -130,7 +130,7 @@ pub fn build(
         calibration: calibration.map_or_else(|| "none".to_string(), calibration_summary),
         keyframe: Some(keyframe),
         keyframe_source: match (source, a.auto_keyframe_rule) {
-            (KeyframeSource::Auto, AutoKeyframeRule::Unseen) => {
+            (KeyframeSource::Auto, AutoKeyframeRule::Unseen | AutoKeyframeRule::Merge) => {
                 "auto; the track never ended".into()
             }
             _ => source.name().to_string(),

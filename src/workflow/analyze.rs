@@ -112,6 +112,13 @@ pub enum AutoKeyframeRule {
     /// alive. The keyframe is the first frame after that with a lumen of its
     /// own ([`crate::pipeline::track::KeyframeSelector::unseen_keyframe`]).
     Unseen,
+    /// The track never ended because the lumen beyond the cords took it over
+    /// (it appeared where the track's last box was). The keyframe is the
+    /// paper's rule over a tracker that follows the tracked region when it
+    /// merges into a larger dark one, as the lumen seen through the cords
+    /// does with the opening between them
+    /// ([`crate::pipeline::track::KeyframeSelector::merge_keyframe`]).
+    Merge,
 }
 
 impl AutoKeyframeRule {
@@ -121,6 +128,9 @@ impl AutoKeyframeRule {
             Self::Paper => "the first frame with no track (paper)",
             Self::Unseen => {
                 "the track never ended: no lumen qualified for over max_lost frames, and the keyframe is the first frame after with one"
+            }
+            Self::Merge => {
+                "the track never ended: the lumen beyond the cords took it over, and the keyframe is the paper's rule with the track following the lumen into the opening between the cords"
             }
         }
     }
@@ -265,9 +275,10 @@ pub struct Request {
     pub start: TrackingStart,
     /// Measure this frame instead of the automatic keyframe.
     pub keyframe: Option<usize>,
-    /// Where the paper's keyframe never comes, take the frame its track went
-    /// unseen ([`AutoKeyframeRule::Unseen`]); off for the paper's tables.
-    pub unseen_keyframe: bool,
+    /// Where the paper's keyframe never comes, take a fallback's
+    /// ([`AutoKeyframeRule::Unseen`], then [`AutoKeyframeRule::Merge`]); off
+    /// for the paper's tables.
+    pub keyframe_fallbacks: bool,
     /// Run the pass to the end of the video (per-frame records for every frame)
     /// instead of stopping at the keyframe.
     pub to_end: bool,
@@ -307,7 +318,7 @@ impl Request {
             fov: FovSpec::Auto,
             start: TrackingStart::Default,
             keyframe: None,
-            unseen_keyframe: true,
+            keyframe_fallbacks: true,
             to_end: false,
             threads: 0,
             params: KeyframeParams::default(),
@@ -597,10 +608,12 @@ pub fn analyze_with(
         e => e.into(),
     })?;
     let mut timings = Timings { keyframe: ms(t0), ..Timings::default() };
-    let (auto_keyframe, auto_keyframe_rule) = match (pass.keyframe, pass.unseen_keyframe) {
-        (None, Some(k)) if req.unseen_keyframe => (Some(k), AutoKeyframeRule::Unseen),
-        (k, _) => (k, AutoKeyframeRule::Paper),
-    };
+    let (auto_keyframe, auto_keyframe_rule) =
+        match (pass.keyframe, pass.unseen_keyframe, pass.merge_keyframe) {
+            (None, Some(k), _) if req.keyframe_fallbacks => (Some(k), AutoKeyframeRule::Unseen),
+            (None, _, Some(k)) if req.keyframe_fallbacks => (Some(k), AutoKeyframeRule::Merge),
+            (k, ..) => (k, AutoKeyframeRule::Paper),
+        };
     let mut out = ProcedureAnalysis {
         source: info,
         params: req.params,

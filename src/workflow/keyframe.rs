@@ -162,6 +162,10 @@ pub struct KeyframeResult {
     /// repeated ones), the next frame with a lumen of its own
     /// ([`KeyframeSelector::unseen_keyframe`]).
     pub unseen_keyframe: Option<usize>,
+    /// Where the paper's keyframe never came: its rule over a tracker that
+    /// follows a lumen merging into a larger dark region
+    /// ([`KeyframeSelector::merge_keyframe`]).
+    pub merge_keyframe: Option<usize>,
     /// Frames from the tracking start up to the keyframe (or the end).
     pub per_frame: Vec<FrameRecord>,
 }
@@ -373,6 +377,7 @@ pub fn run(
         }
     };
     let unseen_keyframe = selector.unseen_keyframe().filter(|_| keyframe.is_none());
+    let merge_keyframe = selector.merge_keyframe().filter(|_| keyframe.is_none());
     Ok(KeyframeResult {
         fov,
         fov_detected_from,
@@ -380,6 +385,7 @@ pub fn run(
         start_reason,
         keyframe,
         unseen_keyframe,
+        merge_keyframe,
         per_frame,
     })
 }

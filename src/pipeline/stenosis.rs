@@ -238,14 +238,53 @@ fn profile(
     let n = p.planes.max(2);
     let depths: Vec<f64> = (0..n).map(|k| z0 + (z1 - z0) * k as f64 / (n - 1) as f64).collect();
     let cuts = section::cut_at_depths(cloud, &depths);
-    depths
-        .iter()
-        .zip(&cuts)
-        .map(|(&z, pts)| {
-            let hint = [ray[0] / ray[2] * z, ray[1] / ray[2] * z];
-            (z, section::measure(pts, hint, p.complete_coverage, p.min_coverage))
-        })
-        .collect()
+    depths.iter().zip(&cuts).map(|(&z, pts)| (z, section_at(pts, ray, z, p))).collect()
+}
+
+/// The section of the cut points `pts` of the plane at depth `z`, centred
+/// where the dark region's ray crosses it.
+fn section_at(pts: &[[f64; 2]], ray: [f64; 3], z: f64, p: &MeasureParams) -> Option<SectionStats> {
+    let hint = [ray[0] / ray[2] * z, ray[1] / ray[2] * z];
+    section::measure(pts, hint, p.complete_coverage, p.min_coverage)
+}
+
+/// Planes [`refine_to_rim`] cuts between two of the profile's.
+const RIM_PLANES: usize = 16;
+
+/// Where the profile's plane after the stenosis section `k` no longer holds
+/// a complete section, the lumen runs out of view between the two: the
+/// stenosis' rim hides the airway behind it. The narrowest part lies there,
+/// and the area falls fastest there (by 6–10 % from one of the 160 planes to
+/// the next on the phantoms, measured with their exact depth). This cuts
+/// [`RIM_PLANES`] planes between the two and returns the narrowest complete
+/// section before the first that is not, when it is narrower than section `k`.
+fn refine_to_rim(
+    cloud: &Cloud,
+    ray: [f64; 3],
+    prof: &[(f64, Option<SectionStats>)],
+    k: usize,
+    p: &MeasureParams,
+) -> Option<(f64, SectionStats)> {
+    let (z0, s0) = (prof[k].0, prof[k].1?);
+    let (z1, next) = *prof.get(k + 1)?;
+    if next.is_some_and(|s| !s.completed) {
+        return None; // the section behind is complete: the minimum is sampled
+    }
+    let depths: Vec<f64> =
+        (1..=RIM_PLANES).map(|i| z0 + (z1 - z0) * i as f64 / (RIM_PLANES + 1) as f64).collect();
+    let cuts = section::cut_at_depths(cloud, &depths);
+    let mut best = (z0, s0);
+    for (&z, pts) in depths.iter().zip(&cuts) {
+        match section_at(pts, ray, z, p) {
+            Some(s) if !s.completed => {
+                if s.area < best.1.area {
+                    best = (z, s);
+                }
+            }
+            _ => break,
+        }
+    }
+    (best.0 > z0).then_some(best)
 }
 
 fn finish(
@@ -365,7 +404,11 @@ pub fn measure(
             // widest candidate against itself.
             let best = best.or_else(|| widest_candidate.map(|k| (1.0, k, k)));
             let (ratio, ks, kr) = best.ok_or(MeasureError::NoCompleteSection)?;
-            let (zs, ss) = (prof[ks].0, prof[ks].1.ok_or(MeasureError::NoCompleteSection)?);
+            let rim = (kr != ks).then(|| refine_to_rim(cloud, ray, &prof, ks, p)).flatten();
+            let (zs, ss) = match rim {
+                Some(found) => found,
+                None => (prof[ks].0, prof[ks].1.ok_or(MeasureError::NoCompleteSection)?),
+            };
             let (zr, sr) = (prof[kr].0, prof[kr].1.ok_or(MeasureError::NoReference)?);
             let mut rule = "complete section (coverage ≥ threshold) before the dark region with the largest narrowing relative to the widest section in front of it".to_string();
             if let Some(u) = unwidened.filter(|&u| u < ratio) {
@@ -374,6 +417,9 @@ pub fn measure(
                     100.0 * u,
                     100.0 * TERMINAL_MAX
                 );
+            }
+            if rim.is_some() {
+                rule += "; refined towards the rim, where the lumen runs out of view, between two of the profile's planes";
             }
             let sten = chosen(zs, &ss, &rule);
             let mut rule = if kr == ks {
@@ -513,13 +559,16 @@ mod tests {
             for x in 0..n {
                 let ray = cam.unproject([x as f64, y as f64]).unwrap();
                 let slope = ray[0].hypot(ray[1]) / ray[2];
-                // The first t with slope·t ≥ r(t), by bisection (r falls slower than slope·t rises).
-                let (mut lo, mut hi) = (0.0, 12.0);
-                if slope * hi < r(hi) {
+                // The first t with slope·t ≥ r(t): the first step of 0.01 that
+                // reaches the wall, then bisection within it.
+                let Some(step) =
+                    (1..=1200).find(|&i| slope * f64::from(i) * 0.01 >= r(f64::from(i) * 0.01))
+                else {
                     runs.push(Run { y: y as u32, x0: x as u32, x1: x as u32 + 1 });
                     continue;
-                }
-                for _ in 0..60 {
+                };
+                let (mut lo, mut hi) = (f64::from(step - 1) * 0.01, f64::from(step) * 0.01);
+                for _ in 0..40 {
                     let mid = 0.5 * (lo + hi);
                     if slope * mid < r(mid) { lo = mid } else { hi = mid }
                 }
@@ -534,12 +583,39 @@ mod tests {
         // Radius 1, halved at t = 5 (a Gaussian of σ 1), radius 1 again behind it.
         let (cloud, dark, cam) = revolution(|t| 1.0 - 0.5 * (-0.5 * (t - 5.0f64).powi(2)).exp());
         let m = measure(&cloud, &dark, &cam, &MeasureParams::default()).unwrap();
-        // Exactly on the axis the wall grazes the rays at the throat, where the
-        // pixel grid hardly samples it: the narrowest complete section lies just in
-        // front (PSA 69.5 here, 75 at the throat itself).
-        assert!(m.psa > 65.0 && m.psa <= 75.5, "PSA {}", m.psa);
+        // Area 0.25 of the reference at the throat: PSA 75.
+        assert!((m.psa - 75.0).abs() < 1.5, "PSA {}", m.psa);
         assert!((m.stenosis.depth - 5.0).abs() < 0.6, "at {}", m.stenosis.depth);
         assert!(!m.stenosis.rule.contains("not counted"), "{}", m.stenosis.rule);
+    }
+
+    /// A lip whose back faces away from the scope: a steep cone from radius
+    /// 1 at t = 4.8 to 0.5 at t = 5, and radius 1 again at once behind it.
+    /// The sections end at the rim, where the area falls fastest: the last of
+    /// the profile's planes before it (0.065 apart) reads PSA 66, the rim 75.
+    #[test]
+    fn a_lip_that_hides_the_airway_behind_it_is_read_at_its_rim() {
+        let (cloud, dark, cam) = revolution(|t| match t {
+            t if t < 4.8 => 1.0,
+            t if t <= 5.0 => 1.0 - 2.5 * (t - 4.8),
+            _ => 1.0,
+        });
+        let p = MeasureParams::default();
+        let m = measure(&cloud, &dark, &cam, &p).unwrap();
+        assert!((m.psa - 75.0).abs() < 1.5, "PSA {}", m.psa);
+        assert!(m.stenosis.rule.contains("towards the rim"), "{}", m.stenosis.rule);
+        // The profile's own planes: the last complete one lies in front of the rim.
+        let last = m
+            .area_profile
+            .iter()
+            .filter(|e| e.depth < 5.0 && e.area.is_some() && !e.completed)
+            .map(|e| e.depth)
+            .fold(0.0, f64::max);
+        assert!(
+            m.stenosis.depth > last && m.stenosis.depth <= 5.0,
+            "{} vs {last}",
+            m.stenosis.depth
+        );
     }
 
     #[test]

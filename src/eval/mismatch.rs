@@ -16,9 +16,13 @@ use std::sync::atomic::AtomicBool;
 use serde_json::Value;
 
 use super::dataset::{DatasetError, read_gt};
-use crate::pipeline::depth::DepthMap;
+use crate::pipeline::camera::Camera;
+use crate::pipeline::depth::{DepthError, DepthEstimator, DepthMap};
+use crate::pipeline::fov::FovMask;
+use crate::pipeline::frame::RgbFrame;
 pub use crate::synth::mismatch::TrueDepth;
-use crate::workflow::{AnalysisError, Request, analyze};
+use crate::workflow::measure::{MeasureContext, MeasureTimings, measure_segmented};
+use crate::workflow::{AnalysisError, ProcedureAnalysis, Request, analyze};
 
 #[derive(Debug, thiserror::Error)]
 pub enum MismatchError {
@@ -56,11 +60,17 @@ pub struct CaseResult {
     pub note: Option<String>,
     /// Relative depth errors per bin of [`BIN_NAMES`].
     pub depth_errors: [Vec<f32>; 4],
+    /// PSA at the frame measured, with the same segmentation and the phantom's
+    /// exact depth: the reading's own error, without the depth's.
+    pub psa_exact_depth: Option<f64>,
 }
 
 impl CaseResult {
     pub fn psa_error(&self) -> Option<f64> {
         self.psa.map(|p| (p - self.psa_gt).abs())
+    }
+    pub fn psa_exact_depth_error(&self) -> Option<f64> {
+        self.psa_exact_depth.map(|p| (p - self.psa_gt).abs())
     }
     pub fn psd_error(&self) -> Option<f64> {
         self.psd.map(|p| (p - self.psd_gt).abs())
@@ -151,13 +161,12 @@ pub fn score(
         .map_err(|source| MismatchError::Analysis { path: dir.to_path_buf(), source })?;
     let keyframe = a.keyframe();
     let m = a.measurement();
-    let depth_errors =
-        match (a.measured_frame(), a.measured.as_ref().and_then(|m| m.frame.as_ref())) {
-            (Some(k), Some(f)) => {
-                true_depth(k).map(|t| depth_errors(&f.depth, &t)).unwrap_or_default()
-            }
-            _ => Default::default(),
-        };
+    let truth = a.measured_frame().and_then(true_depth);
+    let depth_errors = match (&truth, a.measured.as_ref().and_then(|m| m.frame.as_ref())) {
+        (Some(t), Some(f)) => depth_errors(&f.depth, t),
+        _ => Default::default(),
+    };
+    let psa_exact_depth = truth.and_then(|t| psa_with_exact_depth(&a, t, dir));
     Ok(CaseResult {
         name: name.to_string(),
         perturbed,
@@ -175,7 +184,55 @@ pub fn score(
         },
         note: m.err(),
         depth_errors,
+        psa_exact_depth,
     })
+}
+
+/// The phantom's exact depth as an estimator, for one frame.
+struct ExactDepth(Option<DepthMap>);
+
+impl DepthEstimator for ExactDepth {
+    fn name(&self) -> String {
+        "the phantom's exact depth".into()
+    }
+
+    fn estimate(
+        &mut self,
+        _frame: &RgbFrame,
+        _camera: &Camera,
+        _fov: &FovMask,
+    ) -> Result<DepthMap, DepthError> {
+        self.0
+            .take()
+            .ok_or_else(|| DepthError::BadOutput { what: "no depth for a second frame".into() })
+    }
+}
+
+/// PSA at the frame `a` measured, re-measured on its segmentation with the
+/// exact depth `truth`.
+fn psa_with_exact_depth(a: &ProcedureAnalysis, truth: TrueDepth, dir: &Path) -> Option<f64> {
+    let m = a.measured.as_ref()?;
+    let f = m.frame.as_ref()?;
+    let camera = a.calibration.as_ref()?.1.camera;
+    let ctx = MeasureContext {
+        camera: &camera,
+        fov: &a.fov,
+        segment: &a.params.segment,
+        measure: &m.params,
+    };
+    let depth = DepthMap { width: f.depth.width, height: f.depth.height, z: truth.z_mm };
+    let k = a.measured_frame()?;
+    let (_, _, r) = measure_segmented(
+        &f.frame,
+        &f.segmentation,
+        k,
+        dir,
+        &ctx,
+        &mut ExactDepth(Some(depth)),
+        &mut MeasureTimings::default(),
+    )
+    .ok()?;
+    r.ok().map(|m| m.psa)
 }
 
 fn median(v: &mut [f32]) -> Option<f32> {
@@ -233,7 +290,16 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
         md += &row(k, &with);
     }
     md += &row("**all**", &cases.iter().collect::<Vec<_>>());
-    md += "\n| case | perturbed | keyframe → frame measured | PSA GT | PSA | interval | PSD GT | PSD | depth error by bin (%) | note |\n|---|---|---|---|---|---|---|---|---|---|\n";
+    let exact: Vec<f64> =
+        cases.iter().filter(|c| !c.healthy).filter_map(CaseResult::psa_exact_depth_error).collect();
+    if !exact.is_empty() {
+        md += &format!(
+            "\nWith the phantoms' exact depth at the frame measured (same segmentation), PSA MAE {:.2} over {} stenoses: the reading's own error, without the depth's.\n",
+            exact.iter().sum::<f64>() / exact.len() as f64,
+            exact.len()
+        );
+    }
+    md += "\n| case | perturbed | keyframe → frame measured | PSA GT | PSA | PSA, exact depth | interval | PSD GT | PSD | depth error by bin (%) | note |\n|---|---|---|---|---|---|---|---|---|---|---|\n";
     for c in cases {
         let depth: Vec<String> = c
             .depth_errors
@@ -241,7 +307,7 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
             .map(|e| median(&mut e.clone()).map_or("—".into(), |m| format!("{:.1}", 100.0 * m)))
             .collect();
         md += &format!(
-            "| {} | {} | {}{}{} | {:.2} | {} | {} | {:.2} | {} | {} | {} |\n",
+            "| {} | {} | {}{}{} | {:.2} | {} | {} | {} | {:.2} | {} | {} | {} |\n",
             c.name,
             if c.perturbed.is_empty() { "—".into() } else { c.perturbed.join(", ") },
             c.keyframe.map_or("—".into(), |k| k.to_string()),
@@ -249,6 +315,7 @@ pub fn markdown(title: &str, cases: &[CaseResult], kinds: &[&str]) -> String {
             c.measured_frame.map_or(String::new(), |f| format!(" → {f}")),
             c.psa_gt,
             num(c.psa),
+            num(c.psa_exact_depth),
             c.psa_interval.map_or("—".into(), |[lo, hi]| format!("{lo:.1}–{hi:.1}")),
             c.psd_gt,
             num(c.psd),
@@ -355,10 +422,12 @@ mod tests {
             keyframe_correct: true,
             note: None,
             depth_errors: [vec![0.01, 0.03, 0.02], vec![0.05], vec![0.2, 0.1, 0.125], Vec::new()],
+            psa_exact_depth: Some(0.25),
         };
         let md = markdown("t", std::slice::from_ref(&case), &["falloff"]);
         let row = md.lines().find(|l| l.starts_with("| healthy_x |"));
         assert!(row.is_some_and(|r| r.contains("| 2.0 / 5.0 / 12.5 / — |")), "{md}");
         assert!(row.is_some_and(|r| r.contains("| 40 → 31 |")), "{md}");
+        assert!(row.is_some_and(|r| r.contains("| 1.00 | 0.25 | 0.0–6.0 |")), "{md}");
     }
 }

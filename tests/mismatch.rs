@@ -175,6 +175,39 @@ fn the_light_found_from_the_procedure_corrects_a_wrong_spot() {
     }
 }
 
+/// `combo_short_bounce_falloff`: the lumen beyond the cords is tracked from
+/// the start, and the paper's track follows it to the end of the video. The
+/// merge-following tracker moves to the opening between the cords, and its
+/// keyframe lies in the ground truth's interval and reads PSA within 5
+/// points; the paper's rule alone (the dataset benchmark's) has no keyframe.
+#[test]
+fn a_track_taken_over_by_the_lumen_beyond_the_cords_gets_the_merge_keyframe() {
+    use std::sync::atomic::AtomicBool;
+    use stenoscope::workflow::analyze::AutoKeyframeRule;
+    let cases = built_only(SeedSet::Working, &["combo_short_bounce_falloff"]);
+    let (c, dir) = &cases[0];
+    let gt = common::gt(dir);
+    let analysed = |fallbacks| {
+        let req = stenoscope::workflow::Request {
+            calibration: Some(dir.join("calib.json")),
+            keyframe_fallbacks: fallbacks,
+            uncertainty: false,
+            ..stenoscope::workflow::Request::new(&dir.join("video.mp4"))
+        };
+        stenoscope::workflow::analyze(&req, &|_, _, _| {}, &AtomicBool::new(false))
+            .unwrap_or_else(|e| panic!("{}: {e}", c.name))
+    };
+    let paper = analysed(false);
+    assert_eq!(paper.auto_keyframe, None, "the paper's track ends");
+    let a = analysed(true);
+    assert_eq!(a.auto_keyframe_rule, AutoKeyframeRule::Merge);
+    let k = a.auto_keyframe.unwrap();
+    let [lo, hi] = [0, 1].map(|i| gt["keyframe_interval"][i].as_u64().unwrap() as usize);
+    assert!((lo..=hi).contains(&k), "keyframe {k} outside {lo}–{hi}");
+    let (psa, truth) = (a.measurement().unwrap().psa, gt["psa"].as_f64().unwrap());
+    assert!((psa - truth).abs() <= 5.0, "PSA {psa:.2} against {truth:.2}");
+}
+
 /// The named cases of the suite, rendered once into the fixture cache.
 fn built_only(seeds: SeedSet, names: &[&str]) -> Vec<(SuiteCase, PathBuf)> {
     built_where(seeds, |c| names.contains(&c.name.as_str()))

@@ -191,6 +191,7 @@ fn a_track_taken_over_by_the_lumen_beyond_the_cords_gets_the_merge_keyframe() {
         let req = stenoscope::workflow::Request {
             calibration: Some(dir.join("calib.json")),
             keyframe_fallbacks: fallbacks,
+            measure: fallbacks,
             uncertainty: false,
             ..stenoscope::workflow::Request::new(&dir.join("video.mp4"))
         };
@@ -198,7 +199,7 @@ fn a_track_taken_over_by_the_lumen_beyond_the_cords_gets_the_merge_keyframe() {
             .unwrap_or_else(|e| panic!("{}: {e}", c.name))
     };
     let paper = analysed(false);
-    assert_eq!(paper.auto_keyframe, None, "the paper's track ends");
+    assert_eq!(paper.auto_keyframe, None, "the paper's track never ends");
     let a = analysed(true);
     assert_eq!(a.auto_keyframe_rule, AutoKeyframeRule::Merge);
     let k = a.auto_keyframe.unwrap();

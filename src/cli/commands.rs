@@ -274,12 +274,13 @@ pub(crate) fn batch(args: &BatchArgs) -> anyhow::Result<()> {
         include_patient: args.include_patient,
         ..Request::new(Path::new(""))
     };
-    // The light and the frame measured are part of the key: a procedure
-    // measured under another light (before self-calibration was the default)
-    // or at the keyframe with a band around it (before the band's median
-    // frame) is measured again.
+    // The light, the frame measured, the keyframe fallbacks and the reading
+    // are part of the key: a procedure measured under another light (before
+    // self-calibration was the default), at the keyframe with a band around
+    // it (before the band's median frame), without the merge keyframe or
+    // before the stenosis was refined towards its rim is measured again.
     let options = format!(
-        "depth={}|band={} before, every {}|light={}|frame=band median|unseen keyframe",
+        "depth={}|band={} before, every {}|light={}|frame=band median|keyframe fallbacks: unseen, merge|stenosis: rim",
         args.depth,
         args.band,
         stenoscope::workflow::analyze::BAND_STEP,

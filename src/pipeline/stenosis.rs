@@ -252,8 +252,9 @@ fn section_at(pts: &[[f64; 2]], ray: [f64; 3], z: f64, p: &MeasureParams) -> Opt
 const RIM_PLANES: usize = 16;
 
 /// Where the profile's plane after the stenosis section `k` no longer holds
-/// a complete section, the lumen runs out of view between the two: the
-/// stenosis' rim hides the airway behind it. The narrowest part lies there,
+/// a complete section, the airway runs out of view between the two: most
+/// often the stenosis' rim hides the airway behind it (else the end of what
+/// is seen, or the FOV border cuts it). At a rim the narrowest part lies there,
 /// and the area falls fastest there (by 6–10 % from one of the 160 planes to
 /// the next on the phantoms, measured with their exact depth). This cuts
 /// [`RIM_PLANES`] planes between the two and returns the narrowest complete
@@ -403,7 +404,7 @@ pub fn measure(
             // Every narrowing left out: the airway does not narrow, measured at the
             // widest candidate against itself.
             let best = best.or_else(|| widest_candidate.map(|k| (1.0, k, k)));
-            let (ratio, ks, kr) = best.ok_or(MeasureError::NoCompleteSection)?;
+            let (_, ks, kr) = best.ok_or(MeasureError::NoCompleteSection)?;
             let rim = (kr != ks).then(|| refine_to_rim(cloud, ray, &prof, ks, p)).flatten();
             let (zs, ss) = match rim {
                 Some(found) => found,
@@ -411,7 +412,9 @@ pub fn measure(
             };
             let (zr, sr) = (prof[kr].0, prof[kr].1.ok_or(MeasureError::NoReference)?);
             let mut rule = "complete section (coverage ≥ threshold) before the dark region with the largest narrowing relative to the widest section in front of it".to_string();
-            if let Some(u) = unwidened.filter(|&u| u < ratio) {
+            // Against the narrowing reported (refined towards the rim or not).
+            let reported = ss.area / sr.area;
+            if let Some(u) = unwidened.filter(|&u| u < reported) {
                 rule += &format!(
                     "; a narrowing to {:.0} % of the reference towards the dark lumen was not counted: the airway does not widen again behind it and it keeps over {:.0} % (the far tail's depth compression looks like this)",
                     100.0 * u,

@@ -1,5 +1,7 @@
 //! The paper's single-track IoU tracker (paper §3.2, METHOD step 1.6–1.7), a
-//! modified motrackers `IOUTracker`.
+//! modified motrackers `IOUTracker`, and the keyframe selector over it with
+//! two fallbacks for a keyframe the paper's rule never gives (the unseen
+//! rule, and the paper's rule over a second, merge-following tracker).
 
 use serde::Serialize;
 
@@ -29,7 +31,16 @@ pub struct Track {
     pub bbox: BoxXywh,
     /// Consecutive frames without a match.
     pub lost: u32,
+    /// Consecutive frames in which a detection other than the IoU match held
+    /// the whole box (counted by a merge-following tracker only,
+    /// [`IouTracker::following_merges`]).
+    pub held: u32,
 }
+
+/// Frames in a row a larger dark region must hold a track's box before a
+/// merge-following tracker moves the track to it: a single frame's dark
+/// region (an under-exposed frame, a passing shadow) does not.
+pub const MERGE_FRAMES: u32 = 3;
 
 /// What happened to the first track in one frame, for per-frame output.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -56,7 +67,9 @@ impl IouTracker {
     }
 
     /// The same tracker, except that a track follows the largest detection
-    /// whose box holds the track's box whole, before any IoU match: the
+    /// whose box holds the track's box whole, before any IoU match, once a
+    /// detection other than the IoU match has held it [`MERGE_FRAMES`] frames
+    /// in a row: the
     /// tracked dark region has merged into a larger one, or an opening nearer
     /// the scope has darkened around it. As the scope nears the cords, the
     /// opening between them darkens around the lumen seen through them, as a
@@ -80,6 +93,8 @@ impl IouTracker {
     /// against its last matched box; IoU > threshold updates it and resets `lost`,
     /// otherwise `lost += 1`, and `lost > max_lost` deletes it. Only when no track
     /// existed at the start of the frame does every unmatched detection start a track.
+    /// A merge-following tracker first tries the largest detection holding
+    /// the box ([`IouTracker::following_merges`]).
     pub fn update(&mut self, detections: &[BoxXywh]) -> TrackOutcome {
         let had_tracks = !self.tracks.is_empty();
         let mut remaining: Vec<BoxXywh> = detections.to_vec();
@@ -105,11 +120,12 @@ impl IouTracker {
                     .max_by_key(|(_, d)| d.w * d.h)
                     .map(|(i, _)| i)
             };
-            let matched = match (self.follow_merges.then(merged).flatten(), best) {
-                (Some(i), _) => Some(i),
-                (None, Some((i, v))) if v > self.params.iou_threshold => Some(i),
-                _ => None,
-            };
+            let by_iou = best.filter(|&(_, v)| v > self.params.iou_threshold).map(|(i, _)| i);
+            // A region other than the IoU match (the lumen itself, grown)
+            // that holds the box: the opening darkening around the lumen.
+            let holding = self.follow_merges.then(merged).flatten().filter(|&i| Some(i) != by_iou);
+            track.held = if holding.is_some() { track.held + 1 } else { 0 };
+            let matched = holding.filter(|_| track.held >= MERGE_FRAMES).or(by_iou);
             match matched {
                 Some(i) => {
                     track.bbox = remaining.remove(i);
@@ -121,7 +137,7 @@ impl IouTracker {
         self.tracks.retain(|t| t.lost <= max_lost);
         if !had_tracks {
             for d in remaining {
-                self.tracks.push(Track { id: self.next_id, bbox: d, lost: 0 });
+                self.tracks.push(Track { id: self.next_id, bbox: d, lost: 0, held: 0 });
                 self.next_id += 1;
             }
         }
@@ -132,7 +148,9 @@ impl IouTracker {
 /// Keyframe selection over a sequence (METHOD step 1.6–1.8): feeds each frame's
 /// detections to the tracker, repeating the previous frame's detections when a
 /// frame has none (the paper's code does so), and reports the first frame at
-/// which no track remains after one has existed.
+/// which no track remains after one has existed. Where that never comes, two
+/// fallbacks: [`KeyframeSelector::unseen_keyframe`] and
+/// [`KeyframeSelector::merge_keyframe`].
 #[derive(Clone, Debug)]
 pub struct KeyframeSelector {
     tracker: IouTracker,
@@ -428,6 +446,12 @@ mod tests {
         }
         assert_eq!(k.keyframe(), None, "re-found at 22 after 19 misses");
         assert_eq!(k.merge_keyframe(), Some(47));
+        // One frame whose dark region holds the lumen (under-exposed) moves nothing.
+        let mut k = KeyframeSelector::new(TrackParams::default());
+        for i in 0..100 {
+            k.push(i, &[if i == 30 { opening } else { A }]);
+        }
+        assert_eq!((k.keyframe(), k.merge_keyframe()), (None, None));
         // A lumen that grows steadily stays one track in both.
         let mut k = KeyframeSelector::new(TrackParams::default());
         for i in 0..60_i64 {

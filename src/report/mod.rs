@@ -130,8 +130,11 @@ pub fn build(
         calibration: calibration.map_or_else(|| "none".to_string(), calibration_summary),
         keyframe: Some(keyframe),
         keyframe_source: match (source, a.auto_keyframe_rule) {
-            (KeyframeSource::Auto, AutoKeyframeRule::Unseen | AutoKeyframeRule::Merge) => {
-                "auto; the track never ended".into()
+            (KeyframeSource::Auto, AutoKeyframeRule::Unseen) => {
+                "auto; the track never ended (unseen rule)".into()
+            }
+            (KeyframeSource::Auto, AutoKeyframeRule::Merge) => {
+                "auto; the track never ended (merge rule)".into()
             }
             _ => source.name().to_string(),
         },

@@ -184,7 +184,8 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
         c.keyframe.map_or("none".to_string(), |k| format!("frame {k} ({})", c.keyframe_source));
     let (first, second) = match (&c.measured_at, c.keyframe) {
         (Some((m, _)), Some(k)) => (
-            format!("Frame {m} (measured; keyframe {k}, {}): lumen (cyan),", c.keyframe_source),
+            // The keyframe's source is on the results' "Keyframe:" line.
+            format!("Frame {m} (measured; keyframe {k}): lumen (cyan),"),
             "detection (yellow), darkest pixel (red), field of view (white)",
         ),
         _ => (
@@ -238,8 +239,8 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
             if let Some((_, rule)) = &c.measured_at {
                 notes.push(format!("Measured at {rule}"));
             }
-            for note in notes {
-                text(&mut s, MARGIN, ry, 9.5, ink, &note);
+            for line in notes.iter().flat_map(|n| wrap(n, 100)) {
+                text(&mut s, MARGIN, ry, 9.5, ink, &line);
                 ry += 14.0;
             }
         }

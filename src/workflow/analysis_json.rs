@@ -45,7 +45,8 @@ struct Wire<'a> {
     tracking_start_source: String,
     fov: FovReport,
     keyframe: Option<usize>,
-    /// "paper", or "unseen" where the paper's keyframe never came.
+    /// "paper", or where the paper's keyframe never came the fallback that
+    /// gave one: "unseen" or "merge".
     auto_keyframe_rule: AutoKeyframeRule,
     #[serde(flatten)]
     measured: Option<MeasuredWire<'a>>,

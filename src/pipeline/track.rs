@@ -69,9 +69,8 @@ impl IouTracker {
     /// The same tracker, except that a track follows the largest detection
     /// whose box holds the track's box whole, before any IoU match, once a
     /// detection other than the IoU match has held it [`MERGE_FRAMES`] frames
-    /// in a row: the
-    /// tracked dark region has merged into a larger one, or an opening nearer
-    /// the scope has darkened around it. As the scope nears the cords, the
+    /// in a row: the tracked dark region has merged into a larger one, or an
+    /// opening nearer the scope has darkened around it. As the scope nears the cords, the
     /// opening between them darkens around the lumen seen through them, as a
     /// component of its own or merged with it at once (the box then grows by
     /// more than IoU 0.5 allows in one frame). The paper's tracker stays on

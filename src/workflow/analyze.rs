@@ -112,8 +112,8 @@ pub enum AutoKeyframeRule {
     /// alive. The keyframe is the first frame after that with a lumen of its
     /// own ([`crate::pipeline::track::KeyframeSelector::unseen_keyframe`]).
     Unseen,
-    /// The track never ended because the lumen beyond the cords took it over
-    /// (it appeared where the track's last box was). The keyframe is the
+    /// The track never ended because it stayed on the lumen beyond the cords
+    /// throughout, or that lumen took over its last box. The keyframe is the
     /// paper's rule over a tracker that follows the tracked region when it
     /// merges into a larger dark one, as the lumen seen through the cords
     /// does with the opening between them

@@ -509,17 +509,10 @@ pub fn measure_at_median(
     progress: &dyn Fn(usize, usize),
     cancel: &AtomicBool,
 ) -> Result<AroundKeyframe, FrameError> {
-    let Around { keyframe, before, step, again } = what;
-    if before == 0 {
-        return measure_around(
-            source,
-            Around { keyframe, before, step, again },
-            ctx,
-            depth,
-            progress,
-            cancel,
-        );
+    if what.before == 0 {
+        return measure_around(source, what, ctx, depth, progress, cancel);
     }
+    let Around { keyframe, before, step, again } = what;
     let (_, _, _, band_jobs) = band_span(keyframe, before, step);
     let total = band_jobs + 1 + again.len();
     let first = Around { keyframe, before, step, again: Vec::new() };

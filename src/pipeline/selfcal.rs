@@ -308,26 +308,46 @@ pub fn frame_slope(rings: &[Ring], p: &RingParams) -> Option<f64> {
     slope(&[rings]).map(|s| -s)
 }
 
-/// The window of `p.window` consecutive frames (indices into `slopes`) whose
-/// slopes vary least, among those missing at most a third; with the spread.
+/// The ratio of two windows' spreads (standard deviations of their frames'
+/// slopes) within which they count as equally steady: for windows of 15
+/// frames, the larger variance is not significantly larger at 5 % (an F test
+/// on 14 and 14 degrees of freedom, F = 2.48, √2.48 = 1.57).
+pub const EQUALLY_STEADY: f64 = 1.57;
+
+/// The window of `p.window` consecutive frames (indices into `slopes`) the
+/// light is fitted on, among those missing at most a third; with its spread.
+///
+/// Of the windows as steady as the steadiest ([`EQUALLY_STEADY`]), the one
+/// whose slopes are least on average. The light's μ is the same in every
+/// frame; what moves a frame's slope is the wall in view, and on a steady
+/// stretch it raises it: a narrowing ahead faces the camera and brightens the
+/// small-ψ rings for many frames before the radius changes, slowly enough to
+/// look steady (measured on a severe stenosis: 3.3–3.6 over frames 25–43, then
+/// a rise to a plateau of 4.8–4.9 over frames 58–72, the steadiest). A
+/// widening ahead would lower it, and would be taken.
 pub fn steadiest_window(slopes: &[Option<f64>], p: &RingParams) -> Option<(usize, f64)> {
     let n = p.window.max(2);
     if slopes.len() < n {
         return None;
     }
-    let mut best: Option<(usize, f64)> = None;
-    for a in 0..=slopes.len() - n {
-        let v: Vec<f64> = slopes[a..a + n].iter().flatten().copied().collect();
-        if v.len() < n - n / 3 {
-            continue;
-        }
-        let mean = v.iter().sum::<f64>() / v.len() as f64;
-        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
-        if best.is_none_or(|b| sd < b.1) {
-            best = Some((a, sd));
-        }
-    }
-    best
+    // (first frame, spread, mean) of each window with enough slopes.
+    let windows: Vec<(usize, f64, f64)> = (0..=slopes.len() - n)
+        .filter_map(|a| {
+            let v: Vec<f64> = slopes[a..a + n].iter().flatten().copied().collect();
+            if v.len() < n - n / 3 {
+                return None;
+            }
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+            Some((a, sd, mean))
+        })
+        .collect();
+    let steadiest = windows.iter().map(|w| w.1).fold(f64::INFINITY, f64::min);
+    windows
+        .iter()
+        .filter(|w| w.1 <= steadiest * EQUALLY_STEADY)
+        .min_by(|x, y| x.2.total_cmp(&y.2))
+        .map(|w| (w.0, w.1))
 }
 
 /// The least-squares slope of value on u with one intercept per frame.
@@ -577,6 +597,29 @@ mod tests {
         // A window may miss a third of its frames, not more.
         let sparse: Vec<Option<f64>> = (0..20).map(|i| (i % 2 == 0).then_some(3.0)).collect();
         assert_eq!(steadiest_window(&sparse, &p), None);
+    }
+
+    #[test]
+    fn of_two_equally_steady_stretches_the_one_of_lesser_slope_is_taken() {
+        // A stretch at 3.0, then the plateau in front of a narrowing at 4.8,
+        // a little steadier: the narrowing's is the one geometry raised.
+        let mut slopes: Vec<Option<f64>> =
+            (0..20).map(|i| Some(3.0 + 0.03 * (i % 3) as f64)).collect();
+        slopes.extend((0..10).map(|i| Some(3.0 + 0.18 * i as f64)));
+        slopes.extend((0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)));
+        let p = RingParams::default();
+        let (a, spread) = steadiest_window(&slopes, &p).expect("a window");
+        // The stretch's frames, and the ramp's first, which is the stretch's value too.
+        assert!(a + p.window <= 21, "window at {a}, spread {spread}");
+        // Chaos of a lower mean is not as steady, and is not taken.
+        let mut chaos: Vec<Option<f64>> =
+            [8.0, -4.0, 5.0, -3.0, 4.5, -2.0, 6.0, -1.0, 3.0, 0.0, 2.0, -2.0, 1.0, 0.5, 2.0, 1.0]
+                .iter()
+                .map(|&v| Some(v))
+                .collect();
+        chaos.extend((0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)));
+        let (a, _) = steadiest_window(&chaos, &p).expect("a window");
+        assert!(a >= 16, "window at {a}");
     }
 
     #[test]

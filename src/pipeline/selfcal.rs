@@ -27,9 +27,10 @@
 //! * a narrowing ahead raises it, since its wall faces the camera and
 //!   brightens the small-ψ rings well before the radius changes.
 //!
-//! The light, by contrast, is the same in every frame. So the fit takes the
+//! The light, by contrast, is the same in every frame. So the fit takes a
 //! window of [`RingParams::window`] consecutive frames up to the keyframe
-//! where μ_t varies least, and fits one μ there, with one constant per frame.
+//! where μ_t is steady, the least-sloped of those as steady as the steadiest
+//! ([`steady_window`]), and fits one μ there, with one constant per frame.
 //!
 //! **The prior.** The μ found is clamped to the range the calibration allows
 //! (its `light.range`, else the uncalibrated one): its μ factors, plus what
@@ -325,7 +326,7 @@ pub const EQUALLY_STEADY: f64 = 1.57;
 /// look steady (measured on a severe stenosis: 3.3–3.6 over frames 25–43, then
 /// a rise to a plateau of 4.8–4.9 over frames 58–72, the steadiest). A
 /// widening ahead would lower it, and would be taken.
-pub fn steadiest_window(slopes: &[Option<f64>], p: &RingParams) -> Option<(usize, f64)> {
+pub fn steady_window(slopes: &[Option<f64>], p: &RingParams) -> Option<(usize, f64)> {
     let n = p.window.max(2);
     if slopes.len() < n {
         return None;
@@ -405,7 +406,7 @@ fn bounds_with_lens(declared: &LightParams, range: &LightRange, lens: f64) -> [f
 
 /// The self-calibration from the rings of consecutive frames `first..`
 /// (`frames[i]` is frame `first + i`; `frames[i][j]` its rings read with γ =
-/// `gammas[j]`, the first of which is the declared γ): the steadiest window
+/// `gammas[j]`, the first of which is the declared γ): the steady window
 /// of the declared γ's rings, one μ fitted there, clamped to `bounds`, and
 /// the μ each other γ gives on that window. `None` when no window has
 /// enough rings.
@@ -420,7 +421,7 @@ pub fn calibrate(
 ) -> Option<SelfCalibration> {
     let at = |j: usize| frames.iter().map(move |f| f.get(j).map_or(&[][..], Vec::as_slice));
     let slopes: Vec<Option<f64>> = at(0).map(|r| frame_slope(r, p)).collect();
-    let (a, spread) = steadiest_window(&slopes, p)?;
+    let (a, spread) = steady_window(&slopes, p)?;
     // The window's rings read with γ = gammas[j].
     let window = |j: usize| at(j).skip(a).take(p.window);
     let fit = |j: usize| slope(&window(j).collect::<Vec<_>>()).map(|s| -s);
@@ -583,7 +584,7 @@ mod tests {
     }
 
     #[test]
-    fn the_steadiest_window_is_the_straight_stretch() {
+    fn the_steady_window_is_the_straight_stretch() {
         // Chaos at the cords, a plateau, then the rise towards a narrowing.
         let mut slopes: Vec<Option<f64>> =
             [8.0, -1.0, 5.0, 1.0, 4.5].iter().map(|&v| Some(v)).collect();
@@ -591,12 +592,12 @@ mod tests {
         slopes.extend((0..20).map(|i| Some(3.2 + 0.15 * i as f64)));
         slopes[12] = None;
         let p = RingParams::default();
-        let (a, spread) = steadiest_window(&slopes, &p).expect("a window");
+        let (a, spread) = steady_window(&slopes, &p).expect("a window");
         assert!((5..=10).contains(&a), "window at {a}");
         assert!(spread < 0.05, "spread {spread}");
         // A window may miss a third of its frames, not more.
         let sparse: Vec<Option<f64>> = (0..20).map(|i| (i % 2 == 0).then_some(3.0)).collect();
-        assert_eq!(steadiest_window(&sparse, &p), None);
+        assert_eq!(steady_window(&sparse, &p), None);
     }
 
     #[test]
@@ -608,7 +609,7 @@ mod tests {
         slopes.extend((0..10).map(|i| Some(3.0 + 0.18 * i as f64)));
         slopes.extend((0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)));
         let p = RingParams::default();
-        let (a, spread) = steadiest_window(&slopes, &p).expect("a window");
+        let (a, spread) = steady_window(&slopes, &p).expect("a window");
         // The stretch's frames, and the ramp's first, which is the stretch's value too.
         assert!(a + p.window <= 21, "window at {a}, spread {spread}");
         // Chaos of a lower mean is not as steady, and is not taken.
@@ -618,7 +619,7 @@ mod tests {
                 .map(|&v| Some(v))
                 .collect();
         chaos.extend((0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)));
-        let (a, _) = steadiest_window(&chaos, &p).expect("a window");
+        let (a, _) = steady_window(&chaos, &p).expect("a window");
         assert!(a >= 16, "window at {a}");
     }
 

@@ -68,6 +68,12 @@ pub struct RingParams {
     pub min_rings: usize,
     /// Frames in the window the fit is made on (half a second at 30 fps).
     pub window: usize,
+    /// The ratio of two windows' spreads (standard deviations of their
+    /// frames' slopes) within which they count as equally steady: for
+    /// windows of 15 frames the larger variance is not significantly larger
+    /// at 5 % (an F test on 14 and 14 degrees of freedom, F = 2.48, √2.48 =
+    /// 1.57). It goes with `window`.
+    pub equally_steady: f64,
     /// Pixels kept off the view's edge (the edge is blurred and often labelled).
     pub edge_px: usize,
 }
@@ -83,6 +89,7 @@ impl Default for RingParams {
             min_sectors: 6,
             min_rings: 4,
             window: 15,
+            equally_steady: 1.57,
             edge_px: 3,
         }
     }
@@ -309,16 +316,10 @@ pub fn frame_slope(rings: &[Ring], p: &RingParams) -> Option<f64> {
     slope(&[rings]).map(|s| -s)
 }
 
-/// The ratio of two windows' spreads (standard deviations of their frames'
-/// slopes) within which they count as equally steady: for windows of 15
-/// frames, the larger variance is not significantly larger at 5 % (an F test
-/// on 14 and 14 degrees of freedom, F = 2.48, √2.48 = 1.57).
-pub const EQUALLY_STEADY: f64 = 1.57;
-
 /// The window of `p.window` consecutive frames (indices into `slopes`) the
 /// light is fitted on, among those missing at most a third; with its spread.
 ///
-/// Of the windows as steady as the steadiest ([`EQUALLY_STEADY`]), the one
+/// Of the windows as steady as the steadiest ([`RingParams::equally_steady`]), the one
 /// whose slopes are least on average. The light's μ is the same in every
 /// frame; what moves a frame's slope is the wall in view, and on a steady
 /// stretch it raises it: a narrowing ahead faces the camera and brightens the
@@ -346,7 +347,7 @@ pub fn steady_window(slopes: &[Option<f64>], p: &RingParams) -> Option<(usize, f
     let steadiest = windows.iter().map(|w| w.1).fold(f64::INFINITY, f64::min);
     windows
         .iter()
-        .filter(|w| w.1 <= steadiest * EQUALLY_STEADY)
+        .filter(|w| w.1 <= steadiest * p.equally_steady)
         .min_by(|x, y| x.2.total_cmp(&y.2))
         .map(|w| (w.0, w.1))
 }

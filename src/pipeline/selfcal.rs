@@ -1,5 +1,5 @@
 //! Self-calibration of the spot's μ from the procedure (issue 12): the near
-//! wall's rings, one frame at a time, on the frames where they agree.
+//! wall's rings, one frame at a time, on a steady window of frames.
 //!
 //! For a camera on the axis of a straight airway of radius R, the wall seen at
 //! angle ψ from the axis lies at R / sin ψ and is seen at incidence sin ψ, so
@@ -69,10 +69,11 @@ pub struct RingParams {
     /// Frames in the window the fit is made on (half a second at 30 fps).
     pub window: usize,
     /// The ratio of two windows' spreads (standard deviations of their
-    /// frames' slopes) within which they count as equally steady: for
-    /// windows of 15 frames the larger variance is not significantly larger
-    /// at 5 % (an F test on 14 and 14 degrees of freedom, F = 2.48, √2.48 =
-    /// 1.57). It goes with `window`.
+    /// frames' slopes) within which they count as equally steady: the factor
+    /// a one-sided F test at 5 % allows between two independent full windows
+    /// of 15 frames (14 and 14 degrees of freedom, F = 2.48, √2.48 = 1.57).
+    /// It goes with `window`; a window missing frames is held to the same
+    /// factor.
     pub equally_steady: f64,
     /// Pixels kept off the view's edge (the edge is blurred and often labelled).
     pub edge_px: usize,
@@ -421,7 +422,19 @@ pub fn calibrate(
     p: &RingParams,
 ) -> Option<SelfCalibration> {
     let at = |j: usize| frames.iter().map(move |f| f.get(j).map_or(&[][..], Vec::as_slice));
-    let slopes: Vec<Option<f64>> = at(0).map(|r| frame_slope(r, p)).collect();
+    // A frame whose rings equal the frame before's is a repeated picture (the
+    // scope's freeze button, or a frame-rate conversion) and counts as
+    // missing: a frozen stretch would otherwise be the steadiest by far, and
+    // no other window as steady.
+    let declared_rings: Vec<&[Ring]> = at(0).collect();
+    let slopes: Vec<Option<f64>> = declared_rings
+        .iter()
+        .enumerate()
+        .map(|(i, r)| {
+            let repeated = i > 0 && !r.is_empty() && *r == declared_rings[i - 1];
+            if repeated { None } else { frame_slope(r, p) }
+        })
+        .collect();
     let (a, spread) = steady_window(&slopes, p)?;
     // The window's rings read with γ = gammas[j].
     let window = |j: usize| at(j).skip(a).take(p.window);
@@ -611,8 +624,17 @@ mod tests {
         slopes.extend((0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)));
         let p = RingParams::default();
         let (a, spread) = steady_window(&slopes, &p).expect("a window");
-        // The stretch's frames, and the ramp's first, which is the stretch's value too.
+        // The stretch's frames, and the ramp's first, which is the stretch's
+        // value too; with the spread of that window, not the plateau's (0.016).
         assert!(a + p.window <= 21, "window at {a}, spread {spread}");
+        assert!(spread > 0.02, "spread {spread}");
+        // The same airway the other way round: the stretch after the plateau.
+        let mut mirrored: Vec<Option<f64>> =
+            (0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)).collect();
+        mirrored.extend((0..10).map(|i| Some(4.8 - 0.18 * i as f64)));
+        mirrored.extend((0..20).map(|i| Some(3.0 + 0.03 * (i % 3) as f64)));
+        let (a, _) = steady_window(&mirrored, &p).expect("a window");
+        assert!(a >= 29, "window at {a}");
         // Chaos of a lower mean is not as steady, and is not taken.
         let mut chaos: Vec<Option<f64>> =
             [8.0, -4.0, 5.0, -3.0, 4.5, -2.0, 6.0, -1.0, 3.0, 0.0, 2.0, -2.0, 1.0, 0.5, 2.0, 1.0]
@@ -622,6 +644,45 @@ mod tests {
         chaos.extend((0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)));
         let (a, _) = steady_window(&chaos, &p).expect("a window");
         assert!(a >= 16, "window at {a}");
+    }
+
+    #[test]
+    fn equally_steady_is_the_f_tests_factor() {
+        // A lower stretch whose spread is 1.5 or 1.7 times the plateau's (0.016).
+        let airway = |c: f64| {
+            let mut s: Vec<Option<f64>> = (0..20).map(|i| Some(3.0 + c * (i % 3) as f64)).collect();
+            s.extend((0..10).map(|i| Some(3.0 + 0.18 * i as f64)));
+            s.extend((0..20).map(|i| Some(4.8 + 0.02 * (i % 3) as f64)));
+            s
+        };
+        let p = RingParams::default();
+        let (a, _) = steady_window(&airway(0.030), &p).expect("a window");
+        assert!(a + p.window <= 21, "1.5 times: window at {a}");
+        let (a, _) = steady_window(&airway(0.034), &p).expect("a window");
+        assert!(a >= 30, "1.7 times: window at {a}");
+    }
+
+    #[test]
+    fn a_frozen_picture_is_not_the_window_fitted() {
+        // Frames 0–19 a straight stretch of μ 3.0–3.02, then the picture
+        // frozen in front of the narrowing (μ 4.8): the same rings frame after frame.
+        let frame = |mu: f64, t: usize| -> Vec<Vec<Ring>> {
+            let rings = (0..8).map(|i| {
+                let u = 0.2 + 0.04 * i as f64;
+                Ring { u, value: t as f64 * 0.01 - mu * u }
+            });
+            vec![rings.collect()]
+        };
+        let mut frames: Vec<Vec<Vec<Ring>>> =
+            (0..20).map(|t| frame(3.0 + 0.02 * ((t * 7) % 5) as f64 / 4.0, t)).collect();
+        frames.extend((0..20).map(|_| frame(4.8, 20)));
+        let declared = LightParams::default();
+        let range = LightRange::UNCALIBRATED;
+        let p = RingParams::default();
+        let sc =
+            calibrate(&frames, &[declared.gamma], 0, &declared, &range, 1.0, &p).expect("a fit");
+        assert!(sc.frames[1] < 20, "frames {:?}", sc.frames);
+        assert!((sc.spot_mu - 3.01).abs() < 0.02, "μ {}", sc.spot_mu);
     }
 
     #[test]

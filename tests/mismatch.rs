@@ -182,31 +182,64 @@ fn the_light_found_from_the_procedure_corrects_a_wrong_spot() {
 /// points; the paper's rule alone (the dataset benchmark's) has no keyframe.
 #[test]
 fn a_track_taken_over_by_the_lumen_beyond_the_cords_gets_the_merge_keyframe() {
-    use std::sync::atomic::AtomicBool;
     use stenoscope::workflow::analyze::AutoKeyframeRule;
     let cases = built_only(SeedSet::Working, &["combo_short_bounce_falloff"]);
     let (c, dir) = &cases[0];
     let gt = common::gt(dir);
-    let analysed = |fallbacks| {
-        let req = stenoscope::workflow::Request {
-            calibration: Some(dir.join("calib.json")),
-            keyframe_fallbacks: fallbacks,
-            measure: fallbacks,
-            uncertainty: false,
-            ..stenoscope::workflow::Request::new(&dir.join("video.mp4"))
-        };
-        stenoscope::workflow::analyze(&req, &|_, _, _| {}, &AtomicBool::new(false))
-            .unwrap_or_else(|e| panic!("{}: {e}", c.name))
-    };
-    let paper = analysed(false);
+    let paper = analysed(c, dir, false);
     assert_eq!(paper.auto_keyframe, None, "the paper's track never ends");
-    let a = analysed(true);
+    let a = analysed(c, dir, true);
     assert_eq!(a.auto_keyframe_rule, AutoKeyframeRule::Merge);
     let k = a.auto_keyframe.unwrap();
     let [lo, hi] = [0, 1].map(|i| gt["keyframe_interval"][i].as_u64().unwrap() as usize);
     assert!((lo..=hi).contains(&k), "keyframe {k} outside {lo}–{hi}");
     let (psa, truth) = (a.measurement().unwrap().psa, gt["psa"].as_f64().unwrap());
     assert!((psa - truth).abs() <= 5.0, "PSA {psa:.2} against {truth:.2}");
+}
+
+/// A healthy airway under a steep response (γ 2.6 against a declared 2.2),
+/// drawn with seeds neither set uses: its lumen stops qualifying at frame 24
+/// and never qualifies again, so the track lives on repeated detections to
+/// the end and neither the paper's rule nor the unseen or merge fallback
+/// gives a keyframe. The lost fallback takes the frame at which the track
+/// would have been deleted without the repetition, 26 frames after its last
+/// match, and measures it on the darkest component: inside the ground
+/// truth's interval, and no narrowing.
+#[test]
+fn a_lumen_that_never_qualifies_again_gets_the_lost_keyframe() {
+    use stenoscope::workflow::analyze::AutoKeyframeRule;
+    let cases = built_only(SeedSet::Drawn(20_261_222), &["healthy_gamma"]);
+    let (c, dir) = &cases[0];
+    let gt = common::gt(dir);
+    let paper = analysed(c, dir, false);
+    assert_eq!(paper.auto_keyframe, None, "the paper's track never ends");
+    let a = analysed(c, dir, true);
+    assert_eq!(a.auto_keyframe_rule, AutoKeyframeRule::Lost);
+    let k = a.auto_keyframe.unwrap();
+    let last_match = a.per_frame.iter().rev().find(|r| r.detection.is_some()).unwrap().frame;
+    assert_eq!(k, last_match + 26, "deleted on the 26th frame without a lumen of its own");
+    let [lo, hi] = [0, 1].map(|i| gt["keyframe_interval"][i].as_u64().unwrap() as usize);
+    assert!((lo..=hi).contains(&k), "keyframe {k} outside {lo}–{hi}");
+    let psa = a.measurement().unwrap().psa;
+    assert!(psa <= 8.0, "a healthy airway reads PSA {psa:.2}");
+}
+
+/// `c` through the analysis service, measured with or without the keyframe
+/// fallbacks (the paper's rule alone has nothing to measure here).
+fn analysed(
+    c: &SuiteCase,
+    dir: &std::path::Path,
+    fallbacks: bool,
+) -> stenoscope::workflow::analyze::ProcedureAnalysis {
+    let req = stenoscope::workflow::Request {
+        calibration: Some(dir.join("calib.json")),
+        keyframe_fallbacks: fallbacks,
+        measure: fallbacks,
+        uncertainty: false,
+        ..stenoscope::workflow::Request::new(&dir.join("video.mp4"))
+    };
+    stenoscope::workflow::analyze(&req, &|_, _, _| {}, &std::sync::atomic::AtomicBool::new(false))
+        .unwrap_or_else(|e| panic!("{}: {e}", c.name))
 }
 
 /// The named cases of the suite, rendered once into the fixture cache.

@@ -229,6 +229,10 @@ pub(crate) struct SynthArgs {
     /// With --mismatch-suite: the unseen seeds (the figures that count; not for tuning).
     #[arg(long, requires = "mismatch_suite")]
     pub(crate) unseen: bool,
+    /// With --mismatch-suite: draw the grid again with seeds N, N + 7919, … (neither the working
+    /// nor the unseen set), to check the figures on phantoms nobody has looked at.
+    #[arg(long, value_name = "N", requires = "mismatch_suite", conflicts_with = "unseen")]
+    pub(crate) seed_base: Option<u64>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]

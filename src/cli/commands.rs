@@ -277,10 +277,10 @@ pub(crate) fn batch(args: &BatchArgs) -> anyhow::Result<()> {
     // The light, the frame measured, the keyframe fallbacks and the reading
     // are part of the key: a procedure measured under another light (before
     // self-calibration was the default), at the keyframe with a band around
-    // it (before the band's median frame), without the merge keyframe or
+    // it (before the band's median frame), without the merge or lost keyframe or
     // before the stenosis was refined towards its rim is measured again.
     let options = format!(
-        "depth={}|band={} before, every {}|light={}|frame=band median|keyframe fallbacks: unseen, merge|stenosis: rim",
+        "depth={}|band={} before, every {}|light={}|frame=band median|keyframe fallbacks: unseen, merge, lost|stenosis: rim",
         args.depth,
         args.band,
         stenoscope::workflow::analyze::BAND_STEP,

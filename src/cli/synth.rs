@@ -20,7 +20,11 @@ fn parse_size(s: &str) -> anyhow::Result<(usize, usize)> {
 fn mismatch_suite(args: &SynthArgs) -> anyhow::Result<()> {
     use stenoscope::eval::mismatch as em;
     use stenoscope::synth::mismatch::{self as sm, Kind, SeedSet};
-    let seeds = if args.unseen { SeedSet::Unseen } else { SeedSet::Working };
+    let seeds = match (args.seed_base, args.unseen) {
+        (Some(base), _) => SeedSet::Drawn(base),
+        (None, true) => SeedSet::Unseen,
+        (None, false) => SeedSet::Working,
+    };
     let cases = sm::suite(seeds);
     let bar = progress_bar(cases.len() as u64, "mismatch suite");
     let mut results = Vec::new();

@@ -161,6 +161,8 @@ pub struct KeyframeSelector {
     unseen: u32,
     /// See [`KeyframeSelector::unseen_keyframe`].
     unseen_keyframe: Option<usize>,
+    /// See [`KeyframeSelector::lost_keyframe`].
+    lost_keyframe: Option<usize>,
     /// The tracker of [`KeyframeSelector::merge_keyframe`], fed the same detections.
     merging: IouTracker,
     merging_ever_tracked: bool,
@@ -186,6 +188,7 @@ impl KeyframeSelector {
             keyframe: None,
             unseen: 0,
             unseen_keyframe: None,
+            lost_keyframe: None,
             merging: IouTracker::following_merges(params),
             merging_ever_tracked: false,
             merge_keyframe: None,
@@ -225,6 +228,9 @@ impl KeyframeSelector {
             self.unseen = 0;
         } else {
             self.unseen += 1;
+            if self.unseen > self.tracker.params.max_lost && self.lost_keyframe.is_none() {
+                self.lost_keyframe = Some(index);
+            }
         }
         FrameStep { outcome, reused_previous, is_keyframe }
     }
@@ -244,6 +250,19 @@ impl KeyframeSelector {
     /// the cords and qualifies again only late.
     pub fn unseen_keyframe(&self) -> Option<usize> {
         self.unseen_keyframe
+    }
+
+    /// The frame at which a live track has gone `max_lost` + 1 frames without
+    /// matching a detection of the frame's own: where the tracker, without
+    /// the paper's repetition of the previous detections, would have deleted
+    /// it, and the paper's rule would have given the keyframe. The last
+    /// fallback, for a procedure whose lumen stops qualifying and never
+    /// qualifies again (a healthy airway under a steep response, whose lumen
+    /// is never dark enough): it has no [`Self::unseen_keyframe`]. The frame
+    /// has no qualifying component, and step 2 measures it on the component
+    /// that holds the darkest pixel.
+    pub fn lost_keyframe(&self) -> Option<usize> {
+        self.lost_keyframe
     }
 
     /// The paper's rule over a tracker that follows merges
@@ -392,7 +411,8 @@ mod tests {
         for i in 10..80 {
             assert!(k.push(i, &[]).reused_previous);
         }
-        assert_eq!((k.keyframe(), k.unseen_keyframe()), (None, None), "no lumen to measure");
+        assert_eq!((k.keyframe(), k.unseen_keyframe()), (None, None), "no lumen of its own");
+        assert_eq!(k.lost_keyframe(), Some(35), "dropped 26 frames after the match at 9");
         // A lumen of its own again at 80, elsewhere: the paper's track lives on.
         k.push(80, &[BoxXywh::new(0, 0, 20, 20)]);
         assert_eq!((k.keyframe(), k.unseen_keyframe()), (None, Some(80)));
@@ -408,17 +428,19 @@ mod tests {
         }
         k.push(46, &[A]);
         assert_eq!(k.unseen_keyframe(), None, "matched 26 frames after the match at 20");
+        assert_eq!(k.lost_keyframe(), None);
         for i in 47..73 {
             k.push(i, &[]);
         }
         k.push(73, &[A]);
-        assert_eq!(k.unseen_keyframe(), Some(73));
+        assert_eq!((k.unseen_keyframe(), k.lost_keyframe()), (Some(73), Some(72)));
         // Tracked to the end: neither.
         let mut k = KeyframeSelector::new(TrackParams::default());
         for i in 0..100 {
             k.push(i, &[A]);
         }
         assert_eq!((k.keyframe(), k.unseen_keyframe(), k.merge_keyframe()), (None, None, None));
+        assert_eq!(k.lost_keyframe(), None);
     }
 
     /// The lumen beyond the cords is tracked from the start, the opening

@@ -136,6 +136,9 @@ pub fn build(
             (KeyframeSource::Auto, AutoKeyframeRule::Merge) => {
                 "auto; the track never ended (merge rule)".into()
             }
+            (KeyframeSource::Auto, AutoKeyframeRule::Lost) => {
+                "auto; the track never ended (lost rule)".into()
+            }
             _ => source.name().to_string(),
         },
         measured_at: measured.frame_off_keyframe().map(|f| (f, measured.frame_rule())),

@@ -46,7 +46,7 @@ struct Wire<'a> {
     fov: FovReport,
     keyframe: Option<usize>,
     /// "paper", or where the paper's keyframe never came the fallback that
-    /// gave one: "unseen" or "merge".
+    /// gave one: "unseen", "merge" or "lost".
     auto_keyframe_rule: AutoKeyframeRule,
     #[serde(flatten)]
     measured: Option<MeasuredWire<'a>>,

@@ -119,6 +119,13 @@ pub enum AutoKeyframeRule {
     /// does with the opening between them
     /// ([`crate::pipeline::track::KeyframeSelector::merge_keyframe`]).
     Merge,
+    /// The track never ended: no lumen qualified for longer than `max_lost`
+    /// frames and none did again, so neither rule above gives a keyframe. It
+    /// is the frame at which the track would have been deleted without the
+    /// paper's repeated detections, measured on the component that holds the
+    /// darkest pixel
+    /// ([`crate::pipeline::track::KeyframeSelector::lost_keyframe`]).
+    Lost,
 }
 
 impl AutoKeyframeRule {
@@ -131,6 +138,9 @@ impl AutoKeyframeRule {
             }
             Self::Merge => {
                 "the track never ended: the lumen beyond the cords took it over, and the keyframe is the paper's rule with the track following the lumen into the opening between the cords"
+            }
+            Self::Lost => {
+                "the track never ended: no lumen qualified for over max_lost frames nor again, and the keyframe is the frame where the track would have been dropped without the repeated detections"
             }
         }
     }
@@ -276,7 +286,8 @@ pub struct Request {
     /// Measure this frame instead of the automatic keyframe.
     pub keyframe: Option<usize>,
     /// Where the paper's keyframe never comes, take a fallback's
-    /// ([`AutoKeyframeRule::Unseen`], then [`AutoKeyframeRule::Merge`]); off
+    /// ([`AutoKeyframeRule::Unseen`], then [`AutoKeyframeRule::Merge`], then
+    /// [`AutoKeyframeRule::Lost`]); off
     /// for the paper's tables.
     pub keyframe_fallbacks: bool,
     /// Run the pass to the end of the video (per-frame records for every frame)
@@ -609,9 +620,10 @@ pub fn analyze_with(
     })?;
     let mut timings = Timings { keyframe: ms(t0), ..Timings::default() };
     let (auto_keyframe, auto_keyframe_rule) =
-        match (pass.keyframe, pass.unseen_keyframe, pass.merge_keyframe) {
-            (None, Some(k), _) if req.keyframe_fallbacks => (Some(k), AutoKeyframeRule::Unseen),
-            (None, _, Some(k)) if req.keyframe_fallbacks => (Some(k), AutoKeyframeRule::Merge),
+        match (pass.keyframe, pass.unseen_keyframe, pass.merge_keyframe, pass.lost_keyframe) {
+            (None, Some(k), ..) if req.keyframe_fallbacks => (Some(k), AutoKeyframeRule::Unseen),
+            (None, _, Some(k), _) if req.keyframe_fallbacks => (Some(k), AutoKeyframeRule::Merge),
+            (None, _, _, Some(k)) if req.keyframe_fallbacks => (Some(k), AutoKeyframeRule::Lost),
             (k, ..) => (k, AutoKeyframeRule::Paper),
         };
     let mut out = ProcedureAnalysis {

@@ -166,6 +166,10 @@ pub struct KeyframeResult {
     /// follows a lumen merging into a larger dark region
     /// ([`KeyframeSelector::merge_keyframe`]).
     pub merge_keyframe: Option<usize>,
+    /// Where neither fallback gives one: the frame at which the track, living
+    /// on repeated detections, would have been deleted without them
+    /// ([`KeyframeSelector::lost_keyframe`]).
+    pub lost_keyframe: Option<usize>,
     /// Frames from the tracking start up to the keyframe (or the end).
     pub per_frame: Vec<FrameRecord>,
 }
@@ -378,6 +382,7 @@ pub fn run(
     };
     let unseen_keyframe = selector.unseen_keyframe().filter(|_| keyframe.is_none());
     let merge_keyframe = selector.merge_keyframe().filter(|_| keyframe.is_none());
+    let lost_keyframe = selector.lost_keyframe().filter(|_| keyframe.is_none());
     Ok(KeyframeResult {
         fov,
         fov_detected_from,
@@ -386,6 +391,7 @@ pub fn run(
         keyframe,
         unseen_keyframe,
         merge_keyframe,
+        lost_keyframe,
         per_frame,
     })
 }

@@ -14,6 +14,9 @@ pub enum SeedSet {
     Working,
     /// The same grid with seeds not looked at while working: the figures that count.
     Unseen,
+    /// The same grid drawn again from a base of the user's choice (`synth --mismatch-suite
+    /// --seed-base N`), to check a result on phantoms nobody has looked at.
+    Drawn(u64),
 }
 
 impl SeedSet {
@@ -23,13 +26,15 @@ impl SeedSet {
         match self {
             SeedSet::Working => 100 + i,
             SeedSet::Unseen => 90_011 + 7919 * i,
+            SeedSet::Drawn(base) => base.wrapping_add(7919 * i),
         }
     }
 
-    pub fn name(&self) -> &'static str {
+    pub fn name(&self) -> String {
         match self {
-            SeedSet::Working => "working",
-            SeedSet::Unseen => "unseen",
+            SeedSet::Working => "working".into(),
+            SeedSet::Unseen => "unseen".into(),
+            SeedSet::Drawn(base) => format!("drawn-{base}"),
         }
     }
 }
@@ -300,5 +305,14 @@ mod tests {
         }
         let ws: std::collections::HashSet<u64> = w.iter().map(|c| c.params.seed).collect();
         assert!(u.iter().all(|c| !ws.contains(&c.params.seed)));
+        let d = suite(SeedSet::Drawn(2027));
+        assert_eq!(d.len(), w.len());
+        for (a, b) in w.iter().zip(&d) {
+            assert_eq!((&a.name, a.perturbation), (&b.name, b.perturbation));
+            assert!(a.params.seed != b.params.seed);
+            assert!(u.iter().all(|c| c.params.seed != b.params.seed));
+        }
+        let again: Vec<u64> = suite(SeedSet::Drawn(90_011)).iter().map(|c| c.params.seed).collect();
+        assert_eq!(again, u.iter().map(|c| c.params.seed).collect::<Vec<_>>());
     }
 }

@@ -246,3 +246,39 @@ fn analysed(
 fn built_only(seeds: SeedSet, names: &[&str]) -> Vec<(SuiteCase, PathBuf)> {
     built_where(seeds, |c| names.contains(&c.name.as_str()))
 }
+
+/// `synth --mismatch-suite` draws the grid with seeds of the user's choice,
+/// renders only the cases named, at the size asked for, and scores them; an
+/// unknown case is an error naming it.
+#[test]
+fn the_suite_cli_draws_named_cases_at_a_size_with_seeds_of_ones_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("suite");
+    let run = |cases: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_stenoscope"))
+            .args(["synth", out.to_str().unwrap(), "--mismatch-suite", "--seed-base", "7"])
+            .args(["--size", "80x64", "--cases", cases])
+            .output()
+            .unwrap()
+    };
+    let bad = run("control_pinhole,no_such_case");
+    let err = String::from_utf8_lossy(&bad.stderr);
+    assert!(!bad.status.success() && err.contains("'no_such_case'"), "{err}");
+    let ok = run("control_pinhole");
+    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    let folders: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok().filter(|e| e.path().is_dir()))
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(folders, ["control_pinhole"]);
+    let calib: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("control_pinhole/calib.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!((calib["width"].as_u64(), calib["height"].as_u64()), (Some(80), Some(64)));
+    let md = std::fs::read_to_string(out.join("mismatch.md")).unwrap();
+    assert!(md.contains("drawn-7 seeds"), "{md}");
+    assert_eq!(md.matches("| control_pinhole |").count(), 1, "{md}");
+    assert!(!md.contains("| texture | texture |"), "only the case named: {md}");
+}

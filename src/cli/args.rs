@@ -178,9 +178,10 @@ pub(crate) struct SynthArgs {
     pub(crate) out: PathBuf,
     #[arg(long, default_value_t = 150)]
     pub(crate) frames: usize,
-    /// Frame size, WxH (even).
-    #[arg(long, default_value = "320x256")]
-    pub(crate) size: String,
+    /// Frame size, WxH (even); 320x256 by default, the suite's own 160x128 with
+    /// --mismatch-suite (intrinsics scale with it).
+    #[arg(long)]
+    pub(crate) size: Option<String>,
     #[arg(long, value_enum, default_value = "pinhole")]
     pub(crate) lens: LensArg,
     /// Horizontal field of view, degrees.
@@ -233,6 +234,9 @@ pub(crate) struct SynthArgs {
     /// nor the unseen set), to check the figures on phantoms nobody has looked at.
     #[arg(long, value_name = "N", requires = "mismatch_suite", conflicts_with = "unseen")]
     pub(crate) seed_base: Option<u64>,
+    /// With --mismatch-suite: only these cases (comma-separated names, as in the tables).
+    #[arg(long, value_name = "NAME,…", value_delimiter = ',', requires = "mismatch_suite")]
+    pub(crate) cases: Vec<String>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]

@@ -25,7 +25,20 @@ fn mismatch_suite(args: &SynthArgs) -> anyhow::Result<()> {
         (None, true) => SeedSet::Unseen,
         (None, false) => SeedSet::Working,
     };
-    let cases = sm::suite(seeds);
+    let mut cases = sm::suite(seeds);
+    if let Some(unknown) = args.cases.iter().find(|n| !cases.iter().any(|c| &c.name == *n)) {
+        let names: Vec<&str> = cases.iter().map(|c| c.name.as_str()).collect();
+        anyhow::bail!("--cases: no case '{unknown}' in the suite (it has {})", names.join(", "));
+    }
+    if !args.cases.is_empty() {
+        cases.retain(|c| args.cases.contains(&c.name));
+    }
+    if let Some(size) = &args.size {
+        let (width, height) = parse_size(size)?;
+        for c in &mut cases {
+            (c.params.width, c.params.height) = (width, height);
+        }
+    }
     let bar = progress_bar(cases.len() as u64, "mismatch suite");
     let mut results = Vec::new();
     for c in &cases {
@@ -50,7 +63,7 @@ pub(crate) fn synth(args: &SynthArgs) -> anyhow::Result<()> {
     if args.mismatch_suite {
         return mismatch_suite(args);
     }
-    let (width, height) = parse_size(&args.size)?;
+    let (width, height) = parse_size(args.size.as_deref().unwrap_or("320x256"))?;
     let stenosis = if args.healthy {
         None
     } else {

@@ -105,6 +105,7 @@ fn demo_analysis_reports_every_field() {
     let (f0, f1) = (f(&ranges["spot_mu_factors"][0]), f(&ranges["spot_mu_factors"][1]));
     assert!(0.6 < f0 && f0 <= 1.0 && (1.0..1.4).contains(&f1), "{ranges}");
     assert_eq!(j["light_calibration"]["at_gamma"].as_array().map(Vec::len), Some(2), "{j}");
+    assert_eq!(j["light_calibration"]["outside_bounds"], false, "{j}");
     let gt_psa = gt["psa"].as_f64().unwrap();
     assert!(ilo <= gt_psa && gt_psa <= ihi, "the truth {gt_psa} outside [{ilo}, {ihi}]");
     let (g0, g1) = (j["grade_range"][0].as_u64().unwrap(), j["grade_range"][1].as_u64().unwrap());
@@ -295,6 +296,7 @@ fn calibrate_light_writes_the_light_that_analyze_finds() {
     let mu = said["light_calibration"]["spot_mu"].as_f64().unwrap();
     let [lo, hi] = [0, 1].map(|i| said["light_calibration"]["bounds"][i].as_f64().unwrap());
     assert!(lo <= mu && mu <= hi, "{said}");
+    assert_eq!(said["outside_bounds"], false, "{said}");
     let read = |p: &Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };

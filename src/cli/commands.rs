@@ -80,6 +80,14 @@ pub(crate) fn calibrate_light(args: &CalibrateLightArgs) -> anyhow::Result<()> {
             path.display()
         );
     };
+    if found.outside_bounds() {
+        eprintln!(
+            "warning: the spot's μ fitted, {:.2}, lies outside the plausible range {:.2}-{:.2}: the light \
+             model does not explain this procedure's light (inter-reflection, a strong lens fall-off), \
+             and the μ written reproduces that light over the rays fitted",
+            found.fitted_spot_mu, found.bounds[0], found.bounds[1]
+        );
+    }
     let mut cal = stenoscope::io::calib::load(path)?;
     cal.light = found.light(cal.light);
     let text = serde_json::to_string_pretty(&stenoscope::io::calib::to_json(&cal))?;
@@ -90,6 +98,7 @@ pub(crate) fn calibrate_light(args: &CalibrateLightArgs) -> anyhow::Result<()> {
         "calibration": path,
         "out": args.out,
         "light_calibration": found,
+        "outside_bounds": found.outside_bounds(),
         "light": cal.light,
     });
     write_json(&json, None)

@@ -32,9 +32,21 @@
 //! where μ_t is steady, the least-sloped of those as steady as the steadiest
 //! ([`steady_window`]), and fits one μ there, with one constant per frame.
 //!
-//! **The prior.** The μ found is clamped to the range the calibration allows
-//! (its `light.range`, else the uncalibrated one): its μ factors, plus what
-//! the range's lens fall-off at the view's edge adds over the rays fitted.
+//! **The prior.** The calibration's range (its `light.range`, else the
+//! uncalibrated one) says where the spot's μ plausibly lies: its μ factors,
+//! plus what the range's lens fall-off at the view's edge adds over the rays
+//! fitted. The fit measures more than the spot, though: the effective slope
+//! of the light reaching the sensor over the rays fitted, with what the light
+//! model leaves out (inter-reflection inside the tube raises it, since it
+//! lights the far, small-ψ rings more than the near ones). The inversion
+//! needs that effective slope, so the μ found is used as found (held at 0 at
+//! least, a flat spot); a fit outside the range only says that the light
+//! model does not explain the procedure's light, and the interval then spans
+//! the whole range around it (`workflow::uncertainty`). Clamping it to the
+//! range instead made the inversion disagree with the rings it was fitted
+//! on: a healthy airway with a polynomial lens fall-off, inter-reflection and
+//! a FOV border (fitted 5.79, range up to 5.39) read PSA 11.4, and 4.5 with
+//! the fit as found (unseen seeds; 9.3 and 8.5 on a third draw).
 //!
 //! Measured on the mismatch suite (README, "Self-calibration of the light"):
 //! on a straight stretch it finds the truth's effective μ within about 0.2.
@@ -106,13 +118,14 @@ pub struct Ring {
 /// What the self-calibration found.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct SelfCalibration {
-    /// The spot's μ used: the fit, clamped to `bounds`.
+    /// The spot's μ used: the fit, held at 0 at least.
     pub spot_mu: f64,
-    /// The fit before the clamp.
+    /// The fit itself.
     pub fitted_spot_mu: f64,
     /// The declared μ it replaces.
     pub declared_spot_mu: f64,
-    /// The range the calibration allows for μ.
+    /// The range the calibration allows for μ; a fit outside it widens the
+    /// interval to the whole range ([`Self::outside_bounds`]).
     pub bounds: [f64; 2],
     /// The frames fitted, first and last (inclusive).
     pub frames: [usize; 2],
@@ -124,8 +137,7 @@ pub struct SelfCalibration {
     /// disagree, the light is known no better than their spread.
     pub mu_range: [f64; 2],
     /// The μ fitted on the same window with the response's γ taken as each
-    /// of the others asked for (the range's ends), each clamped to `bounds`
-    /// scaled by that γ over the declared one.
+    /// of the others asked for (the range's ends), held at 0 at least.
     pub at_gamma: Vec<GammaFit>,
     /// What the range's lens fall-off would add to μ over the rays fitted
     /// ([`lens_slope`]): the share of μ a lens could account for instead.
@@ -146,31 +158,28 @@ impl SelfCalibration {
     }
 
     /// `mu_range` as factors of the fit (the low one ≤ 1 ≤ the high one);
-    /// `None` when the fit was held to its bounds, and so told nothing the
-    /// bounds did not.
+    /// `None` when the fit lay outside its bounds: the light model does not
+    /// explain the procedure's light, and the fit's own spread says too little.
     pub fn mu_factors(&self) -> Option<[f64; 2]> {
         let fit = self.fitted_spot_mu;
-        if self.held_to_bounds() || fit <= 0.0 {
+        if self.outside_bounds() || fit <= 0.0 {
             return None;
         }
         let [lo, hi] = self.mu_range.map(|m| m / fit);
         Some([lo.min(1.0), hi.max(1.0)])
     }
 
-    /// Whether the fit lay outside `bounds` and μ was held to them.
-    pub fn held_to_bounds(&self) -> bool {
-        self.spot_mu != self.fitted_spot_mu
+    /// Whether the fit lay outside `bounds`.
+    pub fn outside_bounds(&self) -> bool {
+        self.fitted_spot_mu < self.bounds[0] || self.fitted_spot_mu > self.bounds[1]
     }
 
     /// One line for the depth model's name and the report.
     pub fn describe(&self) -> String {
-        let clamp = if !self.held_to_bounds() {
+        let clamp = if !self.outside_bounds() {
             String::new()
         } else {
-            format!(
-                ", fitted {:.2} and held to the range {:.2}–{:.2}",
-                self.fitted_spot_mu, self.bounds[0], self.bounds[1]
-            )
+            format!(", outside the plausible range {:.2}–{:.2}", self.bounds[0], self.bounds[1])
         };
         format!(
             "light self-calibrated: spot μ {:.2} (declared {:.2}{clamp}) from frames {}–{}",
@@ -409,7 +418,8 @@ fn bounds_with_lens(declared: &LightParams, range: &LightRange, lens: f64) -> [f
 /// The self-calibration from the rings of consecutive frames `first..`
 /// (`frames[i]` is frame `first + i`; `frames[i][j]` its rings read with γ =
 /// `gammas[j]`, the first of which is the declared γ): the steady window
-/// of the declared γ's rings, one μ fitted there, clamped to `bounds`, and
+/// of the declared γ's rings, one μ fitted there (`bounds` only say whether
+/// it is plausible), and
 /// the μ each other γ gives on that window. `None` when no window has
 /// enough rings.
 pub fn calibrate(
@@ -465,16 +475,10 @@ pub fn calibrate(
         parts.iter().copied().fold(fitted, f64::max),
     ];
     let at_gamma = (1..gammas.len())
-        .filter_map(|j| {
-            let scale = gammas[j] / declared.gamma;
-            fit(j).map(|mu| GammaFit {
-                gamma: gammas[j],
-                spot_mu: mu.clamp(b[0] * scale, b[1] * scale),
-            })
-        })
+        .filter_map(|j| fit(j).map(|mu| GammaFit { gamma: gammas[j], spot_mu: mu.max(0.0) }))
         .collect();
     Some(SelfCalibration {
-        spot_mu: fitted.clamp(b[0], b[1]),
+        spot_mu: fitted.max(0.0),
         fitted_spot_mu: fitted,
         declared_spot_mu: declared.spot_mu,
         bounds: b,
@@ -686,7 +690,7 @@ mod tests {
     }
 
     #[test]
-    fn the_fit_is_held_to_the_calibrations_range() {
+    fn a_fit_outside_the_calibrations_range_is_used_as_found_and_says_so() {
         let declared = LightParams::default();
         let p = RingParams::default();
         let range = LightRange::UNCALIBRATED;
@@ -697,7 +701,8 @@ mod tests {
         let none = LightRange { edge_falloff: 0.0, ..range };
         let [_, hi0] = bounds(&declared, &none, 60f64.to_radians(), [0.18, 0.5]);
         assert!((hi0 - 1.4 * declared.spot_mu).abs() < 1e-9);
-        // Frames of a very dim edge: the fit is clamped, and says so.
+        // Frames of a very dim edge: the fit is used as found, and says it lies
+        // outside the range; its own spread then gives no factors.
         let rings: Vec<Vec<Vec<Ring>>> = (0..15)
             .map(|t| {
                 let frame = (0..8).map(|i| {
@@ -710,8 +715,26 @@ mod tests {
         let sc =
             calibrate(&rings, &[declared.gamma], 30, &declared, &none, 1.0, &p).expect("a fit");
         assert!((sc.fitted_spot_mu - 20.0).abs() < 1e-9);
-        assert!((sc.spot_mu - hi0).abs() < 1e-9);
+        assert_eq!(sc.spot_mu, sc.fitted_spot_mu);
+        assert!(sc.outside_bounds() && sc.mu_factors().is_none());
         assert_eq!(sc.frames, [30, 44]);
-        assert!(sc.describe().contains("held to the range"), "{}", sc.describe());
+        assert!(sc.describe().contains("outside the plausible range"), "{}", sc.describe());
+        // A fit inside the range is no different.
+        let inside: Vec<Vec<Vec<Ring>>> = rings
+            .iter()
+            .map(|f| vec![f[0].iter().map(|r| Ring { value: r.value * 0.15, ..*r }).collect()])
+            .collect();
+        let sc =
+            calibrate(&inside, &[declared.gamma], 30, &declared, &none, 1.0, &p).expect("a fit");
+        assert!((sc.spot_mu - 3.0).abs() < 1e-9 && !sc.outside_bounds(), "μ {}", sc.spot_mu);
+        assert!(!sc.describe().contains("outside"), "{}", sc.describe());
+        // A light brighter at the edge than at the centre is held flat.
+        let rising: Vec<Vec<Vec<Ring>>> = rings
+            .iter()
+            .map(|f| vec![f[0].iter().map(|r| Ring { value: -r.value, ..*r }).collect()])
+            .collect();
+        let sc =
+            calibrate(&rising, &[declared.gamma], 30, &declared, &none, 1.0, &p).expect("a fit");
+        assert_eq!((sc.spot_mu, sc.outside_bounds()), (0.0, true));
     }
 }

@@ -103,6 +103,10 @@ struct LightCalibrationWire<'a> {
     source: &'static str,
     #[serde(flatten)]
     calibration: Option<&'a SelfCalibration>,
+    /// The fit lay outside `bounds`: the light model does not explain the
+    /// procedure's light, and the interval spans the whole range.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    outside_bounds: Option<bool>,
 }
 
 #[derive(Serialize)]
@@ -234,6 +238,7 @@ fn measured_wire<'a>(a: &'a ProcedureAnalysis, m: &'a Measured) -> MeasuredWire<
         light_calibration: LightCalibrationWire {
             source: if m.light.is_some() { "self" } else { "declared" },
             calibration: m.light.as_ref(),
+            outside_bounds: m.light.as_ref().map(SelfCalibration::outside_bounds),
         },
         units: "relative",
         reading: m.params.reading,

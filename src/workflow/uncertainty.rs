@@ -56,8 +56,8 @@
 //!   of μ it accounts for over the rays fitted: within the rings the two are
 //!   one radial profile, and outside them they differ.
 //!
-//! A fit held to the range's bounds told nothing the range did not and keeps
-//! the whole range. This interval covers the light only: on the mismatch
+//! A fit outside the range's bounds says the light model does not explain
+//! the procedure's light, and keeps the whole range around the light found. This interval covers the light only: on the mismatch
 //! suite (README) it misses cases whose PSA reads low for reasons outside
 //! the light model (sub-surface blur, texture, inter-reflection, H.264).
 //!
@@ -121,8 +121,8 @@ impl SpannedRange {
     }
 
     /// The range [`self_calibrated_perturbations`] spans within this one
-    /// after `found`: μ's factors are the frames' own (unless the fit was
-    /// held to the bounds, when this range stays as it is).
+    /// after `found`: μ's factors are the frames' own (unless the fit lay
+    /// outside the bounds, when this range stays as it is).
     pub fn self_calibrated(self, found: &SelfCalibration) -> Self {
         match found.mu_factors() {
             Some(spot_mu_factors) => Self {
@@ -158,7 +158,7 @@ pub fn perturbations(
 /// that γ, μ at the range's factors of the fit, and the lens as declared or
 /// with the range's extra fall-off in place of the share of μ it accounts
 /// for over the rays fitted. A range that is not the self-calibration's (the
-/// fit was held to the bounds and told nothing the range did not) has its
+/// fit lay outside the bounds: the light model does not explain the light) has its
 /// own corners around `light`, as [`perturbations`].
 pub fn self_calibrated_perturbations(
     light: LightParams,
@@ -452,10 +452,10 @@ mod tests {
 
     /// A fit of μ 3.0 whose frames and ring halves gave 2.7–3.3, refitted
     /// as 2.6 at γ 1.8 and 3.5 at γ 2.6; a lens could take 0.5 of it.
-    fn found(fitted: f64, held: f64) -> SelfCalibration {
+    fn found(fitted: f64) -> SelfCalibration {
         use crate::pipeline::selfcal::GammaFit;
         SelfCalibration {
-            spot_mu: held,
+            spot_mu: fitted,
             fitted_spot_mu: fitted,
             declared_spot_mu: 2.767,
             bounds: [1.66, 5.0],
@@ -472,7 +472,7 @@ mod tests {
 
     #[test]
     fn a_self_calibrated_light_spans_what_its_fit_leaves_unknown() {
-        let sc = found(3.0, 3.0);
+        let sc = found(3.0);
         let light = sc.light(LightParams::default());
         let edge = 55f64.to_radians();
         let spanned = SpannedRange::of(None).self_calibrated(&sc);
@@ -493,14 +493,15 @@ mod tests {
         assert_eq!(spanned.source, RangeSource::SelfCalibration);
         let [lo, hi] = spanned.range.spot_mu_factors;
         assert!((lo - 0.9).abs() < 1e-12 && (hi - 1.1).abs() < 1e-12, "{lo} {hi}");
-        // A fit held to the range's bounds knows no more than the range.
-        let held = found(9.0, 5.0);
-        let light = held.light(LightParams::default());
+        // A fit outside the range's bounds keeps the whole range, around itself.
+        let outside = found(9.0);
+        let light = outside.light(LightParams::default());
+        assert_eq!(light.spot_mu, 9.0);
         let range = LightRange::UNCALIBRATED;
-        let spanned = SpannedRange::of(None).self_calibrated(&held);
+        let spanned = SpannedRange::of(None).self_calibrated(&outside);
         assert_eq!(spanned, SpannedRange::of(None));
         assert_eq!(
-            self_calibrated_perturbations(light, &held, &spanned, edge),
+            self_calibrated_perturbations(light, &outside, &spanned, edge),
             perturbations(light, &range, edge)
         );
     }
@@ -509,7 +510,7 @@ mod tests {
     fn a_declared_gamma_at_an_end_of_the_range_keeps_its_corners() {
         // A calibration stating γ 2.0–2.2 with 2.2 declared: the fit is
         // refitted only at 2.0, and the 2.2 end re-measures the fit itself.
-        let mut sc = found(3.0, 3.0);
+        let mut sc = found(3.0);
         sc.at_gamma.retain(|f| f.gamma == 1.8);
         sc.at_gamma[0].gamma = 2.0;
         let light = sc.light(LightParams::default());

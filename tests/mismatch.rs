@@ -21,6 +21,7 @@ use std::path::PathBuf;
 use stenoscope::eval::mismatch::{self as em, CaseResult};
 use stenoscope::synth::Lens;
 use stenoscope::synth::mismatch::{self as sm, Kind, SeedSet, SuiteCase};
+use stenoscope::workflow::analyze::AutoKeyframeRule;
 
 /// The suite's phantoms, rendered once into the fixture cache.
 fn built(seeds: SeedSet) -> Vec<(SuiteCase, PathBuf)> {
@@ -182,17 +183,8 @@ fn the_light_found_from_the_procedure_corrects_a_wrong_spot() {
 /// points; the paper's rule alone (the dataset benchmark's) has no keyframe.
 #[test]
 fn a_track_taken_over_by_the_lumen_beyond_the_cords_gets_the_merge_keyframe() {
-    use stenoscope::workflow::analyze::AutoKeyframeRule;
-    let cases = built_only(SeedSet::Working, &["combo_short_bounce_falloff"]);
-    let (c, dir) = &cases[0];
-    let gt = common::gt(dir);
-    let paper = analysed(c, dir, false);
-    assert_eq!(paper.auto_keyframe, None, "the paper's track never ends");
-    let a = analysed(c, dir, true);
-    assert_eq!(a.auto_keyframe_rule, AutoKeyframeRule::Merge);
-    let k = a.auto_keyframe.unwrap();
-    let [lo, hi] = [0, 1].map(|i| gt["keyframe_interval"][i].as_u64().unwrap() as usize);
-    assert!((lo..=hi).contains(&k), "keyframe {k} outside {lo}–{hi}");
+    let (a, gt) =
+        fallen_back(SeedSet::Working, "combo_short_bounce_falloff", AutoKeyframeRule::Merge);
     let (psa, truth) = (a.measurement().unwrap().psa, gt["psa"].as_f64().unwrap());
     assert!((psa - truth).abs() <= 5.0, "PSA {psa:.2} against {truth:.2}");
 }
@@ -207,21 +199,32 @@ fn a_track_taken_over_by_the_lumen_beyond_the_cords_gets_the_merge_keyframe() {
 /// truth's interval, and no narrowing.
 #[test]
 fn a_lumen_that_never_qualifies_again_gets_the_lost_keyframe() {
-    use stenoscope::workflow::analyze::AutoKeyframeRule;
-    let cases = built_only(SeedSet::Drawn(20_261_222), &["healthy_gamma"]);
+    let (a, _) = fallen_back(SeedSet::Drawn(20_261_222), "healthy_gamma", AutoKeyframeRule::Lost);
+    let last_match = a.per_frame.iter().rev().find(|r| r.detection.is_some()).unwrap().frame;
+    assert_eq!(a.auto_keyframe, Some(last_match + 26), "deleted 26 frames after its last match");
+    let psa = a.measurement().unwrap().psa;
+    assert!(psa <= 8.0, "a healthy airway reads PSA {psa:.2}");
+}
+
+/// The suite's case `name`: the paper's rule alone gives it no keyframe,
+/// and the fallbacks give one by `rule`, inside the ground truth's interval.
+/// Returns the analysis with the fallbacks, and the ground truth.
+fn fallen_back(
+    seeds: SeedSet,
+    name: &str,
+    rule: AutoKeyframeRule,
+) -> (stenoscope::workflow::analyze::ProcedureAnalysis, serde_json::Value) {
+    let cases = built_only(seeds, &[name]);
     let (c, dir) = &cases[0];
     let gt = common::gt(dir);
     let paper = analysed(c, dir, false);
     assert_eq!(paper.auto_keyframe, None, "the paper's track never ends");
     let a = analysed(c, dir, true);
-    assert_eq!(a.auto_keyframe_rule, AutoKeyframeRule::Lost);
+    assert_eq!(a.auto_keyframe_rule, rule);
     let k = a.auto_keyframe.unwrap();
-    let last_match = a.per_frame.iter().rev().find(|r| r.detection.is_some()).unwrap().frame;
-    assert_eq!(k, last_match + 26, "deleted on the 26th frame without a lumen of its own");
     let [lo, hi] = [0, 1].map(|i| gt["keyframe_interval"][i].as_u64().unwrap() as usize);
     assert!((lo..=hi).contains(&k), "keyframe {k} outside {lo}–{hi}");
-    let psa = a.measurement().unwrap().psa;
-    assert!(psa <= 8.0, "a healthy airway reads PSA {psa:.2}");
+    (a, gt)
 }
 
 /// `c` through the analysis service, measured with or without the keyframe

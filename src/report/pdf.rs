@@ -188,8 +188,12 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
             format!("Frame {m} (measured; keyframe {k}): lumen (cyan),"),
             "detection (yellow), darkest pixel (red), field of view (white)",
         ),
-        _ => (
-            format!("Keyframe, {kf}: lumen (cyan), detection (yellow),"),
+        // Here too: a fallback's source would run into the 3D caption.
+        (_, k) => (
+            format!(
+                "Keyframe, {}: lumen (cyan), detection (yellow),",
+                k.map_or("none".to_string(), |k| format!("frame {k}"))
+            ),
             "darkest pixel (red), field of view (white)",
         ),
     };
@@ -256,8 +260,11 @@ pub fn render(c: &ReportContent) -> Result<Vec<u8>, PdfError> {
     text(&mut s, MARGIN, ry, 9.5, ink, &format!("Keyframe: {kf}    Depth: {model}"));
     ry += 14.0;
     if !light.is_empty() {
-        text(&mut s, MARGIN, ry, 9.5, ink, &format!("Light: {light}"));
-        ry += 14.0;
+        // A light fitted outside its plausible range says so, and runs long.
+        for line in wrap(&format!("Light: {light}"), 100) {
+            text(&mut s, MARGIN, ry, 9.5, ink, &line);
+            ry += 14.0;
+        }
     }
     text(&mut s, MARGIN, ry, 9.5, ink, &format!("Field of view: {}", c.fov));
     ry += 14.0;
@@ -350,9 +357,15 @@ fn draw_profile(
         s.set_stroke(stroke((30, 30, 30), 1.2));
         s.draw_path(&p);
     }
-    for (depth, color, name) in [
-        (c.stenosis_depth, (40, 180, 80), "stenosis"),
-        (c.reference_depth, (50, 110, 230), "reference"),
+    // Where the two lines lie close (no narrowing: the same section) the
+    // second label goes below the first.
+    let close = match (c.stenosis_depth, c.reference_depth) {
+        (Some(a), Some(b)) => (x(a) - x(b)).abs() < 45.0,
+        _ => false,
+    };
+    for (depth, color, name, below) in [
+        (c.stenosis_depth, (40, 180, 80), "stenosis", false),
+        (c.reference_depth, (50, 110, 230), "reference", close),
     ] {
         let Some(d) = depth else { continue };
         let mut pb = PathBuilder::new();
@@ -363,7 +376,7 @@ fn draw_profile(
             s.set_stroke(stroke(color, 1.5));
             s.draw_path(&p);
         }
-        text(s, x(d) + 3.0, r.top() + 10.0, 8.0, color, name);
+        text(s, x(d) + 3.0, r.top() + if below { 20.0 } else { 10.0 }, 8.0, color, name);
     }
     text(s, r.left(), r.bottom() + 12.0, 8.0, grey, &format!("{z0:.2}"));
     text(s, r.right() - 20.0, r.bottom() + 12.0, 8.0, grey, &format!("{z1:.2}"));

@@ -296,7 +296,7 @@ fn calibrate_light_writes_the_light_that_analyze_finds() {
     let mu = said["light_calibration"]["spot_mu"].as_f64().unwrap();
     let [lo, hi] = [0, 1].map(|i| said["light_calibration"]["bounds"][i].as_f64().unwrap());
     assert!(lo <= mu && mu <= hi, "{said}");
-    assert_eq!(said["outside_bounds"], false, "{said}");
+    assert_eq!(said["light_calibration"]["outside_bounds"], false, "{said}");
     let read = |p: &Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };

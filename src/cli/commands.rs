@@ -93,12 +93,14 @@ pub(crate) fn calibrate_light(args: &CalibrateLightArgs) -> anyhow::Result<()> {
     let text = serde_json::to_string_pretty(&stenoscope::io::calib::to_json(&cal))?;
     std::fs::write(&args.out, text + "\n")
         .with_context(|| format!("cannot write {}", args.out.display()))?;
+    // `outside_bounds` beside the fit, where `analyze` writes it.
+    let mut light_calibration = serde_json::to_value(found)?;
+    light_calibration["outside_bounds"] = json!(found.outside_bounds());
     let json = json!({
         "input": args.input,
         "calibration": path,
         "out": args.out,
-        "light_calibration": found,
-        "outside_bounds": found.outside_bounds(),
+        "light_calibration": light_calibration,
         "light": cal.light,
     });
     write_json(&json, None)

@@ -176,13 +176,13 @@ impl SelfCalibration {
 
     /// One line for the depth model's name and the report.
     pub fn describe(&self) -> String {
-        let clamp = if !self.outside_bounds() {
+        let outside = if !self.outside_bounds() {
             String::new()
         } else {
             format!(", outside the plausible range {:.2}–{:.2}", self.bounds[0], self.bounds[1])
         };
         format!(
-            "light self-calibrated: spot μ {:.2} (declared {:.2}{clamp}) from frames {}–{}",
+            "light self-calibrated: spot μ {:.2} (declared {:.2}{outside}) from frames {}–{}",
             self.spot_mu, self.declared_spot_mu, self.frames[0], self.frames[1]
         )
     }

@@ -1,7 +1,8 @@
 //! The paper's single-track IoU tracker (paper §3.2, METHOD step 1.6–1.7), a
 //! modified motrackers `IOUTracker`, and the keyframe selector over it with
-//! two fallbacks for a keyframe the paper's rule never gives (the unseen
-//! rule, and the paper's rule over a second, merge-following tracker).
+//! three fallbacks for a keyframe the paper's rule never gives (the unseen
+//! rule, the paper's rule over a second, merge-following tracker, and the
+//! frame where the track would have been deleted without the repetition).
 
 use serde::Serialize;
 
@@ -147,9 +148,9 @@ impl IouTracker {
 /// Keyframe selection over a sequence (METHOD step 1.6–1.8): feeds each frame's
 /// detections to the tracker, repeating the previous frame's detections when a
 /// frame has none (the paper's code does so), and reports the first frame at
-/// which no track remains after one has existed. Where that never comes, two
-/// fallbacks: [`KeyframeSelector::unseen_keyframe`] and
-/// [`KeyframeSelector::merge_keyframe`].
+/// which no track remains after one has existed. Where that never comes, three
+/// fallbacks: [`KeyframeSelector::unseen_keyframe`],
+/// [`KeyframeSelector::merge_keyframe`] and [`KeyframeSelector::lost_keyframe`].
 #[derive(Clone, Debug)]
 pub struct KeyframeSelector {
     tracker: IouTracker,

@@ -130,14 +130,8 @@ pub fn build(
         calibration: calibration.map_or_else(|| "none".to_string(), calibration_summary),
         keyframe: Some(keyframe),
         keyframe_source: match (source, a.auto_keyframe_rule) {
-            (KeyframeSource::Auto, AutoKeyframeRule::Unseen) => {
-                "auto; the track never ended (unseen rule)".into()
-            }
-            (KeyframeSource::Auto, AutoKeyframeRule::Merge) => {
-                "auto; the track never ended (merge rule)".into()
-            }
-            (KeyframeSource::Auto, AutoKeyframeRule::Lost) => {
-                "auto; the track never ended (lost rule)".into()
+            (KeyframeSource::Auto, rule) if rule != AutoKeyframeRule::Paper => {
+                format!("auto; the track never ended ({} rule)", rule.name())
             }
             _ => source.name().to_string(),
         },

@@ -129,6 +129,16 @@ pub enum AutoKeyframeRule {
 }
 
 impl AutoKeyframeRule {
+    /// `paper`, `unseen`, `merge` or `lost`, as the JSON spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Unseen => "unseen",
+            Self::Merge => "merge",
+            Self::Lost => "lost",
+        }
+    }
+
     /// In words, for the app and the report.
     pub fn describe(&self) -> &'static str {
         match self {
@@ -798,4 +808,17 @@ pub fn self_calibrate(
     }
     let edge = uncertainty::edge_half_angle(c.camera, c.fov);
     Ok(selfcal::calibrate(&rings, &gammas, first, &cal.light, &range, edge, &p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::AutoKeyframeRule;
+
+    #[test]
+    fn a_keyframe_rules_name_is_how_the_json_spells_it() {
+        use AutoKeyframeRule::*;
+        for rule in [Paper, Unseen, Merge, Lost] {
+            assert_eq!(serde_json::to_value(rule).ok(), Some(serde_json::json!(rule.name())));
+        }
+    }
 }

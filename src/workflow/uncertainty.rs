@@ -57,8 +57,9 @@
 //!   one radial profile, and outside them they differ.
 //!
 //! A fit outside the range's bounds says the light model does not explain
-//! the procedure's light, and keeps the whole range around the light found. This interval covers the light only: on the mismatch
-//! suite (README) it misses cases whose PSA reads low for reasons outside
+//! the procedure's light, and keeps the whole range around the light found.
+//! This interval covers the light only: on the mismatch suite (README) it
+//! misses cases whose PSA reads low for reasons outside
 //! the light model (sub-surface blur, texture, inter-reflection, H.264).
 //!
 //! That range ([`LightRange::UNCALIBRATED`]) is for a scope whose light was
@@ -158,8 +159,8 @@ pub fn perturbations(
 /// that γ, μ at the range's factors of the fit, and the lens as declared or
 /// with the range's extra fall-off in place of the share of μ it accounts
 /// for over the rays fitted. A range that is not the self-calibration's (the
-/// fit lay outside the bounds: the light model does not explain the light) has its
-/// own corners around `light`, as [`perturbations`].
+/// fit lay outside the bounds: the light model does not explain the light)
+/// has its own corners around `light`, as [`perturbations`].
 pub fn self_calibrated_perturbations(
     light: LightParams,
     found: &SelfCalibration,
